@@ -1,0 +1,209 @@
+"""The `promod` command line: parses, calls the library, prints.
+
+Every command with figures has `--json` (one JSON document on stdout, nothing else); without it
+the figures come as a table. Errors a user can cause are one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from promod.errors import PromodError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0])
+track_app = typer.Typer(no_args_is_help=True, help="Circuits: the built-in library and CSV files.")
+vehicle_app = typer.Typer(no_args_is_help=True, help="Vehicle presets and their envelope.")
+app.add_typer(track_app, name="track")
+app.add_typer(vehicle_app, name="vehicle")
+
+_out = Console()
+_err = Console(stderr=True)
+
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON document instead of a table.")]
+PresetOpt = Annotated[str, typer.Option(help="Vehicle preset name.")]
+SeedOpt = Annotated[int, typer.Option(help="Seed of the run's random generator.")]
+
+
+@contextmanager
+def _user_errors():
+    """Turn a PromodError into one line on stderr and exit code 2."""
+    try:
+        yield
+    except PromodError as exc:
+        _err.print(f"promod: error: {exc}", markup=False, highlight=False, soft_wrap=True)
+        raise typer.Exit(2) from None
+
+
+def _emit(data: Any, as_json: bool, title: str = "") -> None:
+    if as_json:
+        sys.stdout.write(json.dumps(data, indent=2) + "\n")
+        return
+    _out.print(_as_table(data, title))
+
+
+def _as_table(data: Any, title: str) -> Table:
+    table = Table(title=title or None, show_header=True)
+    if isinstance(data, list) and data and isinstance(data[0], dict):
+        keys = list(data[0])
+        for k in keys:
+            table.add_column(str(k))
+        for row in data:
+            table.add_row(*(_cell(row.get(k)) for k in keys))
+        return table
+    table.add_column("field")
+    table.add_column("value")
+    for k, v in _flatten(data):
+        table.add_row(k, _cell(v))
+    return table
+
+
+def _flatten(data: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    if isinstance(data, dict):
+        out: list[tuple[str, Any]] = []
+        for k, v in data.items():
+            out += _flatten(v, f"{prefix}{k}." if isinstance(v, dict) else f"{prefix}{k}")
+        return out
+    return [(prefix.rstrip("."), data)]
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.1f}"
+    if isinstance(v, list):
+        return ", ".join(_cell(x) for x in v)
+    return "" if v is None else str(v)
+
+
+@track_app.command("list")
+def track_list(as_json: JsonOpt = False) -> None:
+    """List the built-in generated circuits."""
+    from promod.track import builtin, builtin_names, track_info
+
+    with _user_errors():
+        rows = [track_info(builtin(name)) for name in builtin_names()]
+        _emit(rows, as_json, "built-in circuits")
+
+
+@track_app.command("info")
+def track_info_cmd(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    as_json: JsonOpt = False,
+) -> None:
+    """Length, width range and maximum curvature of a circuit."""
+    from promod.track import load_track, track_info
+
+    with _user_errors():
+        _emit(track_info(load_track(track)), as_json, track)
+
+
+@vehicle_app.command("envelope")
+def vehicle_envelope(preset: PresetOpt = "av21", as_json: JsonOpt = False) -> None:
+    """Top speed, braking and lateral limits of a preset's GGV envelope."""
+    from promod.lapsim.envelope import vehicle_summary
+    from promod.vehicle import load_preset
+
+    with _user_errors():
+        _emit(vehicle_summary(load_preset(preset)), as_json, f"envelope of {preset}")
+
+
+@app.command()
+def laptime(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    preset: PresetOpt = "av21",
+    method: Annotated[str, typer.Option(help="Line: mincurv or elastic.")] = "mincurv",
+    as_json: JsonOpt = False,
+) -> None:
+    """Quasi-steady-state lap-time estimate on the racing line with the full envelope."""
+    from promod.evaluate.runs import lap_time_estimate
+    from promod.track import load_track
+    from promod.vehicle import load_preset
+
+    with _user_errors():
+        _emit(lap_time_estimate(load_track(track), load_preset(preset), method=method), as_json)
+
+
+@app.command()
+def line(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    out: Annotated[Path, typer.Option(help="CSV file to write (x_m,y_m rows).")],
+    method: Annotated[str, typer.Option(help="mincurv or elastic.")] = "mincurv",
+    as_json: JsonOpt = False,
+) -> None:
+    """Compute a driving line and write it as x_m,y_m rows."""
+    from promod.evaluate.runs import write_line
+    from promod.track import load_track
+
+    with _user_errors():
+        _emit(write_line(load_track(track), out, method=method), as_json)
+
+
+@app.command()
+def drive(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    driver: Annotated[str, typer.Option(help="Driver: baseline.")] = "baseline",
+    laps: Annotated[int, typer.Option(min=1, help="Laps per car.")] = 3,
+    batch: Annotated[int, typer.Option(min=1, help="Cars driven at once.")] = 1,
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Drive laps in closed loop and report lap times and failures."""
+    from promod.evaluate.runs import drive_laps, lap_summary
+    from promod.track import load_track
+    from promod.vehicle import load_preset
+
+    with _user_errors():
+        results = drive_laps(
+            load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
+            seed=seed,
+        )
+        summary = {"laps": [lap_summary(lap) for lap in results]}
+        if as_json:
+            _emit(summary, True)
+        else:
+            _emit(summary["laps"], False, f"{driver} on {track}")
+
+
+@app.command()
+def bench(
+    as_json: JsonOpt = False,
+    quick: Annotated[bool, typer.Option(help="Fewer repetitions and circuits.")] = False,
+) -> None:
+    """Speed benchmarks: vehicle kernel, closed loop, QSS, racing lines."""
+    from promod.evaluate.bench import run_benchmarks
+
+    with _user_errors():
+        _emit(run_benchmarks(quick=quick), as_json, "benchmarks")
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Directory for report.html and summary.json.")] = Path(
+        "demo_out"
+    ),
+    track: Annotated[str, typer.Option(help="Built-in circuit name or CSV path.")] = "",
+    preset: PresetOpt = "av21",
+    laps: Annotated[int, typer.Option(min=1, help="Laps to drive.")] = 3,
+    seed: SeedOpt = 0,
+) -> None:
+    """The main job: racing line, lap-time estimate and laps driven, as an HTML report."""
+    from promod.evaluate.demo import run_demo
+
+    with _user_errors():
+        summary = run_demo(out, track=track or None, preset=preset, laps=laps, seed=seed,
+                           console=_err)
+        _out.print(f"report: {out / 'report.html'}")
+        _out.print(f"summary: {out / 'summary.json'}  (lap times: "
+                   f"{', '.join(f'{t:.3f} s' for t in summary['lap_times_s'] if t == t)})")
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()
