@@ -161,11 +161,11 @@ def drive(
     from promod.vehicle import load_preset
 
     with _user_errors():
-        results = drive_laps(
+        _, result = drive_laps(
             load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
             seed=seed,
         )
-        summary = {"laps": [lap_summary(lap) for lap in results]}
+        summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
         if as_json:
             _emit(summary, True)
         else:

@@ -84,3 +84,29 @@ def action_traces(
     if title:
         axes[0].set_title(title)
     return fig
+
+
+def gg_diagram(
+    laps: Sequence[tuple[FloatArray, FloatArray]], envelope, *, speed: float
+) -> Figure:
+    """Driven (ay, ax) samples of each lap over the envelope's combined limit at one speed.
+
+    laps : (ax, ay) pairs of arrays [m/s²]; envelope : `promod.lapsim.Envelope`; speed [m/s].
+    """
+    g = 9.81
+    fig = Figure(figsize=(6, 6))
+    ax = fig.add_subplot()
+    for i, (a_x, a_y) in enumerate(laps):
+        ax.plot(np.asarray(a_y) / g, np.asarray(a_x) / g, ".", ms=1.5, alpha=0.5,
+                label=f"lap {i + 1}")
+    ay_lim = float(envelope.lateral(speed))
+    ay = np.linspace(-ay_lim, ay_lim, 201)
+    ax.plot(ay / g, envelope.accel(speed, ay) / g, color="k", lw=1.0,
+            label=f"envelope at {3.6 * speed:.0f} km/h")
+    ax.plot(ay / g, -envelope.decel(speed, ay) / g, color="k", lw=1.0)
+    ax.set_xlabel("lateral acceleration [g]")
+    ax.set_ylabel("longitudinal acceleration [g]")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return fig

@@ -1,5 +1,6 @@
 """Lap-time simulation: the performance envelope and the quasi-steady-state speed profile."""
 
 from promod.lapsim.envelope import Envelope
+from promod.lapsim.qss import SpeedProfile, lap_time_estimate, lateral_limit, speed_profile
 
-__all__ = ["Envelope"]
+__all__ = ["Envelope", "SpeedProfile", "lap_time_estimate", "lateral_limit", "speed_profile"]

@@ -36,14 +36,14 @@ def project_point(cx, cy, ds, length, px, py, s0):
     """
     s = s0
     max_step = 4.0 * ds
-    for _ in range(30):
+    for _ in range(50):
         x, y, dx, dy, ddx, ddy = eval_line(cx, cy, ds, length, s)
         ex = px - x
         ey = py - y
         g2 = dx * dx + dy * dy
         f = ex * dx + ey * dy
         fp = -g2 + ex * ddx + ey * ddy
-        if fp < -0.1 * g2:
+        if fp < -1e-3 * g2:  # Newton, also near the centre of curvature (n·κ → 1)
             step = -f / fp
         else:
             step = f / g2
@@ -58,6 +58,8 @@ def project_point(cx, cy, ds, length, px, py, s0):
     g = np.sqrt(dx * dx + dy * dy)
     n = (dx * (py - y) - dy * (px - x)) / g
     s = s - length * np.floor(s / length)
+    if s >= length:  # a tiny negative s rounds to length
+        s = 0.0
     return s, n
 
 
@@ -77,3 +79,140 @@ def to_cartesian_batch(cx, cy, ds, length, s, n, out_x, out_y, out_psi):
         out_x[k] = x - n[k] * dy / g
         out_y[k] = y + n[k] * dx / g
         out_psi[k] = np.arctan2(dy, dx)
+
+
+@njit(cache=True)
+def eval_batch(cx, cy, ds, length, s, out):
+    """eval_line over s (P,); out (P, 6): x, y, x', y', x'', y'' (derivatives in s)."""
+    for k in range(s.shape[0]):
+        x, y, dx, dy, ddx, ddy = eval_line(cx, cy, ds, length, s[k])
+        out[k, 0] = x
+        out[k, 1] = y
+        out[k, 2] = dx
+        out[k, 3] = dy
+        out[k, 4] = ddx
+        out[k, 5] = ddy
+
+
+@njit(cache=True)
+def _orient(ax, ay, bx, by, cx, cy):
+    """Twice the signed area of triangle abc (> 0: counter-clockwise)."""
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+@njit(cache=True)
+def segments_cross(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
+    """Whether the closed segments p0-p1 and q0-q1 share a point."""
+    d1 = _orient(q0x, q0y, q1x, q1y, p0x, p0y)
+    d2 = _orient(q0x, q0y, q1x, q1y, p1x, p1y)
+    d3 = _orient(p0x, p0y, p1x, p1y, q0x, q0y)
+    d4 = _orient(p0x, p0y, p1x, p1y, q1x, q1y)
+    if ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and (
+        (d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)
+    ):
+        return True
+    # touching or collinear: the bounding boxes decide
+    if d1 == 0.0 or d2 == 0.0 or d3 == 0.0 or d4 == 0.0:
+        return (
+            min(p0x, p1x) <= max(q0x, q1x)
+            and min(q0x, q1x) <= max(p0x, p1x)
+            and min(p0y, p1y) <= max(q0y, q1y)
+            and min(q0y, q1y) <= max(p0y, p1y)
+            and ((d1 == 0.0 and d2 == 0.0) or (d1 * d2 <= 0.0 and d3 * d4 <= 0.0))
+        )
+    return False
+
+
+@njit(cache=True)
+def closed_polyline_crossings(ax, ay, bx, by, same, out):
+    """Crossing segment pairs of the closed polylines a (P points) and b (Q points).
+
+    Segment i of a joins point i to point (i + 1) mod P. With `same` (a is b), neighbouring
+    segments, which share a point, are skipped and each pair is reported once with i < j.
+    A sweep over segments sorted by their smallest x visits only pairs overlapping in x.
+    Writes pairs (i, j) into out (max_out, 2) and returns how many there are (may exceed
+    max_out; only the first max_out are written).
+    """
+    p = ax.shape[0]
+    q = bx.shape[0]
+    tot = p + q
+    lo = np.empty(tot)
+    hi = np.empty(tot)
+    for i in range(p):
+        i1 = (i + 1) % p
+        lo[i] = min(ax[i], ax[i1])
+        hi[i] = max(ax[i], ax[i1])
+    for j in range(q):
+        j1 = (j + 1) % q
+        lo[p + j] = min(bx[j], bx[j1])
+        hi[p + j] = max(bx[j], bx[j1])
+    order = np.argsort(lo)
+    count = 0
+    for u in range(tot):
+        e = order[u]
+        for v in range(u + 1, tot):
+            f = order[v]
+            if lo[f] > hi[e]:
+                break
+            if same:
+                if e >= p or f >= p:
+                    continue
+                i, j = min(e, f), max(e, f)
+                if j - i <= 1 or (i == 0 and j == p - 1):
+                    continue
+                i1, j1 = (i + 1) % p, (j + 1) % p
+                hit = segments_cross(
+                    ax[i], ay[i], ax[i1], ay[i1], ax[j], ay[j], ax[j1], ay[j1]
+                )
+            else:
+                if (e < p) == (f < p):
+                    continue
+                i, j = (e, f - p) if e < p else (f, e - p)
+                i1, j1 = (i + 1) % p, (j + 1) % q
+                hit = segments_cross(
+                    ax[i], ay[i], ax[i1], ay[i1], bx[j], by[j], bx[j1], by[j1]
+                )
+            if hit:
+                if count < out.shape[0]:
+                    out[count, 0] = i
+                    out[count, 1] = j
+                count += 1
+    return count
+
+
+@njit(cache=True)
+def normal_reach(x, y, heading, w_left, w_right, window, ratio, out_left, out_right):
+    """Distance along each knot's normal to its nearest crossing with a neighbouring normal.
+
+    For knot i and each knot j within `window` knots (cyclic), the normal lines cross at t
+    along normal i and u along normal j (> 0 left). A crossing counts on the left when t, u > 0
+    and ratio·u ≤ w_left[j] (it lies on j's normal segment, with margin), on the right alike
+    with -t, -u and w_right. Writes the smallest such |t| per knot (inf if none).
+    """
+    m = x.shape[0]
+    for i in range(m):
+        nix = -np.sin(heading[i])
+        niy = np.cos(heading[i])
+        best_l = np.inf
+        best_r = np.inf
+        for k in range(-window, window + 1):
+            if k == 0:
+                continue
+            j = (i + k) % m
+            njx = -np.sin(heading[j])
+            njy = np.cos(heading[j])
+            den = nix * njy - niy * njx
+            if den == 0.0:
+                continue
+            qx = x[j] - x[i]
+            qy = y[j] - y[i]
+            t = (qx * njy - qy * njx) / den
+            u = (qx * niy - qy * nix) / den
+            if t > 0.0 and u > 0.0 and ratio * u <= w_left[j]:
+                if t < best_l:
+                    best_l = t
+            elif t < 0.0 and u < 0.0 and -ratio * u <= w_right[j]:
+                if -t < best_r:
+                    best_r = -t
+        out_left[i] = best_l
+        out_right[i] = best_r

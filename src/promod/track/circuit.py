@@ -7,18 +7,28 @@ knots (spacing `ds` ≤ 2 m), so evaluation and projection are O(1) per point.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import CubicSpline, splev, splprep
+from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from promod._types import FloatArray
 from promod.errors import TrackError
-from promod.track import _kernels
+from promod.track import _kernels, frenet
+from promod.track.smoothing import chord_parameter, smooth_closed_line
 
 DEFAULT_DS = 1.0  # m, knot spacing of the resampled reference line
+DEFAULT_SMOOTHING = 0.5  # m, tube radius of the smoothed reference line (see from_centerline)
+MIN_WIDTH = 0.05  # m, smallest width kept after moving the reference line
+MAX_INSIDE_RATIO = 0.9  # inside width at most this share of the line's radius of curvature
+INSIDE_WINDOW = 30.0  # m, normals this far apart along s are checked for crossings
+
+
+class TrackWarning(UserWarning):
+    """A circuit was built, but its data had to be adjusted (e.g. an inside width narrowed)."""
 
 
 def wrap_ds(ds: FloatArray | float, length: float) -> FloatArray | float:
@@ -26,17 +36,21 @@ def wrap_ds(ds: FloatArray | float, length: float) -> FloatArray | float:
     return (np.asarray(ds) + 0.5 * length) % length - 0.5 * length
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Circuit:
     """A closed circuit sampled at M uniform knots of its reference line.
+
+    Knot arrays are consistent by construction: heading and curvature are those of the cubic
+    reference line at the knots (d heading / ds = curvature), and the `*_at(s)` methods evaluate
+    the same cubic anywhere.
 
     Attributes
     ----------
     name : str
         The circuit's name (a CSV circuit's name is its file stem).
     s, x, y, heading, curvature, w_left, w_right : ndarray, shape (M,)
-        Knot distance [m] from 0 to length - ds, position [m], heading [rad], signed curvature
-        [1/m] (> 0 turning left), widths to the left and right boundary [m].
+        Knot distance [m] from 0 to length - ds, position [m], heading [rad] in (-π, π], signed
+        curvature [1/m] (> 0 turning left), widths to the left and right boundary [m] (> 0).
     cx, cy : ndarray, shape (4, M)
         Periodic cubic coefficients of x(s), y(s) per segment, highest power first.
     """
@@ -52,6 +66,26 @@ class Circuit:
     cx: FloatArray = field(repr=False)
     cy: FloatArray = field(repr=False)
 
+    def __post_init__(self) -> None:
+        m = self.s.shape[0] if self.s.ndim == 1 else -1
+        if m < 8:
+            raise TrackError(f"{self.name}: a circuit needs at least 8 knots, got shape {self.s.shape}")
+        for key in ("x", "y", "heading", "curvature", "w_left", "w_right"):
+            if getattr(self, key).shape != (m,):
+                raise TrackError(
+                    f"{self.name}: {key} must have shape ({m},), got {getattr(self, key).shape}"
+                )
+        for key in ("cx", "cy"):
+            if getattr(self, key).shape != (4, m):
+                raise TrackError(
+                    f"{self.name}: {key} must have shape (4, {m}), got {getattr(self, key).shape}"
+                )
+        if not (np.all(self.w_left > 0) and np.all(self.w_right > 0)):
+            raise TrackError(f"{self.name}: widths must be > 0")
+
+    def __repr__(self) -> str:
+        return f"Circuit({self.name!r}, length={self.length:.1f} m, n_points={self.n_points})"
+
     @property
     def length(self) -> float:
         """Lap length along the reference line [m]."""
@@ -64,7 +98,13 @@ class Circuit:
 
     @property
     def n_points(self) -> int:
+        """Number of knots M."""
         return int(self.s.size)
+
+    @property
+    def width(self) -> FloatArray:
+        """Total width w_left + w_right at the knots, shape (M,) [m]."""
+        return self.w_left + self.w_right
 
     @cached_property
     def normal(self) -> FloatArray:
@@ -92,41 +132,54 @@ class Circuit:
         return np.interp(np.mod(s, self.length), grid, np.append(values, values[0]))
 
     def widths(self, s: FloatArray | float) -> tuple[FloatArray, FloatArray]:
-        """Left and right width [m] at distances s."""
+        """Left and right width [m] at distances s (linear between knots)."""
         return self.interp(self.w_left, s), self.interp(self.w_right, s)
 
-    def to_cartesian(self, s: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Points n metres left of the reference line at s, and the line heading there.
+    def _eval(self, s: FloatArray | float) -> tuple[tuple[int, ...], FloatArray]:
+        s = np.asarray(s, dtype=float)
+        flat = np.ascontiguousarray(s.ravel())
+        out = np.empty((flat.size, 6))
+        _kernels.eval_batch(self.cx, self.cy, self.ds, self.length, flat, out)
+        return s.shape, out
 
-        Returns x, y [m] and heading [rad], each with the broadcast shape of s and n.
-        """
-        s, n = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(n, dtype=float))
-        shape = s.shape
-        s, n = np.ascontiguousarray(s.ravel()), np.ascontiguousarray(n.ravel())
-        x, y, psi = np.empty_like(s), np.empty_like(s), np.empty_like(s)
-        _kernels.to_cartesian_batch(self.cx, self.cy, self.ds, self.length, s, n, x, y, psi)
-        return x.reshape(shape), y.reshape(shape), psi.reshape(shape)
+    def position(self, s: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+        """Reference-line position x, y [m] at distances s (any shape; wraps at length)."""
+        shape, e = self._eval(s)
+        return e[:, 0].reshape(shape), e[:, 1].reshape(shape)
+
+    def heading_at(self, s: FloatArray | float) -> FloatArray:
+        """Heading [rad] in (-π, π] of the reference line at distances s."""
+        shape, e = self._eval(s)
+        return np.arctan2(e[:, 3], e[:, 2]).reshape(shape)
+
+    def curvature_at(self, s: FloatArray | float) -> FloatArray:
+        """Signed curvature [1/m] (> 0 turning left) of the reference line at distances s."""
+        shape, e = self._eval(s)
+        g = np.hypot(e[:, 2], e[:, 3])
+        return ((e[:, 2] * e[:, 5] - e[:, 3] * e[:, 4]) / g**3).reshape(shape)
+
+    def normal_at(self, s: FloatArray | float) -> FloatArray:
+        """Unit left normal of the reference line at distances s, shape s.shape + (2,)."""
+        shape, e = self._eval(s)
+        g = np.hypot(e[:, 2], e[:, 3])
+        return np.column_stack([-e[:, 3] / g, e[:, 2] / g]).reshape(shape + (2,))
+
+    def boundaries_at(self, s: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+        """Left and right track edge points at distances s, each shape s.shape + (2,) [m]."""
+        w_left, w_right = self.widths(s)
+        x, y = self.position(s)
+        centre, normal = np.stack([x, y], axis=-1), self.normal_at(s)
+        return centre + w_left[..., None] * normal, centre - w_right[..., None] * normal
+
+    def to_cartesian(self, s: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Points n metres left of the reference line at s, and its heading: `frenet.to_cartesian`."""
+        return frenet.to_cartesian(self, s, n)
 
     def to_frenet(
         self, x: FloatArray, y: FloatArray, s_hint: FloatArray | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """Project points (x, y) onto the reference line: distance s in [0, length) and offset n.
-
-        Without `s_hint`, each point starts from its nearest knot (a k-d tree), which is the right
-        branch on hairpins for any point on the track; with it (e.g. the previous s of a car),
-        Newton's method starts there, which is faster and follows a car through crossings.
-        """
-        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        shape = x.shape
-        px, py = np.ascontiguousarray(x.ravel()), np.ascontiguousarray(y.ravel())
-        if s_hint is None:
-            _, idx = self._tree.query(np.column_stack([px, py]))
-            s0 = self.s[idx]
-        else:
-            s0 = np.ascontiguousarray(np.broadcast_to(np.asarray(s_hint, float), shape).ravel())
-        out_s, out_n = np.empty_like(px), np.empty_like(px)
-        _kernels.project_batch(self.cx, self.cy, self.ds, self.length, px, py, s0, out_s, out_n)
-        return out_s.reshape(shape), out_n.reshape(shape)
+        """Project points onto the reference line: (s in [0, length), n); `frenet.to_frenet`."""
+        return frenet.to_frenet(self, x, y, s_hint)
 
 
 def from_centerline(
@@ -137,39 +190,163 @@ def from_centerline(
     w_left: FloatArray,
     *,
     ds: float = DEFAULT_DS,
-    smoothing: float = 0.05,
+    smoothing: float = DEFAULT_SMOOTHING,
 ) -> Circuit:
     """Build a Circuit from an implicitly closed centreline with widths.
 
-    A periodic smoothing spline (rms deviation about `smoothing` metres from the given points)
-    removes survey noise, then the line is resampled at uniform arc length with spacing at most
-    `ds` and refitted as an exact periodic cubic, so that s is arc length to ~1e-6.
+    With `smoothing` > 0 the reference line is a penalised spline that stays within about
+    `smoothing` metres of every given point (`smoothing.smooth_closed_line`: it damps the
+    curvature spikes that survey noise gives an interpolating spline); with 0 it interpolates the
+    points. The line is then resampled at uniform arc length with spacing at most `ds` and refitted
+    as an exact periodic cubic, so that s is arc length to ~1e-6. The track edges stay where the
+    data puts them: each given point is projected onto the new line (offset n_k) and the widths
+    become w_left - n_k and w_right + n_k, interpolated over s.
+
+    The default smoothing of 0.5 m was chosen on the 23 TUMFTM circuits (OpenStreetMap
+    centrelines every 5 m): it lowers the largest |curvature| (Monza 0.150 -> 0.10 1/m, R 6.7 ->
+    10 m, which is what the data's own turning of 96 degrees in 30 m at the first chicane allows;
+    a larger R there would need the line metres away from the data) while no point is more than
+    about 0.55 m from the line.
 
     Parameters
     ----------
-    x, y, w_right, w_left : ndarray, shape (K,)
-        Centreline points [m] (first point not repeated at the end) and widths [m].
+    name : str
+    x, y : ndarray, shape (K,), m
+        Centreline points, K >= 4 (the first point may be repeated at the end).
+    w_right, w_left : ndarray, shape (K,), m
+        Widths from each point to the right and left track edge.
+    ds : float, m
+        Largest knot spacing of the result.
+    smoothing : float, m
+        Tube radius for the smoothed line; 0 interpolates.
+
+    Returns
+    -------
+    Circuit
     """
     pts = np.column_stack([x, y]).astype(float)
     w = np.column_stack([w_right, w_left]).astype(float)
-    if np.hypot(*(pts[-1] - pts[0])) < 1e-9:
+    if not np.all(np.isfinite(pts)) or not np.all(np.isfinite(w)):
+        raise TrackError(f"{name}: centreline and widths must be finite")
+    if pts.shape[0] > 1 and np.hypot(*(pts[-1] - pts[0])) < 1e-9:
         pts, w = pts[:-1], w[:-1]
     if pts.shape[0] < 4:
         raise TrackError(f"{name}: a circuit needs at least 4 distinct points, got {pts.shape[0]}")
-    closed = np.vstack([pts, pts[:1]])
-    seg = np.hypot(*np.diff(closed, axis=0).T)
-    if np.any(seg < 1e-9):
-        raise TrackError(f"{name}: consecutive duplicate centreline points")
-    u = np.concatenate([[0.0], np.cumsum(seg)])
-    tck, _ = splprep(closed.T, u=u, s=pts.shape[0] * smoothing**2, per=1, k=3, quiet=2)
-    # uniform arc-length resampling of the smoothing spline
-    ud = np.linspace(0.0, u[-1], 20 * pts.shape[0] + 1)
-    xd, yd = splev(ud, tck)
-    sd = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xd), np.diff(yd)))])
+    if not ds > 0 or not smoothing >= 0:
+        raise TrackError(f"{name}: need ds > 0 and smoothing >= 0, got {ds} and {smoothing}")
+    u = chord_parameter(pts)
+    if np.any(np.diff(u) < 1e-9):
+        i = int(np.argmax(np.diff(u) < 1e-9))
+        raise TrackError(f"{name}: consecutive duplicate centreline points at index {i}")
+    if smoothing > 0:
+        dense, _ = smooth_closed_line(pts, tolerance=smoothing, spacing=min(ds, 1.0))
+        line = CubicSpline(
+            np.linspace(0.0, u[-1], dense.shape[0] + 1), np.vstack([dense, dense[:1]]),
+            bc_type="periodic",
+        )
+    else:
+        line = CubicSpline(u, np.vstack([pts, pts[:1]]), bc_type="periodic")
+    s_nodes, xn, yn, u_nodes = _arc_length_nodes(line, u[-1], ds)
+    spl = CubicSpline(s_nodes, np.column_stack([xn, yn]), bc_type="periodic")
+    c = spl.c  # (4, m, 2)
+    cx, cy = np.ascontiguousarray(c[:, :, 0]), np.ascontiguousarray(c[:, :, 1])
+    m = s_nodes.size - 1
+    length = float(s_nodes[-1])
+    knot_ds = length / m
+    d1, d2 = spl(s_nodes[:-1], 1), spl(s_nodes[:-1], 2)
+    heading = np.arctan2(d1[:, 1], d1[:, 0])
+    curvature = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3
+    # keep the track edges where the data has them: project the given points onto the new line
+    s_guess = np.interp(u[:-1], u_nodes, s_nodes)
+    s_pts, n_pts = np.empty(pts.shape[0]), np.empty(pts.shape[0])
+    _kernels.project_batch(
+        cx, cy, knot_ds, length, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+        s_guess, s_pts, n_pts,
+    )
+    s_knots = s_nodes[:-1]
+    wr = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 0] + n_pts, length), MIN_WIDTH)
+    wl = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 1] - n_pts, length), MIN_WIDTH)
+    wl, wr = _limit_inside_widths(name, xn[:-1], yn[:-1], heading, curvature, wl, wr, knot_ds)
+    for a in (heading, curvature, wl, wr, cx, cy):
+        a.setflags(write=False)
+    return Circuit(
+        name=name,
+        s=_readonly(np.arange(m) * knot_ds),
+        x=_readonly(xn[:-1].copy()),
+        y=_readonly(yn[:-1].copy()),
+        heading=heading,
+        curvature=curvature,
+        w_left=wl,
+        w_right=wr,
+        cx=cx,
+        cy=cy,
+    )
+
+
+def _readonly(a: FloatArray) -> FloatArray:
+    a.setflags(write=False)
+    return a
+
+
+def _limit_inside_widths(
+    name: str, x: FloatArray, y: FloatArray, heading: FloatArray, curvature: FloatArray,
+    w_left: FloatArray, w_right: FloatArray, ds: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Narrow the inside width where normals of the reference line cross inside the track.
+
+    (s, n) is one-to-one on the track only if no two normal segments [0, w] cross: the inside
+    edge would fold back on itself there. Nearby normals cross at the radius of curvature, and
+    in a tightening corner normals from a few metres apart cross earlier still. Survey data of
+    very tight hairpins get there (Shanghai's turn 14: R 6 m against 6.8 m to the inside edge).
+    Each inside width is capped at MAX_INSIDE_RATIO times the distance to its nearest crossing
+    with another normal segment (of the given widths) within INSIDE_WINDOW metres along s, and
+    at MAX_INSIDE_RATIO / |κ|, with a `TrackWarning` saying how much and where.
+    """
+    reach_left, reach_right = np.empty_like(x), np.empty_like(x)
+    window = max(int(np.ceil(INSIDE_WINDOW / ds)), 1)
+    _kernels.normal_reach(
+        x, y, heading, w_left, w_right, window, MAX_INSIDE_RATIO, reach_left, reach_right
+    )
+    radius = 1.0 / np.maximum(np.abs(curvature), 1e-12)  # neighbours' limit, exactly at knots
+    reach_left = np.minimum(reach_left, np.where(curvature > 0, radius, np.inf))
+    reach_right = np.minimum(reach_right, np.where(curvature < 0, radius, np.inf))
+    new_left = np.minimum(w_left, MAX_INSIDE_RATIO * reach_left)
+    new_right = np.minimum(w_right, MAX_INSIDE_RATIO * reach_right)
+    cut = (w_left - new_left) + (w_right - new_right)
+    if cut.max() > 0.01:
+        i = int(np.argmax(cut))
+        warnings.warn(
+            f"{name}: inside width narrowed by up to {cut[i]:.2f} m near s = {i * ds:.0f} m, "
+            f"where normals of the reference line cross {min(reach_left[i], reach_right[i]):.1f} m "
+            "from it (a corner too tight for the width)",
+            TrackWarning,
+            stacklevel=3,
+        )
+    return new_left, new_right
+
+
+def _periodic_interp(s_out: FloatArray, s_in: FloatArray, values: FloatArray, length: float):
+    """Linear interpolation of values given at unordered s_in on a loop of `length`."""
+    order = np.argsort(s_in, kind="stable")
+    return np.interp(s_out, s_in[order], values[order], period=length)
+
+
+def _arc_length_nodes(
+    line: CubicSpline, period: float, ds: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Nodes at uniform arc length on a periodic parametric curve (parameter in [0, period]).
+
+    Returns s_nodes (m + 1,), node positions x, y (m + 1,) (last = first) and the curve
+    parameter of each node (m + 1,) before the refits, which move nodes by ~1e-4 of ds.
+    """
+    ud = np.linspace(0.0, period, max(int(np.ceil(period / 0.25)), 1280) + 1)  # chords ≤ 0.25 m
+    xy = line(ud)
+    sd = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
     m = max(int(np.ceil(sd[-1] / ds)), 8)
     s_nodes = np.linspace(0.0, sd[-1], m + 1)
     u_nodes = np.interp(s_nodes, sd, ud)
-    xn, yn = (np.asarray(a) for a in splev(u_nodes, tck))
+    xy = line(u_nodes)
+    xn, yn = xy[:, 0].copy(), xy[:, 1].copy()
     xn[-1], yn[-1] = xn[0], yn[0]
     gl_t, gl_w = np.polynomial.legendre.leggauss(5)
     for _ in range(2):  # refit on the true arc length of the previous fit
@@ -181,30 +358,9 @@ def from_centerline(
         s_nodes = np.linspace(0.0, arc[-1], m + 1)
         par = _invert_arc(spl, arc, s_nodes)
         xy = spl(par)
-        xn, yn = xy[:, 0], xy[:, 1]
+        xn, yn = xy[:, 0].copy(), xy[:, 1].copy()
         xn[-1], yn[-1] = xn[0], yn[0]
-    spl = CubicSpline(s_nodes, np.column_stack([xn, yn]), bc_type="periodic")
-    d1, d2 = spl(s_nodes[:-1], 1), spl(s_nodes[:-1], 2)
-    heading = np.arctan2(d1[:, 1], d1[:, 0])
-    curvature = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.linalg.norm(d1, axis=1) ** 3
-    # widths follow the original points by their share of the lap
-    frac_in = u[:-1] / u[-1]
-    frac_nodes = u_nodes[:-1] / u[-1]
-    wr = np.interp(frac_nodes, frac_in, w[:, 0], period=1.0)
-    wl = np.interp(frac_nodes, frac_in, w[:, 1], period=1.0)
-    c = spl.c  # (4, m, 2)
-    return Circuit(
-        name=name,
-        s=s_nodes[:-1].copy(),
-        x=xn[:-1].copy(),
-        y=yn[:-1].copy(),
-        heading=heading,
-        curvature=curvature,
-        w_left=wl,
-        w_right=wr,
-        cx=np.ascontiguousarray(c[:, :, 0]),
-        cy=np.ascontiguousarray(c[:, :, 1]),
-    )
+    return s_nodes, xn, yn, u_nodes
 
 
 def _invert_arc(spl: CubicSpline, arc: FloatArray, targets: FloatArray) -> FloatArray:

@@ -1,0 +1,186 @@
+"""Compiled control law of the baseline driver, for a batch of cars.
+
+Lateral: the car is tracked on the driving line (its own arc length, heading, curvature); a
+curvature command is the line's curvature ahead (a time lead for the car's lag) plus feedback on
+the lateral error and the course-angle error, with gains set in the distance domain so that the
+error settles over about one preview length at any speed; a small integral removes the offset
+that understeer leaves. The command becomes a road-wheel angle through a steady-state
+steering map δ(v, a_y) identified on the vehicle model, plus yaw-rate damping.
+Longitudinal: the speed profile ahead (target speed and acceleration) with proportional speed
+feedback, turned into pedal positions by a per-speed pedal map.
+"""
+
+import numpy as np
+from numba import njit
+
+from promod.track._kernels import eval_line, project_point
+
+# gains vector entries
+(G_T_PREVIEW, G_L_MIN, G_ZETA, G_T_LEAD, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_K_SPEED,
+ G_RATIO, G_MAX_STEER, G_SPEED_OFFSET, G_SPEED_GAIN, G_T_PRED) = range(14)  # fmt: skip
+N_GAINS = 14
+# state columns
+C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
+
+
+@njit(cache=True)
+def _interp_periodic(values, ds, length, s):
+    m = values.shape[0]
+    sw = s - length * np.floor(s / length)
+    u = sw / ds
+    i = int(u)
+    f = u - i
+    i = i % m
+    return values[i] + f * (values[(i + 1) % m] - values[i])
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):
+    k = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[k - 1]:
+        return fp[k - 1]
+    lo, hi = 0, k - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return fp[lo] + (x - xp[lo]) / (xp[hi] - xp[lo]) * (fp[hi] - fp[lo])
+
+
+@njit(cache=True)
+def _steer_map(v, ay, sv, sa, table):
+    """Bilinear δ(v, |a_y|) on the grid sv × sa, clamped at the grid's ends."""
+    nv, na = sv.shape[0], sa.shape[0]
+    if v <= sv[0]:
+        i, w = 0, 0.0
+    elif v >= sv[nv - 1]:
+        i, w = nv - 2, 1.0
+    else:
+        i = 0
+        while sv[i + 1] < v:
+            i += 1
+        w = (v - sv[i]) / (sv[i + 1] - sv[i])
+    if ay >= sa[na - 1]:
+        j, u = na - 2, 1.0
+    else:
+        j = 0
+        while sa[j + 1] < ay:
+            j += 1
+        u = (ay - sa[j]) / (sa[j + 1] - sa[j])
+    lo = table[i, j] + u * (table[i, j + 1] - table[i, j])
+    hi = table[i + 1, j] + u * (table[i + 1, j + 1] - table[i + 1, j])
+    return lo + w * (hi - lo)
+
+
+@njit(cache=True)
+def act_batch(
+    state, cols, dt, cx, cy, ds, length, kappa, v_ref, a_ref, sv, sa, steer_tab,
+    pv, thr_lv, a_thr, brk_lv, a_brk, gains, s_line, e_int, out,
+):  # fmt: skip
+    """Inputs for every car into out (B, 3); s_line (line arc length) and e_int are per-car memory."""
+    for b in range(state.shape[0]):
+        x = state[b, cols[C_X]]
+        y = state[b, cols[C_Y]]
+        yaw = state[b, cols[C_YAW]]
+        vx = state[b, cols[C_VX]]
+        vy = state[b, cols[C_VY]]
+        r = state[b, cols[C_R]]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
+                and np.isfinite(vy) and np.isfinite(r) and np.isfinite(s_line[b])):  # fmt: skip
+            out[b, 0] = 0.0
+            out[b, 1] = 0.0
+            out[b, 2] = 1.0
+            continue
+        speed = np.sqrt(vx * vx + vy * vy)
+        v = max(speed, 1.0)
+        s, e = project_point(cx, cy, ds, length, x, y, s_line[b] + vx * dt)
+        s_line[b] = s
+        _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
+        course = yaw + np.arctan2(vy, max(vx, 0.5))
+        dpsi = course - np.arctan2(ty, tx)
+        dpsi = (dpsi + np.pi) % (2.0 * np.pi) - np.pi
+        # lateral: curvature command in the distance domain (e'' = -e/L² - 2ζ e'/L)
+        lp = max(gains[G_L_MIN], gains[G_T_PREVIEW] * v)
+        lead = s + gains[G_T_LEAD] * v
+        k_ff = (
+            _interp_periodic(kappa, ds, length, lead - 0.25 * lp)
+            + _interp_periodic(kappa, ds, length, lead)
+            + _interp_periodic(kappa, ds, length, lead + 0.25 * lp)
+        ) / 3.0
+        ei = e_int[b] + e * v * dt / (lp * lp)
+        lim = gains[G_INT_MAX]
+        if ei > lim:
+            ei = lim
+        elif ei < -lim:
+            ei = -lim
+        e_int[b] = ei
+        # errors predicted G_T_PRED ahead: the course turns at the yaw rate, which leads the path
+        tau = gains[G_T_PRED]
+        dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
+        e_p = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
+        k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
+        ay_cmd = v * v * k_cmd
+        delta = _steer_map(v, abs(ay_cmd), sv, sa, steer_tab)
+        if ay_cmd < 0.0:
+            delta = -delta
+        delta += gains[G_K_YAW] * (v * k_cmd - r)
+        mx = gains[G_MAX_STEER]
+        if delta > mx:
+            delta = mx
+        elif delta < -mx:
+            delta = -mx
+        out[b, 0] = delta * gains[G_RATIO]
+        # longitudinal: the acceleration that reaches the profile's speed one preview ahead
+        dsp = max(gains[G_T_SPEED] * v, 2.0)
+        vt = gains[G_SPEED_GAIN] * _interp_periodic(v_ref, ds, length, s + dsp) + gains[G_SPEED_OFFSET]
+        a_cmd = (vt * vt - speed * speed) / (2.0 * dsp) + gains[G_K_SPEED] * (
+            gains[G_SPEED_GAIN] ** 2 * _interp_periodic(a_ref, ds, length, s + dsp)
+        )
+        thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
+        out[b, 1] = thr
+        out[b, 2] = brk
+
+
+@njit(cache=True)
+def _level_accel(speed, pv, table, j):
+    return _interp(speed, pv, table[:, j])
+
+
+@njit(cache=True)
+def _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk):
+    """Throttle and brake that give net acceleration a_cmd at this speed (pedal maps inverted).
+
+    a_thr[:, j] is the acceleration at throttle thr_lv[j] (thr_lv[0] = 0: coasting), a_brk[:, j]
+    at brake brk_lv[j] (brk_lv[0] = 0); brake levels are used up to the strongest deceleration
+    (beyond it the wheels lock). Between levels linear; beyond the range, the end level.
+    """
+    a0 = _level_accel(speed, pv, a_thr, 0)
+    if a_cmd >= a0:
+        prev_a, prev_p = a0, 0.0
+        for j in range(1, thr_lv.shape[0]):
+            aj = _level_accel(speed, pv, a_thr, j)
+            if a_cmd <= aj and aj > prev_a:
+                return prev_p + (thr_lv[j] - prev_p) * (a_cmd - prev_a) / (aj - prev_a), 0.0
+            if aj > prev_a:
+                prev_a, prev_p = aj, thr_lv[j]
+        return prev_p, 0.0
+    prev_a, prev_p = a0, 0.0
+    for j in range(1, brk_lv.shape[0]):
+        aj = _level_accel(speed, pv, a_brk, j)
+        if aj >= prev_a:  # no more deceleration from more pedal: locking
+            break
+        if a_cmd >= aj:
+            return 0.0, prev_p + (brk_lv[j] - prev_p) * (prev_a - a_cmd) / (prev_a - aj)
+        prev_a, prev_p = aj, brk_lv[j]
+    return 0.0, prev_p
+
+
+@njit(cache=True)
+def locate_batch(cx, cy, ds, length, px, py, s0, out_s):
+    """Line arc length of each car from a starting guess (first call of a run)."""
+    for b in range(px.shape[0]):
+        out_s[b], _ = project_point(cx, cy, ds, length, px[b], py[b], s0[b])

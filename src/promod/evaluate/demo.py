@@ -1,0 +1,121 @@
+"""The main job: a built-in circuit, its racing line and lap-time estimate, laps driven, a report.
+
+`promod demo --out DIR` writes DIR/report.html (track map, speed and inputs over distance,
+lap table) and DIR/summary.json (figures, inputs, seeds, version).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from promod import __version__
+from promod.evaluate.plots import action_traces, gg_diagram, track_map
+from promod.evaluate.report import Report, write_atomic
+from promod.evaluate.runs import drive_laps, lap_summary, line_estimate
+from promod.lapsim.envelope import vehicle_summary
+from promod.track import builtin, builtin_names, load_track, track_info
+from promod.vehicle import load_preset
+
+DEFAULT_TRACK_INDEX = 0  # the first built-in circuit
+
+
+def run_demo(
+    out: Path,
+    *,
+    track: str | None = None,
+    preset: str = "av21",
+    laps: int = 3,
+    seed: int = 0,
+    console: Console | None = None,
+) -> dict:
+    """Run the demo into directory `out`; returns the summary written to summary.json."""
+    out = Path(out)
+    t_start = time.perf_counter()
+    circuit = load_track(track) if track else builtin(builtin_names()[DEFAULT_TRACK_INDEX])
+    params = load_preset(preset)
+    console = console or Console(stderr=True)
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
+        console=console, transient=True, disable=not console.is_terminal,
+    ) as bar:
+        step = bar.add_task(f"racing line on {circuit.name}", total=None)
+        est = line_estimate(circuit, params, method="mincurv")
+        bar.update(step, description=f"driving {laps} laps", total=1.0, completed=0.0)
+        driver, result = drive_laps(
+            circuit, params, driver="baseline", laps=laps, seed=seed,
+            progress=lambda f: bar.update(step, completed=f),
+        )
+        bar.update(step, description="writing report", completed=1.0)
+        car = result[0]
+        summary = {
+            "version": __version__,
+            "inputs": {"track": circuit.name, "preset": preset, "driver": "baseline",
+                       "laps": laps, "seed": seed},
+            "track": track_info(circuit),
+            "vehicle": vehicle_summary(params),
+            "line": {"method": "mincurv", "length_m": est.line_circuit.length},
+            "qss_lap_time_s": est.profile.lap_time,
+            "laps": [lap_summary(lap) for lap in car],
+            "lap_times_s": [float(lap.lap_time) for lap in car],
+        }
+        _write_report(out / "report.html", circuit, est, driver, car, summary)
+        summary["elapsed_s"] = time.perf_counter() - t_start
+        write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
+                                                      default=_none_for_nan) + "\n")
+    return summary
+
+
+def _none_for_nan(obj):  # json hook for numpy scalars
+    return None if isinstance(obj, float) and not np.isfinite(obj) else float(obj)
+
+
+def _write_report(path, circuit, est, driver, car, summary) -> None:
+    rep = Report(f"promod demo: baseline driver on {circuit.name}")
+    info = summary["track"]
+    rep.paragraph(
+        f"Circuit {circuit.name}: {info['length_m']:.0f} m, width {info['min_width_m']:.1f}–"
+        f"{info['max_width_m']:.1f} m. Vehicle preset {summary['inputs']['preset']}. "
+        f"The baseline driver tracks the minimum-curvature line and a quasi-steady-state speed "
+        f"profile at {100 * driver.envelope_scale:.0f} % of the vehicle's envelope."
+    )
+    rep.heading("Laps")
+    qss = est.profile.lap_time
+    rows = []
+    for i, lap in enumerate(car):
+        ratio = lap.lap_time / qss if lap.completed else float("nan")
+        rows.append([i + 1, "yes" if lap.completed else "no",
+                     lap.lap_time if lap.completed else "–", f"{ratio:.4f}",
+                     "" if lap.failure is None else lap.failure.name.lower()])
+    rep.table(["lap", "completed", "lap time [s]", "/ QSS estimate", "failure"], rows)
+    rep.paragraph(f"QSS lap-time estimate on the line with the full envelope: {qss:.3f} s "
+                  f"(v {est.profile.v.min() * 3.6:.0f}–{est.profile.v.max() * 3.6:.0f} km/h).")
+    driven = [lap for lap in car if len(lap.trace)]
+    xy = np.concatenate([np.column_stack([lap.trace.x, lap.trace.y]) for lap in driven])
+    speed = np.concatenate([lap.trace.speed for lap in driven])
+    rep.heading("Track map")
+    rep.figure(track_map(circuit, line_xy=np.column_stack([est.line_circuit.x, est.line_circuit.y]),
+                         path_xy=xy, speed=speed), alt="track map")
+    rep.heading("Speed and inputs over distance")
+    s_line, _ = circuit.to_frenet(est.line_circuit.x, est.line_circuit.y)
+    order = np.argsort(s_line)
+    reference = {"s": s_line[order], "v": driver.speed_profile.v[order]}
+    laps = [{"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle,
+             "brake": lap.trace.brake, "steer": lap.trace.steer} for lap in driven]
+    rep.figure(action_traces(laps, reference=reference), alt="action traces")
+    rep.heading("Accelerations used")
+    rep.figure(gg_diagram([(lap.trace.ax, lap.trace.ay) for lap in driven], est.envelope,
+                          speed=float(np.median(speed))), alt="g-g diagram")
+    veh = summary["vehicle"]
+    rep.heading("Vehicle envelope")
+    rep.table(["figure", "value"], [
+        ["top speed [km/h]", veh["top_speed_mps"] * 3.6],
+        ["braking at 80 m/s [g]", veh["decel_g_at_80mps"]],
+        *[[f"lateral at {v} m/s [g]", g] for v, g in veh["lat_g"].items()],
+    ])
+    rep.write(path)

@@ -1,0 +1,111 @@
+"""A sparse primal-dual interior-point solver for the convex QPs of the line optimisers.
+
+    minimise ½ xᵀPx + qᵀx  subject to  G x ≥ h
+
+Mehrotra predictor-corrector (Nocedal & Wright, Numerical Optimization, 2nd ed., §16.6) on the
+normal equations (P + Gᵀ S⁻¹Z G) Δx = r, one sparse LU per iteration. The line QPs are very
+ill-conditioned (a fourth-difference Hessian over thousands of nodes: condition ~1e11), which
+first-order methods such as ADMM (OSQP) cannot resolve in a few thousand iterations; an
+interior-point method with direct solves converges in 20-40 iterations regardless.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from promod._types import FloatArray
+from promod.errors import ModelError
+
+_FRACTION = 0.995  # of the step to the boundary of the positive orthant
+
+
+def solve_qp(
+    p: sp.sparray,
+    q: FloatArray,
+    g: sp.sparray,
+    h: FloatArray,
+    *,
+    x0: FloatArray | None = None,
+    tol: float = 1e-9,
+    max_iter: int = 80,
+    what: str = "QP",
+) -> FloatArray:
+    """Minimiser of ½ xᵀPx + qᵀx subject to G x ≥ h (P symmetric PSD; P + GᵀG positive definite).
+
+    Parameters
+    ----------
+    p : sparse, shape (N, N)
+    q : ndarray, shape (N,)
+    g : sparse, shape (C, N)
+    h : ndarray, shape (C,)
+    x0 : ndarray, shape (N,), optional
+        A start; it need not be feasible.
+    tol : float
+        Relative tolerance on the dual and primal residuals and on the complementarity gap.
+
+    Raises
+    ------
+    ModelError
+        When the iteration does not converge (an infeasible or unbounded problem).
+    """
+    p = sp.csc_array(p)
+    g = sp.csr_array(g)
+    q = np.asarray(q, dtype=float)
+    h = np.asarray(h, dtype=float)
+    gt = sp.csr_array(g.T)
+    x = np.zeros(q.size) if x0 is None else np.array(x0, dtype=float)
+    m = h.size
+    # start: slacks and multipliers of one scale, strictly positive
+    s = np.maximum(g @ x - h, 1.0)
+    z = np.ones(m)
+    qnorm = 1.0 + float(np.abs(q).max(initial=0.0))
+    hnorm = 1.0 + float(np.abs(h).max(initial=0.0))
+    reg = 1e-12 * max(float(np.abs(p.diagonal()).max(initial=0.0)), 1.0)
+    eye = sp.identity(q.size, format="csc")
+    for _ in range(max_iter):
+        r_d = p @ x + q - gt @ z  # dual residual
+        r_p = g @ x - s - h  # primal residual
+        mu = float(s @ z) / m
+        if (
+            np.abs(r_d).max() <= tol * qnorm
+            and np.abs(r_p).max() <= tol * hnorm
+            and mu <= tol * qnorm * hnorm
+        ):
+            return x
+        w = z / s
+        kkt = sp.csc_array(p + gt @ sp.diags_array(w) @ g + reg * eye)
+        try:
+            lu = splu(kkt, permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as err:  # an exactly singular Newton matrix
+            raise ModelError(f"{what}: singular Newton system in the QP ({err})") from err
+
+        def direction(r_c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+            dx = lu.solve(-r_d - gt @ ((r_c + z * r_p) / s))
+            ds = g @ dx + r_p
+            dz = -(r_c + z * ds) / s
+            return dx, ds, dz
+
+        # predictor (affine scaling), then Mehrotra's centring and second-order correction
+        dx, ds, dz = direction(s * z)
+        a_aff = min(_max_step(s, ds), _max_step(z, dz))
+        mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / m
+        sigma = (mu_aff / mu) ** 3
+        dx, ds, dz = direction(s * z + ds * dz - sigma * mu)
+        a = min(1.0, _FRACTION * min(_max_step(s, ds), _max_step(z, dz)))  # one step: QP
+        x = x + a * dx
+        s = s + a * ds
+        z = z + a * dz
+    raise ModelError(
+        f"{what}: the interior-point QP did not converge in {max_iter} iterations "
+        f"(is the corridor empty somewhere?)"
+    )
+
+
+def _max_step(v: FloatArray, dv: FloatArray) -> float:
+    """Largest a ≥ 0 with v + a·dv ≥ 0 (inf when dv ≥ 0)."""
+    neg = dv < 0.0
+    if not np.any(neg):
+        return np.inf
+    return float(np.min(-v[neg] / dv[neg]))
