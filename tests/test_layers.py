@@ -27,7 +27,10 @@ def _imports(path: Path) -> list[str]:
         if isinstance(node, ast.Import):
             found += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found += [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            found.append(node.module)
+            base = SRC.joinpath(*node.module.split(".")[1:])
+            found += [f"{node.module}.{a.name}" for a in node.names
+                      if (base / a.name).is_dir() or (base / f"{a.name}.py").is_file()]
     return [m for m in found if m.startswith("promod.")]
 
 

@@ -82,7 +82,8 @@ def test_functions_of_s_wrap(circle):
     assert circle.curvature_at(s).shape == (4,)
     assert circle.normal_at(s.reshape(2, 2)).shape == (2, 2, 2)
     left, right = circle.boundaries_at(0.0)
-    assert_allclose(left, [94.0, 0.0], atol=1e-6) and assert_allclose(right, [106.0, 0.0], atol=1e-6)
+    assert_allclose(left, [94.0, 0.0], atol=1e-6)
+    assert_allclose(right, [106.0, 0.0], atol=1e-6)
 
 
 def test_arrays_are_read_only(circle):

@@ -4,7 +4,8 @@ Both come from short batched runs of the vehicle model itself, so the driver fit
 `VehicleModel` (its drag, gearing, brake locking, understeer) without knowing its equations:
 - pedal maps: net acceleration on a straight at each speed for a few throttle and brake levels;
 - steering map: the steady-state road-wheel angle that holds a given lateral acceleration at a
-  given speed, found by holding each car on a circle with a yaw-rate PI loop and speed hold.
+  given speed, from a sweep of constant steering angles at held speed; the largest steady
+  lateral acceleration of the sweep is the car's lateral capacity at that speed.
 """
 
 from __future__ import annotations

@@ -13,14 +13,17 @@ feedback, turned into pedal positions by a per-speed pedal map.
 import numpy as np
 from numba import njit
 
-from promod.track._kernels import eval_line, project_point
+try:  # the public re-export of the compiled Frenet kernels (track/frenet.py)
+    from promod.track.frenet import eval_line, project_point
+except ImportError:  # pragma: no cover - until track re-exports them again
+    from promod.track._kernels import eval_line, project_point
 
 # gains vector entries
 (G_T_PREVIEW, G_L_MIN, G_ZETA, G_T_LEAD, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_K_SPEED,
- G_RATIO, G_MAX_STEER, G_SPEED_OFFSET, G_SPEED_GAIN, G_T_PRED) = range(14)  # fmt: skip
-N_GAINS = 14
+ G_RATIO, G_MAX_STEER, G_SPEED_OFFSET, G_SPEED_GAIN, G_T_PRED, G_PRED_CAP, G_SLIP_0, G_SLIP_1, G_WB) = range(18)  # fmt: skip
+N_GAINS = 18
 # state columns
-C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
+C_X, C_Y, C_YAW, C_VX, C_VY, C_R, C_AY = range(7)
 
 
 @njit(cache=True)
@@ -119,15 +122,22 @@ def act_batch(
             ei = -lim
         e_int[b] = ei
         # errors predicted G_T_PRED ahead: the course turns at the yaw rate, which leads the path
-        tau = gains[G_T_PRED]
+        # the prediction feeds r back with loop gain ≈ 2ζτv/L: capped at G_PRED_CAP
+        tau = min(gains[G_T_PRED], gains[G_PRED_CAP] * lp / (2.0 * gains[G_ZETA] * v))
         dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
         e_p = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
         k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
         ay_cmd = v * v * k_cmd
-        delta = _steer_map(v, abs(ay_cmd), sv, sa, steer_tab)
+        a_abs = abs(ay_cmd)
+        delta = _steer_map(v, a_abs, sv, sa, steer_tab)
         if ay_cmd < 0.0:
             delta = -delta
-        delta += gains[G_K_YAW] * (v * k_cmd - r)
+        # yaw-rate damping with a dimensionless loop gain: the plant's dr/dδ is 1/(v·∂δ/∂a_y)
+        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, max(a_abs - 0.5, 0.0), sv, sa, steer_tab)
+        slope /= a_abs + 0.5 - max(a_abs - 0.5, 0.0)
+        # beyond the car's capacity the map is flat; countersteer still needs a yaw-rate lever
+        slope = max(slope, gains[G_WB] / (v * v))
+        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r)
         mx = gains[G_MAX_STEER]
         if delta > mx:
             delta = mx
@@ -141,6 +151,14 @@ def act_batch(
             gains[G_SPEED_GAIN] ** 2 * _interp_periodic(a_ref, ds, length, s + dsp)
         )
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
+        # sideslip beyond what steady cornering needs means the rear is letting go: ease off the
+        # pedals, as a driver would, to give the rear tires their lateral grip back
+        if gains[G_SLIP_1] > 0.0:
+            over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]
+            if over > 0.0:
+                f = max(1.0 - over / gains[G_SLIP_1], 0.0)
+                thr *= f
+                brk *= f
         out[b, 1] = thr
         out[b, 2] = brk
 

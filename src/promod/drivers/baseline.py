@@ -11,6 +11,7 @@ feedback. The act step is one compiled call for the whole batch (`drivers/_kerne
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -103,6 +104,12 @@ class BaselineDriver:
         The line to follow as offsets on the circuit's knots; None: `min_curvature_line`.
     envelope_scale : float
         Share of the envelope the speed profile uses (`envelope.scaled`); > 1 overspeeds.
+    combine_exponent : float or None
+        Superellipse exponent p of the combined (a_x, a_y) limit the profile uses, at most the
+        envelope's own (None: the envelope's). A single-track car with a fixed brake bias cannot
+        brake while cornering on the friction ellipse (p = 2) without the rear letting go; with
+        the AV-21 preset, p = 1.5 completes 22 of the 23 shared real circuits at 95 %, p = 2
+        only 1 (tests/drivers, slow sweep).
     envelope : Envelope or None
         The car's envelope; None: `envelope_from_vehicle(params)`.
     preview_time, min_preview : float (s, m)
@@ -114,10 +121,18 @@ class BaselineDriver:
     predict_time : float, s
         The lateral and heading errors are predicted this far ahead (course turning at the yaw
         rate), which compensates the lag of the path behind the steering.
+    predict_gain : float
+        Cap on the yaw-rate loop gain that the prediction implies (2ζ·τ·v/L): the prediction
+        time shrinks at speed so that this stays below `predict_gain`.
+    slip_release : (float, float), rad
+        Oversteer relief: when |sideslip| exceeds the first value (steady cornering needs about
+        0.1 rad at the limit), throttle and brake are scaled down, to zero at first + second.
+        (0, 0): off.
     integral_gain : float
         Weight of the lateral-error integral (removes understeer offset).
-    yaw_gain : float, s
-        Road-wheel angle per yaw-rate error.
+    yaw_gain : float
+        Dimensionless loop gain of the yaw-rate damping (road-wheel angle per yaw-rate error,
+        normalised by the car's steady yaw gain from the steering map).
     speed_preview : float, s
         The acceleration command reaches the profile's speed this far ahead (in time at the
         current speed): a = (v_ref(s + Δs)² − v²) / (2Δs), Δs = speed_preview·v.
@@ -132,14 +147,17 @@ class BaselineDriver:
         line_n: FloatArray | None = None,
         *,
         envelope_scale: float = 0.95,
+        combine_exponent: float | None = 1.5,
         envelope: Envelope | None = None,
-        preview_time: float = 0.6,
+        preview_time: float = 0.3,
         min_preview: float = 8.0,
-        damping: float = 0.9,
+        damping: float = 1.5,
         lead_time: float = 0.1,
-        predict_time: float = 0.25,
+        predict_time: float = 0.5,
+        predict_gain: float = 5.0,
+        slip_release: tuple[float, float] = (0.12, 0.08),
         integral_gain: float = 0.3,
-        yaw_gain: float = 0.02,
+        yaw_gain: float = 0.3,
         speed_preview: float = 0.3,
         accel_feedforward: float = 0.0,
     ) -> None:
@@ -153,17 +171,27 @@ class BaselineDriver:
             raise ValueError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
         self.line_n: FloatArray = n
         self.line: Circuit = line_as_circuit(circuit, n)
-        self.speed_profile: SpeedProfile = lap_time_estimate(self.line, self.envelope.scaled(envelope_scale))
+        target = self.envelope.scaled(envelope_scale)
+        if combine_exponent is not None:
+            target = replace(target, exponent=min(float(combine_exponent), target.exponent))
+        self.target_envelope: Envelope = target
+        self.speed_profile: SpeedProfile = lap_time_estimate(self.line, target)
         self.maps = identify_car(model, top_speed=float(min(self.envelope.top_speed, self.envelope.v[-1])))
         fields = tuple(model.state_fields)
-        self._cols = np.array([fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")], dtype=np.int64)
+        self._cols = np.array(
+            [fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")]
+            + [fields.index("ay") if "ay" in fields else -1],
+            dtype=np.int64,
+        )
         g = np.zeros(K.N_GAINS)
         g[K.G_T_PREVIEW], g[K.G_L_MIN], g[K.G_ZETA] = preview_time, min_preview, damping
         g[K.G_T_LEAD], g[K.G_K_INT], g[K.G_INT_MAX] = lead_time, integral_gain, 0.01
         g[K.G_K_YAW], g[K.G_T_SPEED], g[K.G_K_SPEED] = yaw_gain, speed_preview, accel_feedforward
         g[K.G_RATIO], g[K.G_MAX_STEER] = float(model.steering_ratio), float(model.max_steer)
         g[K.G_SPEED_OFFSET], g[K.G_SPEED_GAIN] = 0.0, 1.0
-        g[K.G_T_PRED] = predict_time
+        g[K.G_T_PRED], g[K.G_PRED_CAP] = predict_time, predict_gain
+        g[K.G_SLIP_0], g[K.G_SLIP_1] = slip_release[0], slip_release[1]
+        g[K.G_WB] = float(model.wheelbase)
         self._gains = g
         self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
         self._v_ref = np.ascontiguousarray(self.speed_profile.v, dtype=float)

@@ -124,7 +124,7 @@ def _best_wheel_torque(v, throttle, p):
 
 @njit(cache=True)
 def _rear_slip(target, tan_a, fz, p):
-    """Slip ratio κ ≥ 0 at which a rear tire gives fx = target [N], by safeguarded Newton.
+    """Slip ratio κ at which a rear tire gives fx = target [N], by safeguarded Newton.
 
     Returns (κ, ok); ok is False when the target exceeds the tire's combined-slip capacity.
     """
@@ -307,7 +307,7 @@ def _lateral_limit(v, p):
 
 @njit(cache=True)
 def _accel_limit(v, p):
-    """Largest net forward acceleration [m/s²] at speed v, ay = 0: engine (best gear) or traction."""
+    """Largest net forward acceleration [m/s²] at v, ay = 0: engine (best gear) or traction."""
     t_drive, _ = _best_wheel_torque(v, 1.0, p)
     f_engine = t_drive / p[P_RADIUS]
     m = p[P_MASS]
@@ -342,9 +342,12 @@ def _decel_limit(v, p):
                  + peak_mu(fr, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * fr)
         cap_r = (peak_mu(rl, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * rl
                  + peak_mu(rr, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * rr)
-        pedal = min(1.0, cap_f * r / (t_max * bias), max(cap_r - f_engine, 0.0) * r / (t_max * (1.0 - bias)))
+        pedal_f = cap_f * r / (t_max * bias)
+        pedal_r = max(cap_r - f_engine, 0.0) * r / (t_max * (1.0 - bias))
+        pedal = min(1.0, pedal_f, pedal_r)
         drag, _, _ = aero_forces(v, p)
-        decel = (pedal * t_max / r + f_engine + drag + rolling_resistance(v, fl + fr + rl + rr, p)) / m
+        resist = drag + rolling_resistance(v, fl + fr + rl + rr, p)
+        decel = (pedal * t_max / r + f_engine + resist) / m
     return decel
 
 
@@ -356,6 +359,8 @@ def _envelope_table(v_grid, p, ay, ax, axn):
         axn[i] = _decel_limit(v_grid[i], p)
 
 
+#: Envelopes kept per (packed params, speed grid); the oldest is dropped beyond this many.
+CACHE_SIZE = 256
 _CACHE: dict[tuple[bytes, bytes], Envelope] = {}
 
 
@@ -382,16 +387,20 @@ def envelope_from_vehicle(params: VehicleParams, *, v_grid: FloatArray | None = 
     Returns
     -------
     Envelope
-        Cached per (params, v_grid): the same object for the same inputs.
+        Cached per (params, v_grid): the same object for the same inputs (shared: do not
+        modify its arrays in place; `scaled` and `dataclasses.replace` make new ones).
     """
     v = DEFAULT_V_GRID if v_grid is None else np.asarray(v_grid, dtype=np.float64)
-    if v.ndim != 1 or v.size < 2 or np.any(np.diff(v) <= 0) or v[0] < 0 or not np.all(np.isfinite(v)):
+    bad = v.ndim != 1 or v.size < 2 or not np.all(np.isfinite(v))
+    if bad or np.any(np.diff(v) <= 0) or v[0] < 0:
         raise ValueError("v_grid must be a finite, strictly ascending 1-D grid of speeds ≥ 0")
     p = params_to_array(params)
     key = (p.tobytes(), v.tobytes())
     if key not in _CACHE:
         ay, ax, axn = np.empty_like(v), np.empty_like(v), np.empty_like(v)
         _envelope_table(v, p, ay, ax, axn)
+        if len(_CACHE) >= CACHE_SIZE:
+            del _CACHE[next(iter(_CACHE))]  # oldest first
         _CACHE[key] = Envelope(v=v.copy(), ay_max=ay, ax_max=ax, ax_min=axn, exponent=2.0)
     return _CACHE[key]
 

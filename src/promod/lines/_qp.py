@@ -28,7 +28,7 @@ def solve_qp(
     h: FloatArray,
     *,
     x0: FloatArray | None = None,
-    tol: float = 1e-9,
+    tol: float = 1e-12,
     max_iter: int = 80,
     what: str = "QP",
 ) -> FloatArray:
@@ -62,7 +62,7 @@ def solve_qp(
     z = np.ones(m)
     qnorm = 1.0 + float(np.abs(q).max(initial=0.0))
     hnorm = 1.0 + float(np.abs(h).max(initial=0.0))
-    reg = 1e-12 * max(float(np.abs(p.diagonal()).max(initial=0.0)), 1.0)
+    reg = 1e-15 * max(float(np.abs(p.diagonal()).max(initial=0.0)), 1.0)
     eye = sp.identity(q.size, format="csc")
     for _ in range(max_iter):
         r_d = p @ x + q - gt @ z  # dual residual
@@ -77,7 +77,7 @@ def solve_qp(
         w = z / s
         kkt = sp.csc_array(p + gt @ sp.diags_array(w) @ g + reg * eye)
         try:
-            lu = splu(kkt, permc_spec="MMD_AT_PLUS_A")
+            lu = splu(kkt, permc_spec="MMD_ATA", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         except RuntimeError as err:  # an exactly singular Newton matrix
             raise ModelError(f"{what}: singular Newton system in the QP ({err})") from err
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from promod._types import FloatArray
 from promod.errors import TrackError
@@ -74,9 +75,21 @@ def as_circuit(line: DrivingLine, circuit: Circuit, *, name: str | None = None) 
 def curvature_energy(line: DrivingLine | FloatArray, circuit: Circuit) -> float:
     """∫ κ² ds over one lap of the line [1/m], κ the line's own curvature.
 
-    Measured on the line as a circuit (its interpolating periodic cubic at the knots), which is
-    independent of either optimiser's discretisation.
+    Measured on the periodic cubic interpolating the line's points at the knots (parametrised by
+    chord length), which is independent of either optimiser's grid and of the reference line.
     """
     n = line.n if isinstance(line, DrivingLine) else np.asarray(line, dtype=float)
-    path = line_as_circuit(circuit, np.asarray(n))
-    return float(np.sum(path.curvature**2) * path.ds)
+    if n.shape != circuit.s.shape:
+        raise TrackError(f"{circuit.name}: line offsets need shape {circuit.s.shape}, got {n.shape}")
+    x, y, _ = circuit.to_cartesian(circuit.s, n)
+    pts = np.column_stack([x, y])
+    chord = np.hypot(*np.diff(np.vstack([pts, pts[:1]]), axis=0).T)
+    u = np.concatenate([[0.0], np.cumsum(chord)])
+    spline = CubicSpline(u, np.vstack([pts, pts[:1]]), bc_type="periodic")
+    # 3-point Gauss-Legendre on each span: the integrand is smooth within a span
+    gt, gw = np.polynomial.legendre.leggauss(3)
+    q = 0.5 * (u[:-1, None] + u[1:, None]) + 0.5 * chord[:, None] * gt[None, :]
+    d1, d2 = spline(q.ravel(), 1), spline(q.ravel(), 2)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+    return float(np.sum((kappa**2 * speed).reshape(q.shape) * (0.5 * chord[:, None] * gw[None, :])))

@@ -12,17 +12,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from promod.lines._corridor import (
-    DEFAULT_STEP,
-    Corridor,
-    corridor,
-    difference_operators,
-    to_knots,
-)
+from promod._types import FloatArray
+from promod.lines._corridor import DEFAULT_STEP, Corridor, corridor, difference_operators
 from promod.lines._qp import solve_qp
 from promod.lines.line import DrivingLine
 from promod.track import Circuit
-from promod._types import FloatArray
 
 DEFAULT_MARGIN = 0.75  # m, see `min_curvature_line`
 DEFAULT_ITERATIONS = 3
@@ -37,15 +31,22 @@ def min_curvature_line(
 ) -> DrivingLine:
     """The closed line of least summed squared curvature that keeps `margin` to both edges.
 
+    Minimises Σ_k κ_k² Δs_k over the circuit's knots, κ_k the line's curvature by central
+    differences, subject to -w_right + margin ≤ n ≤ w_left - margin at every knot.
+
     Parameters
     ----------
     circuit : Circuit
     margin : float, m
-        Distance kept from the line (the car's centre) to each track edge.
+        Distance kept from the line (the car's centre) to each track edge. The default 0.75 m is
+        the clearance of TUMFTM's published racelines (the 23 racetrack-database lines keep
+        0.75–0.80 m at their apexes, i.e. they were computed with width_opt = 1.5 m, not the
+        3.4 m of global_racetrajectory_optimization's racecar.ini, which would mean 1.7 m).
+        For a car, half its width (AV-21: 0.95 m) plus a safety distance is the physical choice.
     iterations : int
-        QPs solved; each relinearises the curvature about the previous line (≥ 1).
+        QPs solved; each relinearises the curvature about the previous line (≥ 1; TUM's IQP).
     step : float, m
-        Node spacing of the optimisation grid; the line is interpolated back to the knots.
+        Control-point spacing of the B-spline offsets n(s); 3 m as TUM's optimisation grid.
 
     Returns
     -------
@@ -56,39 +57,38 @@ def min_curvature_line(
         raise ValueError(f"iterations must be >= 1, got {iterations}")
     corr = corridor(circuit, margin, step)
     _, _, a2, b2 = difference_operators(corr)
-    k = corr.size
-    n = np.clip(np.zeros(k), corr.lo, corr.hi)
-    box = sp.vstack([sp.identity(k), -sp.identity(k)], format="csr")  # lo ≤ n ≤ hi
-    h = np.concatenate([corr.lo, -corr.hi])
+    g, h = corr.box()
+    basis = corr.basis
+    coef = np.zeros(corr.n_coef)
     for _ in range(int(iterations)):
+        n = corr.offsets(coef)
         b, a = _linear_curvature(corr, n, a2, b2)
-        w = corr.h * np.hypot(*_tangent(corr, n).T) if not __import__("os").environ.get("UNIF") else np.full(k, corr.h)
-        bw = sp.diags_array(w) @ b
-        p = 2.0 * (b.T @ bw)
+        w = corr.ds * np.hypot(*_tangent(corr, n).T)  # Δs of the line at each knot
+        bs = sp.csr_array(b @ basis)
+        bw = sp.diags_array(w) @ bs
+        p = 2.0 * (bs.T @ bw)
         q = 2.0 * (bw.T @ a)
         scale = 1.0 / max(float(np.abs(p.diagonal()).max()), 1e-300)
-        n = solve_qp(p * scale, q * scale, box, h, x0=n, what=f"{circuit.name} mincurv")
-    return DrivingLine(circuit.name, "mincurv", to_knots(circuit, corr, n), margin=float(margin))
+        coef = solve_qp(p * scale, q * scale, g, h, x0=coef, what=f"{circuit.name} mincurv")
+    n = np.clip(corr.offsets(coef), corr.lo, corr.hi)  # round-off only: the QP holds the bounds
+    return DrivingLine(circuit.name, "mincurv", n, margin=float(margin))
 
 
 def _tangent(corr: Corridor, n: FloatArray) -> FloatArray:
-    """Central-difference derivative dP/ds of the node positions, shape (K, 2)."""
+    """Central-difference derivative dP/ds of the knot positions, shape (M, 2)."""
     pts = corr.points(n)
-    return (np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0)) / (2.0 * corr.h)
+    return (np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0)) / (2.0 * corr.ds)
 
 
 def _linear_curvature(
     corr: Corridor, n0: FloatArray, a2: sp.csr_array, b2: FloatArray
 ) -> tuple[sp.csr_array, FloatArray]:
-    """κ ≈ B·n + a: curvature at the nodes with the line's first derivative frozen at n0.
+    """κ ≈ B·n + a at the knots, with the line's first derivative frozen at n0.
 
-    κ_j = (P'_j × P''_j) / |P'_j|³ with P'' = (P_{j+1} - 2P_j + P_{j-1}) / h², affine in n.
+    κ_k = (P'_k × P''_k) / |P'_k|³ with P'' = (P_{k+1} - 2P_k + P_{k-1}) / ds², affine in n.
     """
-    k = corr.size
     t = _tangent(corr, n0)
-    g3 = np.hypot(*t.T) ** 3 * corr.h**2
+    g3 = np.hypot(*t.T) ** 3 * corr.ds**2
     # cross(t, v) = t_x v_y - t_y v_x applied to the stacked (x over y) rows of a2, b2
-    left = sp.hstack([sp.diags_array(-t[:, 1] / g3), sp.diags_array(t[:, 0] / g3)], format="csr")
-    b = left @ a2
-    a = left @ b2
-    return sp.csr_array(b), np.asarray(a).reshape(k)
+    cross = sp.hstack([sp.diags_array(-t[:, 1] / g3), sp.diags_array(t[:, 0] / g3)], format="csr")
+    return sp.csr_array(cross @ a2), np.asarray(cross @ b2).reshape(corr.n_knots)

@@ -181,33 +181,30 @@ def closed_polyline_crossings(ax, ay, bx, by, same, out):
 
 
 @njit(cache=True)
-def normal_reach(x, y, heading, w_left, w_right, window, ratio, out_left, out_right):
+def normal_reach(x, y, nx, ny, w_left, w_right, window, ratio, out_left, out_right):
     """Distance along each knot's normal to its nearest crossing with a neighbouring normal.
 
-    For knot i and each knot j within `window` knots (cyclic), the normal lines cross at t
-    along normal i and u along normal j (> 0 left). A crossing counts on the left when t, u > 0
-    and ratio·u ≤ w_left[j] (it lies on j's normal segment, with margin), on the right alike
-    with -t, -u and w_right. Writes the smallest such |t| per knot (inf if none).
+    x, y: knots (M,); nx, ny: unit left normals (M,). For knot i and each knot j within
+    `window` knots (cyclic), the normal lines cross at t along normal i and u along normal j
+    (> 0 left). A crossing counts on the left when t, u > 0 and ratio·u ≤ w_left[j] (it lies on
+    j's normal segment, with margin), on the right alike with -t, -u and w_right. Writes the
+    smallest such |t| per knot (inf if none).
     """
     m = x.shape[0]
     for i in range(m):
-        nix = -np.sin(heading[i])
-        niy = np.cos(heading[i])
         best_l = np.inf
         best_r = np.inf
         for k in range(-window, window + 1):
             if k == 0:
                 continue
             j = (i + k) % m
-            njx = -np.sin(heading[j])
-            njy = np.cos(heading[j])
-            den = nix * njy - niy * njx
+            den = nx[i] * ny[j] - ny[i] * nx[j]
             if den == 0.0:
                 continue
             qx = x[j] - x[i]
             qy = y[j] - y[i]
-            t = (qx * njy - qy * njx) / den
-            u = (qx * niy - qy * nix) / den
+            t = (qx * ny[j] - qy * nx[j]) / den
+            u = (qx * ny[i] - qy * nx[i]) / den
             if t > 0.0 and u > 0.0 and ratio * u <= w_left[j]:
                 if t < best_l:
                     best_l = t

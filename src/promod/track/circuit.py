@@ -21,6 +21,7 @@ from promod.track import _kernels, frenet
 from promod.track.smoothing import chord_parameter, smooth_closed_line
 
 DEFAULT_DS = 1.0  # m, knot spacing of the resampled reference line
+ARC_REFITS = 2  # refits on the true arc length: s is arc length to ~1e-10 m per knot
 DEFAULT_SMOOTHING = 0.5  # m, tube radius of the smoothed reference line (see from_centerline)
 MIN_WIDTH = 0.05  # m, smallest width kept after moving the reference line
 MAX_INSIDE_RATIO = 0.9  # inside width at most this share of the line's radius of curvature
@@ -69,7 +70,9 @@ class Circuit:
     def __post_init__(self) -> None:
         m = self.s.shape[0] if self.s.ndim == 1 else -1
         if m < 8:
-            raise TrackError(f"{self.name}: a circuit needs at least 8 knots, got shape {self.s.shape}")
+            raise TrackError(
+                f"{self.name}: a circuit needs at least 8 knots, got shape {self.s.shape}"
+            )
         for key in ("x", "y", "heading", "curvature", "w_left", "w_right"):
             if getattr(self, key).shape != (m,):
                 raise TrackError(
@@ -171,8 +174,10 @@ class Circuit:
         centre, normal = np.stack([x, y], axis=-1), self.normal_at(s)
         return centre + w_left[..., None] * normal, centre - w_right[..., None] * normal
 
-    def to_cartesian(self, s: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Points n metres left of the reference line at s, and its heading: `frenet.to_cartesian`."""
+    def to_cartesian(
+        self, s: FloatArray, n: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Points n metres left of the reference line at s, and its heading; see `frenet`."""
         return frenet.to_cartesian(self, s, n)
 
     def to_frenet(
@@ -200,13 +205,19 @@ def from_centerline(
     points. The line is then resampled at uniform arc length with spacing at most `ds` and refitted
     as an exact periodic cubic, so that s is arc length to ~1e-6. The track edges stay where the
     data puts them: each given point is projected onto the new line (offset n_k) and the widths
-    become w_left - n_k and w_right + n_k, interpolated over s.
+    become w_left - n_k and w_right + n_k, interpolated over s. Where an inside width reaches
+    the line's radius of curvature (the inside edge would fold, and (s, n) stop being
+    one-to-one), it is narrowed, with a `TrackWarning` (`_limit_inside_widths`).
 
-    The default smoothing of 0.5 m was chosen on the 23 TUMFTM circuits (OpenStreetMap
-    centrelines every 5 m): it lowers the largest |curvature| (Monza 0.150 -> 0.10 1/m, R 6.7 ->
-    10 m, which is what the data's own turning of 96 degrees in 30 m at the first chicane allows;
-    a larger R there would need the line metres away from the data) while no point is more than
-    about 0.55 m from the line.
+    The default smoothing, a 0.5 m tube, was chosen on the 23 TUMFTM circuits (OpenStreetMap
+    centrelines every 5 m). An interpolating spline turns the kinks of those polylines into
+    curvature spikes: max |κ| is 0.108 1/m in the median circuit, 0.18 at Spa, Sochi and
+    Shanghai (R 5.6 m), and FITPACK's smoothing spline (the former default, s = K·0.05²) gave
+    Monza 0.150 (R 6.7 m). The tube smoother brings the median to 0.086 1/m and Spa to 0.087
+    (R 11.5 m), Monza to 0.100 (R 10 m) while no given point is more than 0.52 m from the line
+    (rms 0.02–0.08 m). More is not to be had within ~0.5 m: the data itself turns 96° within 30 m
+    at Monza's first chicane (three-point radius ≈ 10 m) and 148° within 30 m at Shanghai's turn
+    14 (R ≈ 6 m); a larger radius there would move the line metres off the survey.
 
     Parameters
     ----------
@@ -223,6 +234,13 @@ def from_centerline(
     Returns
     -------
     Circuit
+        Arrays read-only.
+
+    Raises
+    ------
+    TrackError
+        Fewer than 4 distinct points, non-finite values, duplicate neighbours. Full validation
+        of file data is `io.validate_centerline`.
     """
     pts = np.column_stack([x, y]).astype(float)
     w = np.column_stack([w_right, w_left]).astype(float)
@@ -305,7 +323,8 @@ def _limit_inside_widths(
     reach_left, reach_right = np.empty_like(x), np.empty_like(x)
     window = max(int(np.ceil(INSIDE_WINDOW / ds)), 1)
     _kernels.normal_reach(
-        x, y, heading, w_left, w_right, window, MAX_INSIDE_RATIO, reach_left, reach_right
+        x, y, -np.sin(heading), np.cos(heading), w_left, w_right, window, MAX_INSIDE_RATIO,
+        reach_left, reach_right,
     )
     radius = 1.0 / np.maximum(np.abs(curvature), 1e-12)  # neighbours' limit, exactly at knots
     reach_left = np.minimum(reach_left, np.where(curvature > 0, radius, np.inf))
@@ -349,7 +368,7 @@ def _arc_length_nodes(
     xn, yn = xy[:, 0].copy(), xy[:, 1].copy()
     xn[-1], yn[-1] = xn[0], yn[0]
     gl_t, gl_w = np.polynomial.legendre.leggauss(5)
-    for _ in range(2):  # refit on the true arc length of the previous fit
+    for _ in range(ARC_REFITS):  # refit on the true arc length of the previous fit
         spl = CubicSpline(s_nodes, np.column_stack([xn, yn]), bc_type="periodic")
         h = np.diff(s_nodes)
         q = s_nodes[:-1, None] + 0.5 * h[:, None] * (gl_t[None, :] + 1.0)
@@ -378,7 +397,9 @@ def _invert_arc(spl: CubicSpline, arc: FloatArray, targets: FloatArray) -> Float
     return par
 
 
-def circle_circuit(radius: float = 100.0, width: float = 12.0, *, ds: float = DEFAULT_DS) -> Circuit:
+def circle_circuit(
+    radius: float = 100.0, width: float = 12.0, *, ds: float = DEFAULT_DS
+) -> Circuit:
     """A counter-clockwise circle centred at the origin, starting at (radius, 0): s = R·θ."""
     k = max(int(2 * np.pi * radius / 2.0), 32)
     th = np.linspace(0.0, 2 * np.pi, k, endpoint=False)

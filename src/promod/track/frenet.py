@@ -4,6 +4,8 @@
 positive to the left of the driving direction. The projection is the foot point of the point on
 the periodic cubic reference line (Newton's method on ⟨p − c(s), c'(s)⟩ = 0, in `_kernels`),
 which is continuous across the start/finish line because the line itself is periodic.
+Other packages' numba kernels call the compiled `eval_line(cx, cy, ds, length, s)` and
+`project_point(cx, cy, ds, length, px, py, s0)` re-exported here (never `_kernels`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.track import _kernels
+from promod.track._kernels import eval_line, project_point
+
+__all__ = ["eval_line", "project_point", "to_cartesian", "to_frenet"]
 
 if TYPE_CHECKING:
     from promod.track.circuit import Circuit

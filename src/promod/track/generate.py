@@ -11,13 +11,14 @@ gives the same circuit.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from promod._types import FloatArray
 from promod.errors import TrackError
-from promod.track.circuit import Circuit, from_centerline
+from promod.track.circuit import Circuit, TrackWarning, from_centerline
 from promod.track.geometry import close_approaches, polyline_crossings
 
 # corner kinds: (turn angle range [deg], radius range [m]); radii of the reference line
@@ -30,13 +31,14 @@ CORNER_KINDS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
 }
 CHICANE_TURN = (25.0, 50.0)  # deg, each of the two opposite bends
 CHICANE_RADIUS = (20.0, 45.0)  # m
+CHICANE_GAP = (5.0, 40.0)  # m, straight between the two bends
 WIDTH_RANGE = (10.0, 16.0)  # m, total width w_left + w_right
 MIN_RADIUS = 15.0  # m, smallest reference-line radius
 INSIDE_MARGIN = 3.0  # m, the radius exceeds the inside width by at least this
 EDGE_GAP = 10.0  # m, clear ground between the edges of separate parts of the track
-MAX_STRAIGHT = 1000.0  # m, longest straight piece
+MAX_STRAIGHT = 1100.0  # m, longest straight (the main one has its two halves)
 MAX_ATTEMPTS = 400
-_STEP = 0.5  # m, integration step inside corners
+_STEP = 1.0  # m, integration step inside corners (the points are exact for their own curve)
 _POINT_SPACING = 2.0  # m, spacing of the generated centreline points
 
 
@@ -85,7 +87,7 @@ def _draw_corners(rng: np.random.Generator, target: float) -> list[_Corner] | No
     extra = max(int(round((target - 3000.0) / 800.0)), 0)
     counts = {
         "hairpin": int(rng.integers(1, 3)),
-        "slow": int(rng.integers(1, 4)) + extra // 2,
+        "slow": int(rng.integers(2, 4)) + extra // 2,
         "medium": int(rng.integers(1, 4)) + extra - extra // 2,
         "sweeper": int(rng.integers(2, 4)),
         "kink": int(rng.integers(0, 3)),
@@ -118,31 +120,34 @@ def _chicane(rng: np.random.Generator) -> tuple[_Corner, _Corner]:
 
 
 def _solve_straights(
-    directions: FloatArray, desired: FloatArray, lower: FloatArray, rhs: FloatArray
+    directions: FloatArray, desired: FloatArray, lower: FloatArray, upper: FloatArray,
+    rhs: FloatArray,
 ) -> FloatArray | None:
-    """Lengths L ≥ lower nearest to `desired` (relative squares) with Σ L_k u_k = rhs.
+    """Lengths lower ≤ L ≤ upper nearest to `desired` (relative squares) with Σ L_k u_k = rhs.
 
-    `directions` (n,) [rad] gives the unit vectors u_k; an active set clamps lengths at their
-    lower bounds. Returns None when no such lengths exist.
+    `directions` (n,) [rad] gives the unit vectors u_k. An active set fixes lengths that leave
+    their bounds at the bound they crossed. Returns None when no such lengths are found.
     """
     u = np.vstack([np.cos(directions), np.sin(directions)])  # (2, n)
     weight = desired**2  # inverse of the relative-deviation metric
     fixed = np.zeros(desired.size, dtype=bool)
-    lengths = desired.copy()
+    value = np.zeros(desired.size)
     for _ in range(desired.size + 1):
         free = ~fixed
-        target = rhs - u[:, fixed] @ lower[fixed]
+        target = rhs - u[:, fixed] @ value[fixed]
         uf, wf = u[:, free], weight[free]
         gram = (uf * wf) @ uf.T
-        if np.linalg.cond(gram) > 1e8:
+        if free.sum() < 2 or np.linalg.cond(gram) > 1e8:
             return None
         lam = np.linalg.solve(gram, target - uf @ desired[free])
-        lengths = lower.copy()
+        lengths = value.copy()
         lengths[free] = desired[free] + wf * (uf.T @ lam)
         low = free & (lengths < lower - 1e-9)
-        if not low.any():
+        high = free & (lengths > upper + 1e-9)
+        if not (low.any() or high.any()):
             return lengths
-        fixed |= low
+        value[low], value[high] = lower[low], upper[high]
+        fixed |= low | high
     return None
 
 
@@ -161,8 +166,8 @@ def _widths(rng: np.random.Generator, frac: FloatArray) -> tuple[FloatArray, Flo
     return 0.5 * total - offset, 0.5 * total + offset
 
 
-def _draft(rng: np.random.Generator, length_range: tuple[float, float]):
-    """One draft centreline: points (K, 2) [m] and the corners used, or None to redraw."""
+def _draft(rng: np.random.Generator, length_range: tuple[float, float]) -> FloatArray | None:
+    """One draft centreline, points (K, 2) [m] every ~2 m from (0, 0) heading +x, or None."""
     span = length_range[1] - length_range[0]
     target = rng.uniform(length_range[0] + 0.1 * span, length_range[1] - 0.1 * span)
     corners = _draw_corners(rng, target)
@@ -171,22 +176,25 @@ def _draft(rng: np.random.Generator, length_range: tuple[float, float]):
     # elements: ("S", index of straight) or a corner; a straight after every corner, chicanes
     # split some straights, the main straight (start/finish inside) is split at s = 0
     n_chicanes = int(rng.integers(1, 3))
-    chicane_at = set(rng.choice(len(corners), size=n_chicanes, replace=False).tolist())
+    chicane_at = set(rng.choice(len(corners) - 1, size=n_chicanes, replace=False).tolist())
     elements: list[object] = []
     desired: list[float] = []
     lower: list[float] = []
+    gaps: list[int] = []  # straights inside chicanes
 
-    def straight(mean_kind: str) -> None:
+    def straight(kind: str) -> None:
         elements.append(("S", len(desired)))
-        if mean_kind == "main":
+        if kind == "main":
             desired.append(rng.uniform(300.0, 550.0))
             lower.append(200.0)
-        elif mean_kind == "gap":
-            desired.append(rng.uniform(10.0, 40.0))
-            lower.append(5.0)
+        elif kind == "gap":
+            gaps.append(len(desired))
+            desired.append(rng.uniform(*CHICANE_GAP))
+            lower.append(CHICANE_GAP[0])
         else:
-            kind = rng.choice(3, p=[0.4, 0.35, 0.25])
-            desired.append(rng.uniform(*[(40.0, 120.0), (120.0, 350.0), (350.0, 800.0)][kind]))
+            p = rng.random()  # short 40 %, medium 35 %, long 25 %
+            span = (40.0, 120.0) if p < 0.4 else (120.0, 350.0) if p < 0.75 else (350.0, 800.0)
+            desired.append(rng.uniform(*span))
             lower.append(20.0)
 
     straight("main")
@@ -216,15 +224,19 @@ def _draft(rng: np.random.Generator, length_range: tuple[float, float]):
     for e in elements:
         if isinstance(e, _Corner):
             xy, psi = e.local_path()
-            rot = np.array([[np.cos(heading), -np.sin(heading)], [np.sin(heading), np.cos(heading)]])
+            c, s = np.cos(heading), np.sin(heading)
+            rot = np.array([[c, -s], [s, c]])
             paths.append((xy @ rot.T, psi + heading))
             shift += paths[-1][0][-1]
             heading += e.turn
         else:
             directions[e[1]] = heading
             paths.append(None)
-    lengths = _solve_straights(directions, desired_arr, lower_arr, -shift)
-    if lengths is None or np.any(lengths > np.minimum(2.5 * desired_arr + 50.0, MAX_STRAIGHT)):
+    upper = np.minimum(2.5 * desired_arr + 50.0, MAX_STRAIGHT)
+    upper[[0, -1]] = 0.5 * MAX_STRAIGHT  # the two halves of the main straight
+    upper[np.array(gaps, dtype=np.int64)] = CHICANE_GAP[1]
+    lengths = _solve_straights(directions, desired_arr, lower_arr, upper, -shift)
+    if lengths is None:
         return None
     # assemble the points every ~_POINT_SPACING along each element
     pieces, start = [], np.zeros(2)
@@ -240,15 +252,16 @@ def _draft(rng: np.random.Generator, length_range: tuple[float, float]):
             keep = max(int(round(_POINT_SPACING / _STEP)), 1)
             pieces.append(start + xy[:-1:keep])
             start = start + xy[-1]
-    points = np.vstack(pieces)
-    return points, corners
+    return np.vstack(pieces)
 
 
 def _problems(circuit: Circuit) -> bool:
     """Whether a built draft breaks a rule: edges crossing, parts too near, radius too small."""
     k = np.abs(circuit.curvature)
     inside = np.where(circuit.curvature > 0, circuit.w_left, circuit.w_right)
-    if k.max() > 1.0 / MIN_RADIUS + 1e-4 or np.any(inside + INSIDE_MARGIN > 1.0 / np.maximum(k, 1e-9)):
+    if k.max() > 1.0 / MIN_RADIUS + 1e-4:
+        return True
+    if np.any(inside + INSIDE_MARGIN > 1.0 / np.maximum(k, 1e-9)):
         return True
     stride = 2
     centre = np.column_stack([circuit.x, circuit.y])[::stride]
@@ -266,9 +279,10 @@ def generate_circuit(
 ) -> Circuit:
     """A realistic closed race circuit drawn from `seed`.
 
-    The circuit has 1–2 hairpins (R 15–25 m), slow and medium corners, 2–3 fast sweepers
-    (R 150–400 m), kinks, 1–2 chicanes, straights up to ~1 km (the start/finish line lies on the
-    longest designed straight), left and right turns, a total width of 10–16 m varying smoothly,
+    The circuit has 1–2 hairpins (R 15–25 m), slow and medium corners (more on longer laps),
+    2–3 fast sweepers (R 150–400 m), kinks, 1–2 chicanes, straights up to 1.1 km (the
+    start/finish line lies on the main straight), left and right turns, a total width of
+    10–16 m varying smoothly,
     no reference-line radius below 15 m or below the inside width + 3 m, no crossing of either
     edge, and at least 10 m between the edges of separate parts of the track. Half of the
     circuits run clockwise.
@@ -280,7 +294,7 @@ def generate_circuit(
     name : str, optional
         Circuit name; default ``"generated-<seed>"``.
     length_range : (float, float), m
-        Range of the lap length (at least 1500 m wide enough for the corners: lo ≥ 2000).
+        Range of the lap length, lo ≥ 1500 (below about 2500 m the corners rarely fit).
 
     Returns
     -------
@@ -298,12 +312,11 @@ def generate_circuit(
     rng = np.random.default_rng(seed)
     name = name or f"generated-{seed}"
     for _ in range(MAX_ATTEMPTS):
-        draft = _draft(rng, (lo, hi))
-        if draft is None:
+        points = _draft(rng, (lo, hi))
+        if points is None:
             continue
-        points, _ = draft
         mirror = rng.random() < 0.5
-        if polyline_crossings(points[::2]).size:
+        if polyline_crossings(points[::2]).size:  # cheap first look before building
             continue
         seg = np.linalg.norm(np.diff(np.vstack([points, points[:1]]), axis=0), axis=1)
         frac = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) / seg.sum()
@@ -311,8 +324,12 @@ def generate_circuit(
         if mirror:  # reflect y: left turns become right turns, the edges swap sides
             points = points * np.array([1.0, -1.0])
             w_right, w_left = w_left, w_right
-        circuit = from_centerline(name, points[:, 0], points[:, 1], w_right, w_left, smoothing=0.0)
-        if not lo <= circuit.length <= hi or _problems(circuit):
+        with warnings.catch_warnings(record=True) as narrowed:
+            warnings.simplefilter("always", TrackWarning)
+            circuit = from_centerline(
+                name, points[:, 0], points[:, 1], w_right, w_left, smoothing=0.0
+            )
+        if narrowed or not lo <= circuit.length <= hi or _problems(circuit):
             continue
         return circuit
     raise TrackError(

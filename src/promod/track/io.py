@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,8 +135,11 @@ def validate_centerline(
         got = ", ".join(str(v.shape) for v in cols.values())
         raise TrackError(f"{name}: x, y, w_right, w_left must be 1-D of equal length, got {got}")
 
+    def at(i: int) -> str:
+        return f"line {int(lines[i])}" if lines is not None else f"point {i}"
+
     def where(i: int) -> str:
-        return f"{name} line {int(lines[i])}" if lines is not None else f"{name} point {i}"
+        return f"{name} {at(i)}"
 
     k = cols["x_m"].size
     if k < MIN_POINTS:
@@ -162,26 +166,31 @@ def validate_centerline(
             f"{where(k - 1)}: the centreline does not close: its last point is {gap:.1f} m from "
             f"the first, {gap / spacing:.0f} times the median point spacing of {spacing:.2f} m"
         )
-    _check_edges(pts[:m], cols["w_tr_right_m"][:m], cols["w_tr_left_m"][:m], where)
+    _check_edges(pts[:m], cols["w_tr_right_m"][:m], cols["w_tr_left_m"][:m], name, at)
 
 
-def _check_edges(pts: FloatArray, w_right: FloatArray, w_left: FloatArray, where) -> None:
-    """Raise if the edges cross themselves or each other, away from crossovers of the line."""
+def _check_edges(
+    pts: FloatArray, w_right: FloatArray, w_left: FloatArray, name: str, at: Callable[[int], str]
+) -> None:
+    """Raise if the edges cross themselves or each other, away from crossovers of the line.
+
+    `at(i)` names point i in messages ("line 41" or "point 40").
+    """
     width = float(np.max(w_right + w_left))
     centre = polyline_crossings(pts)
     if centre.shape[0] > MAX_BRIDGES:
         i, j = centre[0]
         raise TrackError(
-            f"{where(i)}: the centreline crosses itself {centre.shape[0]} times (first near "
-            f"{where(j).split(' ', 1)[1]}); are the points in order?"
+            f"{name} {at(i)}: the centreline crosses itself {centre.shape[0]} times (first near "
+            f"{at(j)}); are the points in order?"
         )
     bridges = []
     for i, j in centre:
         point, angle = crossing_point(pts, i, pts, j)
         if angle < BRIDGE_MIN_ANGLE:
             raise TrackError(
-                f"{where(i)}: the centreline crosses itself at {np.rad2deg(angle):.0f} degrees "
-                f"near {where(j).split(' ', 1)[1]}; a crossover must cross at 30 degrees or more"
+                f"{name} {at(i)}: the centreline crosses itself at {np.rad2deg(angle):.0f} degrees "
+                f"near {at(j)}; a crossover must cross at 30 degrees or more"
             )
         bridges.append((point, width / np.sin(angle) + 2.0))
     left, right = offset_polylines(pts, w_right, w_left)
@@ -197,7 +206,7 @@ def _check_edges(pts: FloatArray, w_right: FloatArray, w_left: FloatArray, where
             if any(np.linalg.norm(point - c) < reach for c, reach in bridges):
                 continue
             raise TrackError(
-                f"{where(i)}: {what} near {where(j).split(' ', 1)[1]} (widths too large for the "
+                f"{name} {at(i)}: {what} near {at(j)} (widths too large for the "
                 f"corner radius, or two parts of the track overlap)"
             )
 

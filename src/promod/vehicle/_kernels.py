@@ -4,8 +4,9 @@ Integrator, per 1 ms substep (documented in `vehicle/model.py`):
 1. loads from the last substep's accelerations (quasi-static transfer), forces at the current
    state with low-speed regularised slips (denominator max(|vx|, v_low));
 2. body: semi-implicit (symplectic) Euler, velocities first, then pose with the new velocities;
-3. wheels: linearly implicit Euler, the tire slip stiffness ∂(R·Fx)/∂ω and the traction
-   control's slope in the denominator, brakes as Coulomb friction that cannot reverse a wheel.
+3. wheels: linearly implicit Euler on the slip velocity (the tire slip stiffness and the
+   traction control's slope in the Jacobian, the wheel-centre acceleration as slow forcing),
+   brakes as Coulomb friction that cannot reverse a wheel.
 
 State is read into locals once per call and written back once; nothing allocates, prints or
 raises: trouble shows as a non-finite state.
@@ -30,18 +31,21 @@ SHIFT_TIMER_CAP = 10.0
 
 
 @njit(cache=True)
-def _wheel_update(omega, torque, dtorque, fx, dfx_dk, den, t_brake, inertia, radius, dt):
-    """New spin rate of one wheel by linearly implicit Euler, brakes as stick-slip friction.
+def _wheel_update(omega, torque, dtorque, fx, dfx_dk, den, t_brake, inertia, radius, accel, dt):
+    """New spin rate of one wheel: linearly implicit Euler on the slip, brakes as stick-slip.
 
-    I·ω̇ = T(ω) − R·Fx(ω) − T_b·sign(ω): the Jacobian J = dT/dω − R²·max(∂Fx/∂κ, 0)/den enters
-    as I_eff = I − dt·J ≥ I, which damps the stiff slip mode at any speed; the brake reduces
-    |ω| by at most dt·T_b/I_eff and holds a stopped wheel at 0 (a locked wheel).
+    I·ω̇ = T(ω) − R·Fx(κ) − T_b·sign(ω). The stiff variable is the slip velocity Rω − v (v the
+    wheel-centre speed, whose rate `accel` [m/s²] is the slow forcing), with Jacobian
+    J = dT/dω − R²·max(∂Fx/∂κ, 0)/den. Integrating the slip (not ω) implicitly keeps the
+    slow manifold exact (steady acceleration needs T − R·Fx = I·a/R, with no dt·J "numerical
+    inertia"): Δω = dt·(T − R·Fx)/I_eff + dt·(a/R)·(1 − I/I_eff), I_eff = I − dt·J ≥ I. The
+    brake reduces |ω| by at most dt·T_b/I_eff and holds a stopped wheel at 0 (locked).
     """
     jac = dtorque if dtorque < 0.0 else 0.0
     if dfx_dk > 0.0:
         jac -= radius * radius * dfx_dk / den
     i_eff = inertia - dt * jac
-    w = omega + dt * (torque - radius * fx) / i_eff
+    w = omega + dt * ((torque - radius * fx) / i_eff + accel / radius * (1.0 - inertia / i_eff))
     db = dt * t_brake / i_eff
     if w > db:
         return w - db
@@ -91,6 +95,8 @@ def _advance_one(state, inputs, p, dt, n_substeps, out, b):
 
     cd = np.cos(delta)
     sd = np.sin(delta)
+    cy = np.cos(yaw)
+    sy = np.sin(yaw)
     m = p[P_MASS]
     iz = p[P_IZ]
     lf = p[P_LF]
@@ -104,23 +110,26 @@ def _advance_one(state, inputs, p, dt, n_substeps, out, b):
     tb_r = 0.5 * brake * p[P_BRAKE_TORQUE] * (1.0 - p[P_BRAKE_BIAS])
     n_gears = p[P_N_GEARS]
 
+    ratio = gear_ratio(gear, p)
     for _ in range(n_substeps):
         # --- gearbox: automatic sequential shifting with hysteresis and a least hold time
         w_drive = 0.5 * (w_rl + w_rr)
         if timer >= p[P_SHIFT_HOLD]:
-            if w_drive * gear_ratio(gear, p) > p[P_SHIFT_UP] and gear < n_gears - 0.5:
+            if w_drive * ratio > p[P_SHIFT_UP] and gear < n_gears - 0.5:
                 gear += 1.0
                 timer = 0.0
-            elif w_drive * gear_ratio(gear, p) < p[P_SHIFT_DOWN] and gear > 1.5:
+                ratio = gear_ratio(gear, p)
+            elif w_drive * ratio < p[P_SHIFT_DOWN] and gear > 1.5:
                 if w_drive * gear_ratio(gear - 1.0, p) < 0.97 * p[P_SHIFT_UP]:
                     gear -= 1.0
                     timer = 0.0
-        omega_e = w_drive * gear_ratio(gear, p)
-        if omega_e < p[P_LAUNCH_SPEED]:
-            omega_e = p[P_LAUNCH_SPEED]  # clutch slips: the engine holds the launch speed
+                    ratio = gear_ratio(gear, p)
+        omega_e = w_drive * ratio
         t_drive = 0.0
         if timer >= p[P_SHIFT_TIME]:
-            t_drive = wheel_torque(w_drive * gear_ratio(gear, p), throttle, gear, p)
+            t_drive = wheel_torque(omega_e, throttle, gear, p)
+        if omega_e < p[P_LAUNCH_SPEED]:
+            omega_e = p[P_LAUNCH_SPEED]  # clutch slips: the engine holds the launch speed
 
         # --- loads (quasi-static transfer from the last substep's accelerations)
         fz_fl, fz_fr, fz_rl, fz_rr = wheel_loads(vx, ax, ay, p)
@@ -180,19 +189,26 @@ def _advance_one(state, inputs, p, dt, n_substeps, out, b):
         ax = fx_tot / m
         ay = fy_tot / m
 
-        # --- wheels: linearly implicit
-        w_fl = _wheel_update(w_fl, 0.0, 0.0, fx_fl, dk_fl, den_fl, tb_f, inertia_f, rad, dt)
-        w_fr = _wheel_update(w_fr, 0.0, 0.0, fx_fr, dk_fr, den_fr, tb_f, inertia_f, rad, dt)
-        w_rl = _wheel_update(w_rl, t_half, dt_rl, fx_rl, dk_rl, den_rl, tb_r, inertia_r, rad, dt)
-        w_rr = _wheel_update(w_rr, t_half, dt_rr, fx_rr, dk_rr, den_rr, tb_r, inertia_r, rad, dt)
+        # --- wheels: linearly implicit in the slip, forced by the wheel-centre acceleration
+        dvx = ax + r * vy
+        dvy = ay - r * vx
+        acc_f = dvx * cd + dvy * sd
+        i_f, i_r = inertia_f, inertia_r
+        w_fl = _wheel_update(w_fl, 0.0, 0.0, fx_fl, dk_fl, den_fl, tb_f, i_f, rad, acc_f, dt)
+        w_fr = _wheel_update(w_fr, 0.0, 0.0, fx_fr, dk_fr, den_fr, tb_f, i_f, rad, acc_f, dt)
+        w_rl = _wheel_update(w_rl, t_half, dt_rl, fx_rl, dk_rl, den_rl, tb_r, i_r, rad, dvx, dt)
+        w_rr = _wheel_update(w_rr, t_half, dt_rr, fx_rr, dk_rr, den_rr, tb_r, i_r, rad, dvx, dt)
 
         # --- body: symplectic Euler (vx, then vy with the new vx; pose with new velocities)
         vx = vx + dt * (ax + r * vy)
         vy = vy + dt * (ay - r * vx)
         r = r + dt * mz / iz
-        yaw = yaw + dt * r
-        cy = np.cos(yaw)
-        sy = np.sin(yaw)
+        # heading: rotate (cos, sin) of yaw by θ = r·dt (series to θ³: error θ⁴/24 < 1e-12)
+        th = dt * r
+        c_th = 1.0 - 0.5 * th * th
+        s_th = th * (1.0 - th * th / 6.0)
+        cy, sy = cy * c_th - sy * s_th, sy * c_th + cy * s_th
+        yaw = yaw + th
         x = x + dt * (vx * cy - vy * sy)
         y = y + dt * (vx * sy + vy * cy)
         timer = timer + dt

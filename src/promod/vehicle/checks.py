@@ -44,8 +44,8 @@ def check_vehicle_model(model: VehicleModel, *, seconds: float = 2.0) -> None:
     missing = [f for f in REQUIRED_FIELDS if f not in fields]
     if missing:
         _fail(f"state_fields lack {missing}")
-    if not 0.0 < model.dt <= 2e-3:
-        _fail(f"dt must be in (0, 2 ms], got {model.dt}")
+    if not 0.0 < model.dt <= 1e-3 * (1 + 1e-12):
+        _fail(f"dt must be in (0, 1 ms] (physics at ≥ 1 kHz), got {model.dt}")
     for name in ("steering_ratio", "max_steer", "wheelbase"):
         value = getattr(model, name)
         if not (np.isfinite(value) and value > 0):

@@ -64,7 +64,9 @@ PARAM_FIELDS: tuple[str, ...] = (
     "crr", "v_low",
     # powertrain
     "n_gears", *(f"gear_{i}" for i in range(1, MAX_GEARS + 1)), "final_drive", "efficiency",
-    "n_curve", *(f"curve_w_{i}" for i in range(MAX_CURVE)), *(f"curve_t_{i}" for i in range(MAX_CURVE)),
+    "n_curve",
+    *(f"curve_w_{i}" for i in range(MAX_CURVE)),  # full-load curve speeds [rad/s]
+    *(f"curve_t_{i}" for i in range(MAX_CURVE)),  # full-load curve torques [N m]
     "rev_limit", "launch_speed", "shift_up", "shift_down", "shift_time", "shift_hold",
     "engine_brake",
     # brakes, steering, traction control

@@ -115,7 +115,7 @@ def braking_test(
     pedals: FloatArray | None = None,
     run_in: float = 20.0,
 ) -> BrakingResult:
-    """Brake straight from speed + `run_in` m/s at constant pedal, measure the deceleration at speed.
+    """Brake straight from speed + `run_in` m/s at constant pedal; measure decel at `speed`.
 
     The run-in (about half a second of braking) lets a wheel that is going to lock do so before
 the measurement. No ABS: past the best pedal the wheels lock and the deceleration falls.

@@ -8,14 +8,18 @@ differential; brakes with a fixed bias and no ABS; traction control the only ass
 Integrator (1 kHz substeps inside compiled code). The stiff part is wheel spin: the slip
 stiffness seen by a wheel, R²·∂Fx/∂κ/(I·v), reaches ~10⁴ 1/s near standstill, beyond explicit
 Euler at 1 ms. So (a) slips use the denominator max(|vx|, v_low) with v_low = 2 m/s, which turns
-the tire into a bounded linear damper at rest (no 0/0, stiffness ≤ ~500 1/s on the body);
-(b) wheels advance by linearly implicit Euler with the slip stiffness and the traction
-control's slope in the Jacobian, unconditionally stable for that mode; brakes act as Coulomb
-friction that stops but never reverses a wheel, so locking is exact; (c) the body advances by
-semi-implicit Euler (velocities, then pose with the new velocities). Its remaining modes (yaw
-and sideslip, |λ| ≲ 400 1/s at v_low) give |λ·dt| < 0.5 at 1 ms: stable and, against a 0.25 ms
-reference, accurate to well under 1 % in the plausibility manoeuvres (tested). RK4 would cost
-four force evaluations of four combined-slip tires per substep for no gain at this step.
+the tire into a bounded linear damper at rest (no 0/0; at most ~400 1/s on the body);
+(b) each wheel advances by linearly implicit Euler on its slip velocity Rω − v, with the slip
+stiffness and the traction control's slope in the Jacobian (stable for that mode at any speed)
+and the wheel-centre acceleration as forcing: implicit in the slip rather than in ω, the
+quasi-steady state is exact (implicit-in-ω Euler would add a "numerical inertia" dt·|J| that
+made a 1 ms launch 15 % slow); brakes act as Coulomb friction that stops but never reverses
+a wheel, so locking is exact; (c) the body advances by semi-implicit Euler (velocities, then
+pose with the new velocities). Its remaining modes (yaw, sideslip, body-slip, |λ| ≲ 400 1/s)
+give |λ·dt| < 0.5 at 1 ms. Against a 0.125 ms reference, positions after 4 s of launch, slalom
+and braked cornering agree to < 0.5 % of the distance driven (tests/vehicle). RK4 would cost
+four evaluations of four combined-slip tires per substep (the tires are ~80 % of the kernel
+time) for no stability gain.
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ from promod.vehicle.physics import gear_ratio, initial_gear
 
 __all__ = ["SingleTrack"]
 
-#: Batches at least this large run on all cores (numba prange); smaller ones on one.
-PARALLEL_MIN_BATCH = 32
+#: With `parallel=True`, batches at least this large run on all cores (numba prange).
+PARALLEL_MIN_BATCH = 64
 
 
 def _as_batch(a: FloatArray, width: int, name: str) -> FloatArray:
@@ -55,17 +59,22 @@ class SingleTrack:
     params : VehicleParams
         Validated parameters, e.g. `load_preset("av21")`.
     dt : float, s
-        Physics substep; ≤ 1e-3 (1 kHz) keeps the integrator within its stable, accurate range.
+        Physics substep, ≤ 1e-3 (≥ 1 kHz): the integrator's tested stable, accurate range.
+    parallel : bool
+        Split batches of ≥ PARALLEL_MIN_BATCH cars over threads. Off by default: on a 2-core
+        machine it halves the time of a large batch when the cores are idle, but is several
+        times slower when other processes compete for them (threads wait on each other).
     """
 
     state_fields: tuple[str, ...] = STATE_FIELDS
 
-    def __init__(self, params: VehicleParams, dt: float = 1e-3) -> None:
-        if not 0.0 < dt <= 2e-3:
-            raise DataError(f"SingleTrack: dt must be in (0, 0.002] s, got {dt}")
+    def __init__(self, params: VehicleParams, dt: float = 1e-3, *, parallel: bool = False) -> None:
+        if not 0.0 < dt <= 1e-3 * (1 + 1e-12):
+            raise DataError(f"SingleTrack: dt must be in (0, 0.001] s (≥ 1 kHz), got {dt}")
         self.params = params
         self.dt = float(dt)
         self._p = params_to_array(params)
+        self.parallel = bool(parallel)
 
     @property
     def steering_ratio(self) -> float:
@@ -139,8 +148,10 @@ class SingleTrack:
 
         state, out : C-contiguous float64 (B, N_STATE); inputs : float64 (B, 3).
         """
-        kernel = advance_batch_parallel if state.shape[0] >= PARALLEL_MIN_BATCH else advance_batch
-        kernel(state, inputs, self._p, self.dt, n_substeps, out)
+        if self.parallel and state.shape[0] >= PARALLEL_MIN_BATCH:
+            advance_batch_parallel(state, inputs, self._p, self.dt, n_substeps, out)
+        else:
+            advance_batch(state, inputs, self._p, self.dt, n_substeps, out)
 
     def __repr__(self) -> str:
         return f"SingleTrack({self.params.name!r}, dt={self.dt})"

@@ -47,14 +47,15 @@ class ChassisParams(BaseModel):
     track_front: float = Field(gt=0, description="front track width [m]")
     track_rear: float = Field(gt=0, description="rear track width [m]")
     lltd_front: float = Field(
-        0.5, ge=0, le=1, description="share of the lateral load transfer taken by the front axle [-]"
+        0.5, ge=0, le=1, description="share of the lateral load transfer on the front axle [-]"
     )
 
     @model_validator(mode="after")
     def _cg_inside(self) -> ChassisParams:
         if self.cg_to_front >= self.wheelbase:
             raise ValueError(
-                f"cg_to_front ({self.cg_to_front} m) must be below the wheelbase ({self.wheelbase} m)"
+                f"cg_to_front ({self.cg_to_front} m) must be below the wheelbase "
+                f"({self.wheelbase} m)"
             )
         return self
 
@@ -64,8 +65,8 @@ class AeroParams(BaseModel):
 
     model_config = _FROZEN
     cda: float = Field(ge=0, description="drag area Cd·A [m²]")
-    cla_front: float = Field(ge=0, description="front downforce area Cl·A [m²]; positive pushes down")
-    cla_rear: float = Field(ge=0, description="rear downforce area Cl·A [m²]; positive pushes down")
+    cla_front: float = Field(ge=0, description="front downforce area Cl·A [m²]; > 0 pushes down")
+    cla_rear: float = Field(ge=0, description="rear downforce area Cl·A [m²]; > 0 pushes down")
     air_density: float = Field(1.225, gt=0, description="air density ρ [kg/m³]")
 
 
@@ -119,7 +120,7 @@ class PowertrainParams(BaseModel):
         min_length=2, max_length=MAX_CURVE, description="engine speeds of the full-load curve [rpm]"
     )
     torque_curve_nm: tuple[float, ...] = Field(
-        min_length=2, max_length=MAX_CURVE, description="full-load engine torque at each speed [N m]"
+        min_length=2, max_length=MAX_CURVE, description="full-load engine torque per speed [N m]"
     )
     power_scale: float = Field(1.0, gt=0, description="multiplies the full-load torque curve [-]")
     gear_ratios: tuple[float, ...] = Field(
@@ -163,7 +164,9 @@ class BrakeParams(BaseModel):
     """Friction brakes; no ABS, so too much pedal locks wheels."""
 
     model_config = _FROZEN
-    max_torque: float = Field(gt=0, description="total brake torque of all four wheels at full pedal [N m]")
+    max_torque: float = Field(
+        gt=0, description="total brake torque of all four wheels at full pedal [N m]"
+    )
     bias_front: float = Field(gt=0, lt=1, description="front share of the brake torque [-]")
 
 
@@ -180,7 +183,9 @@ class TractionControlParams(BaseModel):
 
     model_config = _FROZEN
     enabled: bool = Field(True, description="traction control on")
-    slip_target: float = Field(gt=0, lt=1, description="driven-wheel slip ratio where the cut starts [-]")
+    slip_target: float = Field(
+        gt=0, lt=1, description="driven-wheel slip ratio where the cut starts [-]"
+    )
     slip_band: float = Field(gt=0, lt=1, description="slip above target that cuts all torque [-]")
 
 
@@ -219,12 +224,16 @@ class Setup(BaseModel):
     """
 
     model_config = _FROZEN
-    brake_bias: float | None = Field(None, gt=0, lt=1, description="front share of brake torque [-]")
+    brake_bias: float | None = Field(
+        None, gt=0, lt=1, description="front share of brake torque [-]"
+    )
     aero_balance: float | None = Field(
         None, ge=0, le=1, description="front share of the total downforce area [-]"
     )
     downforce_scale: float = Field(1.0, ge=0, description="multiplies front and rear Cl·A [-]")
-    grip_scale: float = Field(1.0, gt=0, description="multiplies the tire friction λμ (both directions) [-]")
+    grip_scale: float = Field(
+        1.0, gt=0, description="multiplies the tire friction λμ (both directions) [-]"
+    )
     power_scale: float = Field(1.0, gt=0, description="multiplies the engine torque curve [-]")
     mass: float | None = Field(None, gt=0, description="total mass [kg] (yaw inertia kept)")
 
@@ -233,12 +242,14 @@ class Setup(BaseModel):
         d = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
         if self.brake_bias is not None:
             d["brakes"]["bias_front"] = self.brake_bias
-        total = d["aero"]["cla_front"] + d["aero"]["cla_rear"]
-        front = d["aero"]["cla_front"] / total if total > 0 else 0.5
+        aero = d["aero"]
         if self.aero_balance is not None:
-            front = self.aero_balance
-        total *= self.downforce_scale
-        d["aero"]["cla_front"], d["aero"]["cla_rear"] = total * front, total * (1.0 - front)
+            total = aero["cla_front"] + aero["cla_rear"]
+            aero["cla_front"], aero["cla_rear"] = (
+                total * self.aero_balance, total * (1.0 - self.aero_balance)
+            )
+        aero["cla_front"] *= self.downforce_scale
+        aero["cla_rear"] *= self.downforce_scale
         d["tire"]["lambda_mu_lat"] = d["tire"].get("lambda_mu_lat", 1.0) * self.grip_scale
         d["tire"]["lambda_mu_long"] = d["tire"].get("lambda_mu_long", 1.0) * self.grip_scale
         d["powertrain"]["power_scale"] = d["powertrain"].get("power_scale", 1.0) * self.power_scale
@@ -267,7 +278,8 @@ _PRESETS = resources.files("promod.vehicle") / "presets"
 
 def preset_names() -> list[str]:
     """Names of the shipped presets (files `vehicle/presets/<name>.toml`)."""
-    return sorted(p.name.removesuffix(".toml") for p in _PRESETS.iterdir() if p.name.endswith(".toml"))
+    files = (p.name for p in _PRESETS.iterdir())
+    return sorted(n.removesuffix(".toml") for n in files if n.endswith(".toml"))
 
 
 def load_preset(name: str, setup: Setup | dict | None = None) -> VehicleParams:
@@ -282,7 +294,8 @@ def load_preset(name: str, setup: Setup | dict | None = None) -> VehicleParams:
     else:
         res = _PRESETS / f"{name}.toml"
         if not res.is_file():
-            raise ConfigError(f"unknown vehicle preset '{name}'; known: {', '.join(preset_names())}")
+            known = ", ".join(preset_names())
+            raise ConfigError(f"unknown vehicle preset '{name}'; known: {known}")
         text, where = res.read_text(encoding="utf-8"), f"preset '{name}'"
     try:
         data = tomllib.loads(text)

@@ -210,7 +210,7 @@ def wheel_torque(omega_e, throttle, gear, p):
 
 @njit(cache=True)
 def initial_gear(omega_wheel, p):
-    """Lowest gear whose engine speed at wheel speed omega_wheel [rad/s] is below the upshift speed."""
+    """Lowest gear in which wheel speed omega_wheel [rad/s] turns the engine below upshift speed."""
     n = int(p[P_N_GEARS] + 0.5)
     for k in range(1, n + 1):
         if omega_wheel * gear_ratio(k, p) < p[P_SHIFT_UP]:

@@ -1,0 +1,149 @@
+"""The baseline driver on the AV-21: conformance, laps on real and built-in circuits, failures."""
+
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from promod.drivers import BaselineDriver, identify_car
+from promod.sim import Failure, check_driver, simulate_laps
+from promod.track import builtin, builtin_names, load_csv
+from promod.vehicle import SingleTrack, load_preset
+
+# lap time of the baseline against the QSS estimate on its own line (flying lap): the car
+# drives slightly off the profile (tracking, gear shifts, transients), never faster by more
+# than the start transient allows
+LAP_RATIO = (0.99, 1.03)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return SingleTrack(load_preset("av21"))
+
+
+@pytest.fixture(scope="module")
+def small_circuit():
+    return builtin("ostravel")
+
+
+def _load(shared_tracks, name):
+    path = next(p for p in shared_tracks if p.stem == name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # TrackWarning about tight corners: expected, not tested here
+        return load_csv(path)
+
+
+@pytest.fixture(scope="module")
+def ostravel_driver(car, small_circuit):
+    return BaselineDriver(car, small_circuit)
+
+
+def test_passes_check_driver(car, small_circuit, ostravel_driver):
+    check_driver(ostravel_driver, car, small_circuit, batch=4)
+
+
+def test_car_maps_are_sane(car):
+    maps = identify_car(car, top_speed=84.0)
+    assert np.all(maps.a_throttle[:, 0] < 0.0)  # coasting: drag, rolling and engine braking
+    assert np.all(maps.a_throttle[:6, -1] > 2.0)  # full throttle accelerates below ~60 m/s
+    assert np.all(np.diff(maps.a_brake[:, :4], axis=1) < 0.0)  # first brake levels: more decel
+    assert np.all(np.diff(maps.steer, axis=1) >= -1e-12)  # more lateral acceleration, more lock
+    # the steady lateral capacity of the AV-21 model lies between 1.4 g and 3 g above 20 m/s
+    fast = maps.steer_speeds >= 20.0
+    assert np.all((maps.lateral_capacity[fast] > 14.0) & (maps.lateral_capacity[fast] < 30.0))
+
+
+def test_lap_on_a_builtin_circuit_matches_qss(car, small_circuit, ostravel_driver):
+    res = simulate_laps(car, ostravel_driver, small_circuit, laps=2, rng=np.random.default_rng(1))
+    assert res.completed.all(), res.failures
+    ratio = res.lap_times[0] / ostravel_driver.speed_profile.lap_time
+    assert np.all((ratio > LAP_RATIO[0]) & (ratio < LAP_RATIO[1])), ratio
+    first = res[0][0].trace
+    # flying start on the line at the profile's speed
+    assert_allclose(first.speed[0], ostravel_driver.speed_profile.v[0], rtol=1e-9)
+    assert_allclose(first.n[0], ostravel_driver.line_n[0], atol=1e-6)
+    # the line is tracked to within a couple of metres
+    err = first.n - np.interp(first.s, small_circuit.s, ostravel_driver.line_n, period=small_circuit.length)
+    assert np.sqrt(np.mean(err**2)) < 1.0 and np.abs(err).max() < 3.0
+
+
+@pytest.mark.parametrize("name", ["Norisring", "Spielberg"])
+def test_lap_on_a_real_circuit(car, shared_tracks, name):
+    circuit = _load(shared_tracks, name)
+    drv = BaselineDriver(car, circuit)
+    res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(2))
+    assert res.completed.all(), (res.failures, res[0][0].failure_s)
+    ratio = res.lap_times[0, 0] / drv.speed_profile.lap_time
+    assert LAP_RATIO[0] < ratio < LAP_RATIO[1]
+
+
+def test_batch_of_identical_cars_drives_identical_laps(car, small_circuit, ostravel_driver):
+    res = simulate_laps(car, ostravel_driver, small_circuit, batch=3, rng=np.random.default_rng(3))
+    one = simulate_laps(car, ostravel_driver, small_circuit, batch=1, rng=np.random.default_rng(3))
+    assert_allclose(res.lap_times, np.repeat(one.lap_times, 3, axis=0), rtol=1e-12)
+
+
+def test_overspeed_leaves_the_track(car, small_circuit):
+    fast = BaselineDriver(car, small_circuit, envelope_scale=1.3)
+    res = simulate_laps(car, fast, small_circuit, laps=2, rng=np.random.default_rng(4))
+    lap = res[0][0]
+    assert not lap.completed and lap.failure in (Failure.OFF_TRACK, Failure.SPIN)
+    assert 0.0 <= lap.failure_s < small_circuit.length
+    assert res[0][1].failure is Failure.NOT_STARTED
+
+
+class _Override:
+    """Wraps a driver; from time t_from on, replaces its inputs by `inputs` (broadcast)."""
+
+    def __init__(self, driver, t_from, inputs):
+        self.driver, self.t_from, self.inputs = driver, t_from, np.asarray(inputs, dtype=float)
+        self.line_n, self.speed_profile = driver.line_n, driver.speed_profile
+
+    def reset(self, batch, *, rng):
+        self.driver.reset(batch, rng=rng)
+        self.out = np.zeros((batch, 3))
+
+    def act(self, obs):
+        u = self.driver.act(obs)
+        if obs.t < self.t_from:
+            return u
+        self.out[:] = u
+        self.out[:, 1:] = self.inputs[1:]
+        if np.isnan(self.inputs[0]):
+            self.out[:, 0] = np.nan
+        return self.out
+
+
+def test_a_car_that_stops_is_a_stall(car, small_circuit, ostravel_driver):
+    drv = _Override(ostravel_driver, 1.0, [0.0, 0.0, 0.6])  # steer as before, brake to a halt
+    lap = simulate_laps(car, drv, small_circuit, rng=np.random.default_rng(5))[0][0]
+    assert lap.failure is Failure.STALL, lap.failure
+    assert lap.trace.speed[-1] < 1.0
+
+
+def test_non_finite_inputs_are_a_numerical_failure(car, small_circuit, ostravel_driver):
+    drv = _Override(ostravel_driver, 0.5, [np.nan, 0.0, 0.0])
+    lap = simulate_laps(car, drv, small_circuit, rng=np.random.default_rng(6))[0][0]
+    assert lap.failure is Failure.NUMERICAL
+    assert np.all(np.isfinite(lap.trace.x))  # the trace stops at the last finite state
+
+
+@pytest.mark.slow
+def test_sweep_of_the_real_circuits(car, shared_tracks):
+    done = []
+    for path in shared_tracks:
+        circuit = _load(shared_tracks, path.stem)
+        drv = BaselineDriver(car, circuit, envelope_scale=0.95)
+        res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(7))
+        done.append(bool(res.completed.all()))
+    assert len(done) == 23 and sum(done) >= 20, dict(zip([p.stem for p in shared_tracks], done))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", builtin_names())
+def test_every_builtin_circuit(car, name):
+    circuit = builtin(name)
+    drv = BaselineDriver(car, circuit, envelope_scale=0.95)
+    res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(8))
+    assert res.completed.all(), (res.failures, res[0][0].failure_s)
