@@ -147,3 +147,39 @@ def test_every_builtin_circuit(car, name):
     drv = BaselineDriver(car, circuit, envelope_scale=0.95)
     res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(8))
     assert res.completed.all(), (res.failures, res[0][0].failure_s)
+
+
+def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_path):
+    """act_batch interpreted (NUMBA_DISABLE_JIT=1) gives the compiled inputs (a twin)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from promod.drivers import _kernels as K
+
+    drv = ostravel_driver
+    gen = np.random.default_rng(9)
+    s = gen.uniform(0.0, small_circuit.length, 6)
+    n = np.interp(s, small_circuit.s, drv.line_n) + gen.normal(0.0, 0.5, 6)
+    x, y, psi = small_circuit.to_cartesian(s, n)
+    state = car.initial_state(gen.uniform(20.0, 80.0, 6), x=x, y=y, yaw=psi + gen.normal(0, 0.03, 6))
+    state[:, list(car.state_fields).index("r")] = gen.normal(0.0, 0.2, 6)
+    drv.reset(6, rng=np.random.default_rng(0))
+    drv._s_line[:], _ = drv.line.to_frenet(x, y)
+    arrays = {f"a{i}": np.asarray(a) for i, a in enumerate(drv._args)}
+    np.savez(tmp_path / "args.npz", state=state, **arrays)
+    code = (
+        "import json, sys, numpy as np\n"
+        "from promod.drivers import _kernels as K\n"
+        f"d = np.load({str(tmp_path / 'args.npz')!r})\n"
+        f"args = [d[f'a{{i}}'] for i in range({len(arrays)})]\n"
+        "args = [a.item() if a.ndim == 0 else a.copy() for a in args]\n"
+        "K.act_batch(d['state'], 0.02, *args)\n"
+        "print(json.dumps(args[-1].tolist()))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip
+    K.act_batch(state, 0.02, *drv._args)
+    assert_allclose(np.array(json.loads(out.stdout)), drv._out, rtol=1e-10, atol=1e-12)
+    assert np.all(np.isfinite(drv._out))

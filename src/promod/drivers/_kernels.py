@@ -1,29 +1,31 @@
 """Compiled control law of the baseline driver, for a batch of cars.
 
-Lateral: the car is tracked on the driving line (its own arc length, heading, curvature); a
-curvature command is the line's curvature ahead (a time lead for the car's lag) plus feedback on
-the lateral error and the course-angle error, with gains set in the distance domain so that the
-error settles over about one preview length at any speed; a small integral removes the offset
-that understeer leaves. The command becomes a road-wheel angle through a steady-state
-steering map δ(v, a_y) identified on the vehicle model, plus yaw-rate damping.
-Longitudinal: the speed profile ahead (target speed and acceleration) with proportional speed
-feedback, turned into pedal positions by a per-speed pedal map.
+Lateral. Each car is tracked on the driving line (its own arc length, heading, curvature). The
+lateral error e and course-angle error are predicted `G_T_PRED` seconds ahead, with the course
+turning at the measured yaw rate (the path lags the yaw by the sideslip build-up, ~0.2 s on this
+car at speed; predicting with r puts that lead back). A curvature command is the line's curvature
+a little ahead plus feedback chosen in the distance domain, e'' = -e/L² - 2ζe'/L with preview
+L = max(L_min, T·v), so the error settles over about one preview length at any speed; a clamped
+integral removes the offset understeer leaves. The command becomes a road-wheel angle through
+the car's steady-state steering map δ(v, a_y), plus yaw-rate damping whose gain is normalised by
+the car's own yaw gain (1/(v·∂δ/∂a_y), with the kinematic slope as a floor so that countersteer
+still acts beyond the car's grip).
+Longitudinal. The acceleration that reaches the profile's speed one preview ahead,
+a = (v_ref(s + Δs)² − v²)/(2Δs), turned into pedal positions by the car's pedal maps; both pedals
+ease off when the sideslip shows the rear letting go.
 """
 
 import numpy as np
 from numba import njit
 
-try:  # the public re-export of the compiled Frenet kernels (track/frenet.py)
-    from promod.track.frenet import eval_line, project_point
-except ImportError:  # pragma: no cover - until track re-exports them again
-    from promod.track._kernels import eval_line, project_point
+from promod.track.frenet import eval_line, project_point
 
 # gains vector entries
 (G_T_PREVIEW, G_L_MIN, G_ZETA, G_T_LEAD, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_K_SPEED,
- G_RATIO, G_MAX_STEER, G_SPEED_OFFSET, G_SPEED_GAIN, G_T_PRED, G_PRED_CAP, G_SLIP_0, G_SLIP_1, G_WB) = range(18)  # fmt: skip
-N_GAINS = 18
+ G_RATIO, G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB) = range(15)  # fmt: skip
+N_GAINS = 15
 # state columns
-C_X, C_Y, C_YAW, C_VX, C_VY, C_R, C_AY = range(7)
+C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
 
 
 @njit(cache=True)
@@ -81,7 +83,7 @@ def _steer_map(v, ay, sv, sa, table):
 
 @njit(cache=True)
 def act_batch(
-    state, cols, dt, cx, cy, ds, length, kappa, v_ref, a_ref, sv, sa, steer_tab,
+    state, dt, cols, cx, cy, ds, length, kappa, v_ref, a_ref, sv, sa, steer_tab,
     pv, thr_lv, a_thr, brk_lv, a_brk, gains, s_line, e_int, out,
 ):  # fmt: skip
     """Inputs for every car into out (B, 3); s_line (line arc length) and e_int are per-car memory."""
@@ -122,8 +124,7 @@ def act_batch(
             ei = -lim
         e_int[b] = ei
         # errors predicted G_T_PRED ahead: the course turns at the yaw rate, which leads the path
-        # the prediction feeds r back with loop gain ≈ 2ζτv/L: capped at G_PRED_CAP
-        tau = min(gains[G_T_PRED], gains[G_PRED_CAP] * lp / (2.0 * gains[G_ZETA] * v))
+        tau = gains[G_T_PRED]
         dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
         e_p = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
         k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
@@ -133,8 +134,9 @@ def act_batch(
         if ay_cmd < 0.0:
             delta = -delta
         # yaw-rate damping with a dimensionless loop gain: the plant's dr/dδ is 1/(v·∂δ/∂a_y)
-        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, max(a_abs - 0.5, 0.0), sv, sa, steer_tab)
-        slope /= a_abs + 0.5 - max(a_abs - 0.5, 0.0)
+        a_lo = max(a_abs - 0.5, 0.0)
+        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, a_lo, sv, sa, steer_tab)
+        slope /= a_abs + 0.5 - a_lo
         # beyond the car's capacity the map is flat; countersteer still needs a yaw-rate lever
         slope = max(slope, gains[G_WB] / (v * v))
         delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r)
@@ -146,10 +148,9 @@ def act_batch(
         out[b, 0] = delta * gains[G_RATIO]
         # longitudinal: the acceleration that reaches the profile's speed one preview ahead
         dsp = max(gains[G_T_SPEED] * v, 2.0)
-        vt = gains[G_SPEED_GAIN] * _interp_periodic(v_ref, ds, length, s + dsp) + gains[G_SPEED_OFFSET]
-        a_cmd = (vt * vt - speed * speed) / (2.0 * dsp) + gains[G_K_SPEED] * (
-            gains[G_SPEED_GAIN] ** 2 * _interp_periodic(a_ref, ds, length, s + dsp)
-        )
+        vt = _interp_periodic(v_ref, ds, length, s + dsp)
+        a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
+        a_cmd += gains[G_K_SPEED] * _interp_periodic(a_ref, ds, length, s + dsp)
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
         # sideslip beyond what steady cornering needs means the rear is letting go: ease off the
         # pedals, as a driver would, to give the rear tires their lateral grip back

@@ -2,11 +2,13 @@
 
 Not a human model: a deterministic line- and speed-tracking controller that makes the pipeline
 run end to end and gives the reference lap of a line (ProMoD's drivers are measured against it).
-It follows a line given as offsets n on the circuit (default: the minimum-curvature line) with
-a preview steering law plus curvature feedforward through the car's own steady-state steering
-map, and tracks the QSS speed profile of that line on a reduced envelope
-(`envelope.scaled(envelope_scale)`) with pedal feedforward from the car's pedal maps plus speed
-feedback. The act step is one compiled call for the whole batch (`drivers/_kernels.py`).
+It follows a line given as offsets n on the circuit (default: the minimum-curvature line) with a
+predictive preview steering law plus curvature feedforward through the car's own steady-state
+steering map, and tracks the QSS speed profile of that line on a reduced envelope
+(`envelope.scaled(envelope_scale)`, with a combined limit `combine_exponent`) through the car's
+pedal maps. Both maps are identified once per car by short batched runs of its model
+(`drivers/_identify.py`). The act step is one compiled call for the whole batch
+(`drivers/_kernels.py`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from promod.drivers import _kernels as K
 from promod.lapsim.envelope import Envelope
 from promod.lapsim.qss import SpeedProfile, lap_time_estimate
 from promod.lines import line_as_circuit
+from promod.lines.min_curvature import min_curvature_line
 from promod.sim.driver import Observation
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleParams
@@ -80,8 +83,6 @@ def identify_car(model: VehicleModel, *, top_speed: float = 90.0) -> CarMaps:
 
 
 def _default_line(circuit: Circuit) -> FloatArray:
-    from promod.lines.min_curvature import min_curvature_line
-
     return np.asarray(min_curvature_line(circuit).n, dtype=float)
 
 
@@ -121,9 +122,6 @@ class BaselineDriver:
     predict_time : float, s
         The lateral and heading errors are predicted this far ahead (course turning at the yaw
         rate), which compensates the lag of the path behind the steering.
-    predict_gain : float
-        Cap on the yaw-rate loop gain that the prediction implies (2ζ·τ·v/L): the prediction
-        time shrinks at speed so that this stays below `predict_gain`.
     slip_release : (float, float), rad
         Oversteer relief: when |sideslip| exceeds the first value (steady cornering needs about
         0.1 rad at the limit), throttle and brake are scaled down, to zero at first + second.
@@ -154,7 +152,6 @@ class BaselineDriver:
         damping: float = 1.5,
         lead_time: float = 0.1,
         predict_time: float = 0.5,
-        predict_gain: float = 5.0,
         slip_release: tuple[float, float] = (0.12, 0.08),
         integral_gain: float = 0.3,
         yaw_gain: float = 0.3,
@@ -178,18 +175,13 @@ class BaselineDriver:
         self.speed_profile: SpeedProfile = lap_time_estimate(self.line, target)
         self.maps = identify_car(model, top_speed=float(min(self.envelope.top_speed, self.envelope.v[-1])))
         fields = tuple(model.state_fields)
-        self._cols = np.array(
-            [fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")]
-            + [fields.index("ay") if "ay" in fields else -1],
-            dtype=np.int64,
-        )
+        self._cols = np.array([fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")], dtype=np.int64)
         g = np.zeros(K.N_GAINS)
         g[K.G_T_PREVIEW], g[K.G_L_MIN], g[K.G_ZETA] = preview_time, min_preview, damping
         g[K.G_T_LEAD], g[K.G_K_INT], g[K.G_INT_MAX] = lead_time, integral_gain, 0.01
         g[K.G_K_YAW], g[K.G_T_SPEED], g[K.G_K_SPEED] = yaw_gain, speed_preview, accel_feedforward
         g[K.G_RATIO], g[K.G_MAX_STEER] = float(model.steering_ratio), float(model.max_steer)
-        g[K.G_SPEED_OFFSET], g[K.G_SPEED_GAIN] = 0.0, 1.0
-        g[K.G_T_PRED], g[K.G_PRED_CAP] = predict_time, predict_gain
+        g[K.G_T_PRED] = predict_time
         g[K.G_SLIP_0], g[K.G_SLIP_1] = slip_release[0], slip_release[1]
         g[K.G_WB] = float(model.wheelbase)
         self._gains = g
@@ -206,20 +198,24 @@ class BaselineDriver:
         self._out = np.zeros((batch, 3))
         self._t_prev = None
         self._dt = 0.02
+        lc, m = self.line, self.maps
+        # everything the compiled law reads besides the state, packed once per run
+        self._args = (
+            self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref, self._a_ref,
+            m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
+            m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._gains, self._s_line,
+            self._e_int, self._out,
+        )  # fmt: skip
 
     def act(self, obs: Observation) -> FloatArray:
         """Inputs (B, 3) for every car; the returned buffer is reused at the next call."""
-        state = obs.state
-        if self._t_prev is None or obs.t <= self._t_prev:  # a new run (or a check's replay)
-            lc = self.line
-            self._s_line[:], _ = lc.to_frenet(state[:, self._cols[0]], state[:, self._cols[1]])
+        state, t, tp = obs.state, obs.t, self._t_prev
+        if tp is None or t <= tp:  # a new run (or a check's replay): locate the cars on the line
+            cols = self._cols
+            self._s_line[:], _ = self.line.to_frenet(state[:, cols[0]], state[:, cols[1]])
             self._e_int[:] = 0.0
         else:
-            self._dt = obs.t - self._t_prev
-        self._t_prev = obs.t
-        lc, m = self.line, self.maps
-        K.act_batch(state, self._cols, self._dt, lc.cx, lc.cy, lc.ds, lc.length, self._kappa,
-                    self._v_ref, self._a_ref, m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
-                    m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._gains, self._s_line,
-                    self._e_int, self._out)  # fmt: skip
+            self._dt = t - tp
+        self._t_prev = t
+        K.act_batch(state, self._dt, *self._args)
         return self._out

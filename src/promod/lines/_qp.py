@@ -1,6 +1,10 @@
 """A sparse primal-dual interior-point solver for the convex QPs of the line optimisers.
 
-    minimise ½ xᵀPx + qᵀx  subject to  G x ≥ h
+    minimise ½ xᵀPx + qᵀx - Σ bᵢ log (G x - h)ᵢ  subject to  G x ≥ h
+
+With b = 0 this is a QP; with b > 0 it is the point at barrier weight b on the interior-point
+method's central path, which the elastic band uses as its boundary repulsion (a potential that is
+infinite at the hard margin and whose force decays as b / distance).
 
 Mehrotra predictor-corrector (Nocedal & Wright, Numerical Optimization, 2nd ed., §16.6) on the
 normal equations (P + Gᵀ S⁻¹Z G) Δx = r, one sparse LU per iteration. The line QPs are very
@@ -28,11 +32,16 @@ def solve_qp(
     h: FloatArray,
     *,
     x0: FloatArray | None = None,
+    barrier: FloatArray | float = 0.0,
     tol: float = 1e-12,
     max_iter: int = 80,
     what: str = "QP",
 ) -> FloatArray:
-    """Minimiser of ½ xᵀPx + qᵀx subject to G x ≥ h (P symmetric PSD; P + GᵀG positive definite).
+    """Minimiser of ½ xᵀPx + qᵀx - Σ bᵢ log (G x - h)ᵢ subject to G x ≥ h.
+
+    P is symmetric positive semi-definite and P + GᵀG positive definite. The tolerance is tight
+    on purpose: the line QPs are nearly flat along long straights (a straight can pivot metres at
+    the cost of ~1e-6 of curvature energy), so a loose stop leaves the line there undetermined.
 
     Parameters
     ----------
@@ -42,6 +51,8 @@ def solve_qp(
     h : ndarray, shape (C,)
     x0 : ndarray, shape (N,), optional
         A start; it need not be feasible.
+    barrier : float or ndarray, shape (C,)
+        Weights b ≥ 0 of the logarithmic barrier on each constraint.
     tol : float
         Relative tolerance on the dual and primal residuals and on the complementarity gap.
 
@@ -57,6 +68,8 @@ def solve_qp(
     gt = sp.csr_array(g.T)
     x = np.zeros(q.size) if x0 is None else np.array(x0, dtype=float)
     m = h.size
+    b = np.broadcast_to(np.asarray(barrier, dtype=float), (m,))
+    barrier_on = bool(np.any(b > 0.0))
     # start: slacks and multipliers of one scale, strictly positive
     s = np.maximum(g @ x - h, 1.0)
     z = np.ones(m)
@@ -71,7 +84,7 @@ def solve_qp(
         if (
             np.abs(r_d).max() <= tol * qnorm
             and np.abs(r_p).max() <= tol * hnorm
-            and mu <= tol * qnorm * hnorm
+            and np.abs(s * z - b).max() <= tol * qnorm * hnorm
         ):
             return x
         w = z / s
@@ -87,12 +100,16 @@ def solve_qp(
             dz = -(r_c + z * ds) / s
             return dx, ds, dz
 
-        # predictor (affine scaling), then Mehrotra's centring and second-order correction
-        dx, ds, dz = direction(s * z)
-        a_aff = min(_max_step(s, ds), _max_step(z, dz))
-        mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / m
-        sigma = (mu_aff / mu) ** 3
-        dx, ds, dz = direction(s * z + ds * dz - sigma * mu)
+        if barrier_on:
+            # path following to the barrier's central point: Newton on s∘z = max(μ/10, b)
+            dx, ds, dz = direction(s * z - np.maximum(0.1 * mu, b))
+        else:
+            # predictor (affine scaling), then Mehrotra's centring and second-order correction
+            dx, ds, dz = direction(s * z)
+            a_aff = min(_max_step(s, ds), _max_step(z, dz))
+            mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / m
+            sigma = (mu_aff / mu) ** 3
+            dx, ds, dz = direction(s * z + ds * dz - sigma * mu)
         a = min(1.0, _FRACTION * min(_max_step(s, ds), _max_step(z, dz)))  # one step: QP
         x = x + a * dx
         s = s + a * ds

@@ -58,20 +58,29 @@ def min_curvature_line(
     corr = corridor(circuit, margin, step)
     _, _, a2, b2 = difference_operators(corr)
     g, h = corr.box()
-    basis = corr.basis
     coef = np.zeros(corr.n_coef)
     for _ in range(int(iterations)):
-        n = corr.offsets(coef)
-        b, a = _linear_curvature(corr, n, a2, b2)
-        w = corr.ds * np.hypot(*_tangent(corr, n).T)  # Δs of the line at each knot
-        bs = sp.csr_array(b @ basis)
-        bw = sp.diags_array(w) @ bs
-        p = 2.0 * (bs.T @ bw)
-        q = 2.0 * (bw.T @ a)
+        p, q = curvature_terms(corr, coef, a2, b2)
         scale = 1.0 / max(float(np.abs(p.diagonal()).max()), 1e-300)
         coef = solve_qp(p * scale, q * scale, g, h, x0=coef, what=f"{circuit.name} mincurv")
     n = np.clip(corr.offsets(coef), corr.lo, corr.hi)  # round-off only: the QP holds the bounds
     return DrivingLine(circuit.name, "mincurv", n, margin=float(margin))
+
+
+def curvature_terms(
+    corr: Corridor, coef: FloatArray, a2: sp.csr_array, b2: FloatArray
+) -> tuple[sp.csr_array, FloatArray]:
+    """(P, q) with ½ cᵀPc + qᵀc = Σ_k κ_k² Δs_k + const, κ linearised about the line `coef`.
+
+    Δs_k is the line's own length per knot; κ_k = (P'_k × P''_k) / |P'_k|³ by central
+    differences, with P' frozen at the line `coef` and P'' affine in the offsets (TUM's IQP).
+    """
+    n = corr.offsets(coef)
+    b, a = _linear_curvature(corr, n, a2, b2)
+    w = corr.ds * np.hypot(*_tangent(corr, n).T)  # Δs of the line at each knot
+    bs = sp.csr_array(b @ corr.basis)
+    bw = sp.diags_array(w) @ bs
+    return sp.csr_array(2.0 * (bs.T @ bw)), 2.0 * (bw.T @ a)
 
 
 def _tangent(corr: Corridor, n: FloatArray) -> FloatArray:

@@ -9,10 +9,7 @@ number of cars still driving returned; no allocation, no raise.
 import numpy as np
 from numba import njit
 
-try:  # the public re-export of the compiled Frenet kernels (track/frenet.py)
-    from promod.track.frenet import eval_line, project_point
-except ImportError:  # pragma: no cover - until track re-exports them again
-    from promod.track._kernels import eval_line, project_point
+from promod.track.frenet import eval_line, project_point
 
 # rows of the per-car float buffer `fcar` (each row contiguous, shape (B,))
 F_S, F_N, F_PROG, F_LAP_T0, F_STALL, F_FAIL_S = 0, 1, 2, 3, 4, 5

@@ -186,6 +186,7 @@ def simulate_laps(
                      criteria.stall_speed, criteria.stall_time, max_lap])  # fmt: skip
     w_left = np.ascontiguousarray(circuit.w_left, dtype=float)
     w_right = np.ascontiguousarray(circuit.w_right, dtype=float)
+    cx, cy, ds_knot, length = circuit.cx, circuit.cy, circuit.ds, circuit.length
 
     k_max = int(np.ceil(laps * max_lap / dt)) + 2
     expected = profile.lap_time if profile is not None else circuit.length / max(float(v0.mean()), 10.0)
@@ -201,27 +202,28 @@ def simulate_laps(
     o_state, o_s, o_n, o_lap, o_prog, o_active = views
 
     driver.reset(batch, rng=rng)
+    act, advance_into = driver.act, model.advance_into
     total = laps * circuit.length
     report_every = max(int(round(2.0 / dt)), 1)
     k = 0
     for k in range(k_max):
         t = k * dt
         obs = Observation(o_state, o_s, o_n, t, circuit, o_lap, o_prog, o_active)
-        u = driver.act(obs)
+        u = act(obs)
         if k == 0:
             u = np.asarray(u)
             if u.shape != (batch, 3):
                 raise ValueError(f"driver.act returned shape {u.shape}, expected ({batch}, 3)")
         u = np.ascontiguousarray(u, dtype=np.float64)
-        model.advance_into(state, u, n_sub, new_state)
+        advance_into(state, u, n_sub, new_state)
         if k >= capacity:
             capacity = min(k_max, int(capacity * 1.5) + 64)
             grown = np.empty((K.N_TRACE, batch, capacity))
             grown[:, :, :k] = trace[:, :, :k]
             trace = grown
-        n_active = K.update(k, t + dt, dt, state, new_state, u, idx, circuit.cx, circuit.cy,
-                            circuit.ds, circuit.length, w_left, w_right, crit, laps, fcar, icar,
-                            active, lap_end_t, lap_first, trace)  # fmt: skip
+        n_active = K.update(k, t + dt, dt, state, new_state, u, idx, cx, cy, ds_knot, length,
+                            w_left, w_right, crit, laps, fcar, icar, active, lap_end_t, lap_first,
+                            trace)  # fmt: skip
         if n_active == 0:
             break
         if progress is not None and k % report_every == 0:

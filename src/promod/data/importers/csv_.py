@@ -1,0 +1,117 @@
+"""CSV logs: one header row of channel names, one row per time stamp, empty cells where a channel
+was not logged (channels at lower rates). Read with pyarrow; time stamps in seconds,
+milliseconds or ISO-8601 (all with or all without a UTC offset).
+"""
+
+from __future__ import annotations
+
+import csv
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from promod._types import FloatArray
+from promod.data.importers.grid import RawChannel, check_time
+from promod.data.importers.mapping import LogMapping
+from promod.errors import DataError
+
+__all__ = ["read_csv"]
+
+HOLD_FIELDS = ("gear", "lap")
+
+
+def _header(file: Path, mapping: LogMapping) -> list[str]:
+    try:
+        with file.open(newline="", encoding="utf-8-sig") as fh:
+            for _ in range(mapping.skip_rows):
+                fh.readline()
+            row = next(csv.reader([fh.readline()], delimiter=mapping.delimiter), [])
+    except OSError as exc:
+        raise DataError(f"{file}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{file}: not a UTF-8 text file (is it a CSV log?)") from None
+    names = [c.strip() for c in row]
+    if not any(names):
+        raise DataError(f"{file}: no header row of channel names (skip_rows = {mapping.skip_rows})")
+    return names
+
+
+def _unique(names: list[str]) -> list[str]:
+    """Header names made unique (repeats of unmapped names get a suffix) for pyarrow."""
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}\x00{seen[n]}")
+    return out
+
+
+def _parse_time(col: pa.ChunkedArray, fmt: str, file: Path, channel: str) -> FloatArray:
+    if fmt != "iso8601":
+        t = col.to_numpy(zero_copy_only=False).astype(float)
+        return t / 1000.0 if fmt == "milliseconds" else t
+    stamps = []
+    for i, text in enumerate(col.to_pylist()):
+        try:
+            stamps.append(datetime.fromisoformat(text.strip()))
+        except (AttributeError, ValueError):
+            raise DataError(
+                f"{file}: time channel '{channel}': row {i} {text!r} is not an ISO-8601 time stamp"
+            ) from None
+    aware = {d.tzinfo is not None for d in stamps}
+    if len(aware) > 1:
+        raise DataError(f"{file}: time channel '{channel}': mixes stamps with and without UTC offset")
+    if not stamps:
+        return np.empty(0)
+    t0 = stamps[0]
+    return np.array([(d - t0).total_seconds() for d in stamps])
+
+
+def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
+    """The mapped channels of a CSV log, raw values (no unit conversion yet), NaN for empty cells.
+
+    Raises
+    ------
+    DataError
+        Unreadable file, a mapped channel or the time channel missing or ambiguous, a non-numeric
+        cell, or bad time stamps (non-finite, not monotonic, not ISO-8601).
+    """
+    names = _header(file, mapping)
+    sources = mapping.sources()
+    wanted = {"time": mapping.time.channel} | {f: ch.name for f, ch in sources.items()}
+    for field, name in wanted.items():
+        what = "the time channel" if field == "time" else f"mapped to {field}"
+        if name not in names:
+            listed = ", ".join(repr(n) for n in names[:30])
+            raise DataError(f"{file}: channel '{name}' ({what}) not in the file; it has {listed}")
+        if names.count(name) > 1:
+            raise DataError(f"{file}: channel '{name}' ({what}) appears {names.count(name)} times")
+    iso = mapping.time.format == "iso8601"
+    types = {n: pa.float64() for n in wanted.values()}
+    types[mapping.time.channel] = pa.string() if iso else pa.float64()
+    try:
+        table = pacsv.read_csv(
+            file,
+            read_options=pacsv.ReadOptions(
+                skip_rows=mapping.skip_rows + 1, column_names=_unique(names),
+                skip_rows_after_names=mapping.skip_rows_after_header, encoding="utf8",
+            ),
+            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
+            convert_options=pacsv.ConvertOptions(
+                include_columns=list(dict.fromkeys(wanted.values())), column_types=types,
+                strings_can_be_null=True,
+            ),
+        )  # fmt: skip
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        msg = str(exc).splitlines()[0]
+        raise DataError(f"{file}: {msg}") from None
+    t = _parse_time(table.column(mapping.time.channel), mapping.time.format, file, mapping.time.channel)
+    check_time(t, str(file), mapping.time.channel)
+    out = []
+    for field, ch in sources.items():
+        values = table.column(ch.name).to_numpy(zero_copy_only=False).astype(float)
+        out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS))
+    return out
