@@ -9,6 +9,7 @@ brake pressure in bar, lateral acceleration in g, yaw rate in deg/s, GPS at a lo
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
@@ -19,6 +20,7 @@ import pytest
 from promod.data import LapRecord
 from promod.data.importers import enu_to_geodetic
 from promod.data.importers.units import G0
+from promod.errors import DataError
 
 R_CAR = 98.0  # m
 SPEED = 30.0  # m/s
@@ -182,3 +184,11 @@ def make_lap(lap: int = 1, *, n: int = 200, driver: str = "alice", track: str = 
         samples={"t": t, "s": 25.0 * t, "x": np.cos(t), "y": np.sin(t), "vx": np.full(n, 25.0),
                  "throttle": t / t[-1], "gear": np.where(t < 1.0, 3.0, 4.0)},
     )  # fmt: skip
+
+
+@contextmanager
+def one_line_error(match: str):
+    """Expect a DataError matching `match` whose message is one line (the CLI prints it as is)."""
+    with pytest.raises(DataError, match=match) as err:
+        yield err
+    assert "\n" not in str(err.value), str(err.value)

@@ -6,17 +6,28 @@ test_backends.py pattern); format-specific failure modes have their own tests at
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose, assert_array_equal
-
 from data_helpers import (
-    LAP_TIME, ORIGIN, R_CAR, RATIO, SPEED, THETA0, WHEELBASE, circle_log, truth, write_csv,
+    LAP_TIME,
+    ORIGIN,
+    R_CAR,
+    RATIO,
+    SPEED,
+    THETA0,
+    WHEELBASE,
+    circle_log,
+    one_line_error,
+    truth,
+    write_csv,
     write_mdf,
 )  # fmt: skip
+from numpy.testing import assert_allclose, assert_array_equal
+
 from promod.data import Dataset, import_log, read_log
 from promod.data.importers import enu_to_geodetic
-from promod.errors import DataError
 from promod.track import circle_circuit, wrap_ds
 
 FORMATS = ("csv", "mdf")
@@ -52,6 +63,7 @@ def test_import_recovers_the_circle(save, write_mapping, tmp_path, split):
     tol = 0.051 if split == "column" else 1e-3
     assert out["laps"] == 3 and out["partial_laps"] == 2 and out["gap_laps"] == 0
     assert_allclose(out["lap_time_s"], LAP_TIME, atol=tol)
+    json.dumps(out)
     data = Dataset.open(tmp_path / "ds")
     assert data.drivers == ["Test Driver"] and data.tracks == ["circle"]
     laps = data.laps()
@@ -145,7 +157,7 @@ def test_short_dropout_is_interpolated(save, write_mapping, tmp_path):
 
 def test_gap_error_mode(save, write_mapping):
     log = circle_log().drop(30.0, 31.2)
-    with pytest.raises(DataError, match=r"channel '\w+' \(\w+\) has no data for 1\.\d+ s from t = 29\.9"):
+    with one_line_error(r"channel '\w+' \(\w+\) has no data for 1\.\d+ s from t = 29\.9"):
         read_log(save(log), write_mapping(on_gap="error"), track=CIRCLE)
 
 
@@ -153,7 +165,7 @@ def test_gap_error_mode(save, write_mapping):
 
 
 def test_missing_mapped_channel(save, write_mapping, tmp_path):
-    with pytest.raises(DataError, match=r"log\.\w+: channel 'Speedo' \(mapped to vx\) not in the file"):
+    with one_line_error(r"log\.\w+: channel 'Speedo' \(mapped to vx\) not in the file"):
         import_log(save(circle_log()), write_mapping(speed="Speedo"), tmp_path / "ds")
     assert not (tmp_path / "ds").exists()
 
@@ -161,29 +173,29 @@ def test_missing_mapped_channel(save, write_mapping, tmp_path):
 def test_channel_without_data(save, write_mapping):
     log = circle_log()
     log = log.with_values("Speed", np.full(log.channels["Speed"][0].size, np.nan))
-    with pytest.raises(DataError, match=r"channel 'Speed' \(vx\) has 0 finite values"):
+    with one_line_error(r"channel 'Speed' \(vx\) has 0 finite values"):
         read_log(save(log), write_mapping())
 
 
 def test_no_lap_found(save, write_mapping, tmp_path):
-    with pytest.raises(DataError, match=r"no lap found: 1 crossings of the track's s = 0"):
+    with one_line_error(r"log\.\w+: no lap found: 1 crossings of the track's s = 0, no complete lap"):
         import_log(save(circle_log(laps=0.9)), write_mapping(laps=LINE_SPLIT), tmp_path / "ds",
                    track=CIRCLE)  # fmt: skip
     assert not (tmp_path / "ds").exists()
 
 
 def test_no_lap_found_by_column(save, write_mapping):
-    with pytest.raises(DataError, match=r"no lap found: 1 lap column 'Lap'"):
+    with one_line_error(r"log\.\w+: no lap found: 1 lap changes in column 'Lap', no complete lap"):
         read_log(save(circle_log(laps=0.9)), write_mapping())
 
 
 def test_unknown_unit(save, write_mapping):
-    with pytest.raises(DataError, match=r"mapping\.toml: channels\.vx\.unit: unknown unit 'furlong' for vx"):
+    with one_line_error(r"mapping\.toml: channels\.vx\.unit: unknown unit 'furlong' for vx"):
         read_log(save(circle_log()), write_mapping(speed_unit="furlong"))
 
 
 def test_wrong_pedal_unit(save, write_mapping):
-    with pytest.raises(DataError, match=r"channel 'Throttle' \(throttle\) spans 40\.\.74\.\d+ after converting from .0\.\.1., not 0\.\.1: check its unit"):
+    with one_line_error(r"channel 'Throttle' \(throttle\) spans 40\.\.74\.\d+ after converting from .0\.\.1., not 0\.\.1: check its unit"):
         read_log(save(circle_log()), write_mapping(throttle_unit="0..1"))
 
 
@@ -194,7 +206,7 @@ def test_duplicate_time_stamps_are_dropped(tmp_path, write_mapping):
     dup = lines[:500] + [lines[499]] + lines[500:]  # a repeated row (same stamp, same values)
     path.write_text("\n".join(dup) + "\n")
     again = read_log(path, write_mapping(laps=LINE_SPLIT), track=CIRCLE)
-    for a, b in zip(ref, again):
+    for a, b in zip(ref, again, strict=True):
         assert_array_equal(a.samples["s"], b.samples["s"])
 
 
@@ -203,7 +215,18 @@ def test_non_monotonic_time(tmp_path, write_mapping):
     lines = path.read_text().splitlines()
     lines[100], lines[101] = lines[101], lines[100]
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(DataError, match=r"log\.csv: time channel 'Time' is not monotonic: row 100"):
+    with one_line_error(r"log\.csv: time channel 'Time' is not monotonic: row 100"):
+        read_log(path, write_mapping())
+
+
+def test_non_monotonic_mdf_time_stamps(tmp_path, write_mapping):
+    log = circle_log()
+    t, v, u = log.channels["Speed"]
+    t = t.copy()
+    t[[200, 201]] = t[[201, 200]]
+    log.channels["Speed"] = (t, v, u)
+    path = write_mdf(log, tmp_path / "log.mf4")
+    with one_line_error(r"log\.mf4: time channel 'Speed \(time stamps\)' is not monotonic: row 201"):
         read_log(path, write_mapping())
 
 
@@ -212,7 +235,7 @@ def test_bad_iso_time_stamp(tmp_path, write_mapping):
     text = path.read_text().splitlines()
     text[10] = "yesterday" + text[10][text[10].index(","):]
     path.write_text("\n".join(text) + "\n")
-    with pytest.raises(DataError, match=r"time channel 'Time': row 9 'yesterday' is not an ISO-8601"):
+    with one_line_error(r"time channel 'Time': row 9 'yesterday' is not an ISO-8601"):
         read_log(path, write_mapping())
 
 
@@ -227,19 +250,19 @@ def test_seconds_time_stamps(tmp_path, write_mapping):
 def test_non_numeric_cell(tmp_path, write_mapping):
     path = write_csv(circle_log(), tmp_path / "log.csv")
     path.write_text(path.read_text().replace(",108.0,", ",fast,", 1))
-    with pytest.raises(DataError, match=r"log\.csv: .*Speed.*fast|log\.csv: .*fast"):
+    with one_line_error(r"log\.csv: .*Speed.*fast|log\.csv: .*fast"):
         read_log(path, write_mapping())
 
 
 def test_line_split_needs_a_track_or_a_line(save, write_mapping):
-    with pytest.raises(DataError, match=r"laps\.method = 'line' needs a track"):
+    with one_line_error(r"laps\.method = 'line' needs a track"):
         read_log(save(circle_log()), write_mapping(laps=LINE_SPLIT))
 
 
 def test_existing_output_needs_overwrite(save, write_mapping, tmp_path):
     log, mapping = save(circle_log()), write_mapping()
     import_log(log, mapping, tmp_path / "ds")
-    with pytest.raises(DataError, match=r"ds: already exists; pass overwrite=True"):
+    with one_line_error(r"ds: already exists; pass overwrite=True"):
         import_log(log, mapping, tmp_path / "ds")
     out = import_log(log, mapping, tmp_path / "ds", overwrite=True, meta={"driver": "B"})
     assert out["laps"] == 3 and Dataset.open(tmp_path / "ds").drivers == ["B"]
@@ -248,12 +271,12 @@ def test_existing_output_needs_overwrite(save, write_mapping, tmp_path):
 def test_unknown_format(tmp_path, write_mapping):
     path = tmp_path / "log.xyz"
     path.write_text("Time\n0\n")
-    with pytest.raises(DataError, match=r"log\.xyz: unknown log format '\.xyz'"):
+    with one_line_error(r"log\.xyz: unknown log format '\.xyz'"):
         read_log(path, write_mapping())
 
 
 def test_unreadable_mdf(tmp_path, write_mapping):
     path = tmp_path / "log.mf4"
     path.write_bytes(b"not an MDF file at all" * 10)
-    with pytest.raises(DataError, match=r"log\.mf4: not a readable MDF file"):
+    with one_line_error(r"log\.mf4: not a readable MDF file"):
         read_log(path, write_mapping())

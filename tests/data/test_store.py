@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
+import promod.data._atomic as _atomic
 import promod.data.store as store
 from promod.data import SAMPLE_FIELDS, Dataset, LapRecord, dataset_info, write_dataset
 from promod.errors import DataError
@@ -122,7 +123,7 @@ def test_write_from_a_table(tmp_path):
 def test_dataset_info(tmp_path):
     times = [100.0, 100.4, 100.2, 99.8, 100.6]
     records = [make_lap(k, completed=True) for k in range(5)]
-    records = [LapRecord(**{**r.meta, "lap_time": lt}, samples=r.samples) for r, lt in zip(records, times)]
+    records = [LapRecord(**{**r.meta, "lap_time": lt}, samples=r.samples) for r, lt in zip(records, times, strict=True)]
     records.append(make_lap(9, completed=False))
     records.append(make_lap(0, driver="bob", completed=False))
     info = dataset_info(write_dataset(tmp_path / "ds", records, MANIFEST))
@@ -148,7 +149,7 @@ def _entries(parent: Path) -> list[str]:
     return sorted(p.name for p in parent.iterdir())
 
 
-@pytest.mark.parametrize("stage", ["_write_parquet", "_write_manifest", "_fsync_tree"])
+@pytest.mark.parametrize("stage", ["_write_parquet", "_write_manifest", "fsync_tree"])
 def test_failed_write_leaves_the_old_dataset(old, monkeypatch, stage):
     real = getattr(store, stage)
 
@@ -174,7 +175,7 @@ def test_failed_first_write_leaves_nothing(tmp_path, monkeypatch):
 @pytest.mark.parametrize("exchange", [True, False])
 def test_overwrite_replaces(old, monkeypatch, exchange):
     if not exchange:
-        monkeypatch.setattr(store, "_exchange", lambda a, b: False)  # two-rename fallback
+        monkeypatch.setattr(_atomic, "exchange", lambda a, b: False)  # two-rename fallback
     write_dataset(old, [make_lap(7, driver="zoe")], MANIFEST, overwrite=True)
     data = Dataset.open(old)
     assert data.drivers == ["zoe"] and [r.lap for r in data.laps()] == [7]

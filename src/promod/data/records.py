@@ -99,7 +99,7 @@ class LapRecord:
     def to_table(self) -> pa.Table:
         """The lap as rows of `SCHEMA` (T rows)."""
         n = len(self)
-        cols = {name: pa.array([getattr(self, name)] * n, SCHEMA.field(name).type) for name in LAP_FIELDS}
+        cols = {f: pa.array([getattr(self, f)] * n, SCHEMA.field(f).type) for f in LAP_FIELDS}
         for name in FLOAT_FIELDS:
             cols[name] = pa.array(self.samples[name], pa.float64())
         gear = self.samples["gear"]
@@ -174,7 +174,7 @@ class LapData(LapRecord):
         s = self.samples["s"]
         idx = np.flatnonzero(np.isfinite(s))
         if idx.size < 2:
-            raise DataError(f"lap {self.lap} of {self.driver!r}: fewer than 2 samples with finite s")
+            raise DataError(f"lap {self.lap} of {self.driver!r}: < 2 samples with finite s")
         period = self.track_length if np.isfinite(self.track_length) else None
         s_u = _unwrap_nan(s, period)[idx] if period else s[idx]
         drop = np.max(np.maximum.accumulate(s_u) - s_u)

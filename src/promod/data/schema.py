@@ -44,32 +44,53 @@ class Column:
 
 COLUMNS: tuple[Column, ...] = (
     # lap metadata: constant within a lap
-    Column("session", pa.string(), "-", "Session id (one log file, one simulation run or one car of it)."),
+    Column("session", pa.string(), "-",
+           "Session id (one log file, one simulation run or one car of it)."),
     Column("driver", pa.string(), "-", "Driver name; a hive partition key (`driver=NAME/`)."),
     Column("track", pa.string(), "-", "Circuit name; a hive partition key (`track=NAME/`)."),
     Column("vehicle", pa.string(), "-", "Vehicle preset or car name."),
     Column("setup_id", pa.string(), "-", "Setup id of the vehicle."),
-    Column("lap", pa.int32(), "-", "Lap number, unique within (session, driver, track, vehicle, setup_id)."),
-    Column("completed", pa.bool_(), "-", "True for a clean lap, start line to start line with no data gap."),
+    Column("lap", pa.int32(), "-",
+           "Lap number, unique within (session, driver, track, vehicle, setup_id)."),
+    Column("completed", pa.bool_(), "-",
+           "True for a clean lap, start line to start line with no data gap."),
     Column("lap_time", pa.float64(), "s", "Start-line to start-line time; NaN unless completed."),
-    Column("track_length", pa.float64(), "m", "Lap length of the track's reference line (the period of `s`); NaN when `s` is distance travelled (no track associated)."),
+    Column("track_length", pa.float64(), "m",
+           "Lap length of the track's reference line (the period of `s`); NaN when `s` is "
+           "distance travelled (no track associated)."),
     # samples
-    Column("t", pa.float64(), "s", "Time since the lap began (the start-line crossing, interpolated between samples; the log's first sample for a lap the log starts inside). Strictly increasing within a lap."),
-    Column("s", pa.float64(), "m", "Distance along the track's reference line, wrapping at `track_length`; without a track, distance travelled since the lap began."),
-    Column("n", pa.float64(), "m", "Lateral offset from the reference line, > 0 left of the driving direction; NaN without a track."),
-    Column("x", pa.float64(), "m", "Position, east (GPS logs: local tangent plane, see importers)."),
+    Column("t", pa.float64(), "s",
+           "Time since the lap began (the start-line crossing, interpolated between samples; the "
+           "log's first sample for a lap the log starts inside). Strictly increasing within a "
+           "lap."),
+    Column("s", pa.float64(), "m",
+           "Distance along the track's reference line, wrapping at `track_length`; without a "
+           "track, distance travelled since the lap began."),
+    Column("n", pa.float64(), "m",
+           "Lateral offset from the reference line, > 0 left of the driving direction; NaN "
+           "without a track."),
+    Column("x", pa.float64(), "m",
+           "Position, east (GPS logs: local tangent plane, see importers)."),
     Column("y", pa.float64(), "m", "Position, north."),
-    Column("psi", pa.float64(), "rad", "Yaw angle, counter-clockwise from +x (continuous, not wrapped)."),
-    Column("vx", pa.float64(), "m/s", "Body-frame longitudinal velocity."),
+    Column("psi", pa.float64(), "rad",
+           "Yaw angle, counter-clockwise from +x (continuous, not wrapped); course over ground "
+           "when a log has no heading channel."),
+    Column("vx", pa.float64(), "m/s",
+           "Body-frame longitudinal velocity (speed over ground when a log has no speed channel)."),
     Column("vy", pa.float64(), "m/s", "Body-frame lateral velocity, > 0 to the left."),
     Column("r", pa.float64(), "rad/s", "Yaw rate, > 0 counter-clockwise."),
     Column("ax", pa.float64(), "m/s²", "Body-frame longitudinal acceleration."),
     Column("ay", pa.float64(), "m/s²", "Body-frame lateral acceleration, > 0 to the left."),
-    Column("steer", pa.float64(), "rad", "Steering-wheel angle (road-wheel angle × steering ratio), > 0 to the left."),
+    Column("steer", pa.float64(), "rad",
+           "Steering-wheel angle (road-wheel angle × steering ratio), > 0 to the left."),
     Column("throttle", pa.float64(), "0..1", "Throttle pedal position."),
-    Column("brake", pa.float64(), "0..1", "Brake pedal (or brake pressure / configured maximum pressure)."),
-    Column("gear", pa.int16(), "-", "Engaged gear; null when unknown (read back as NaN).", nullable=True),
-    Column("gap", pa.bool_(), "-", "True where a logged channel had no data within the importer's gap limit; the sample's values from that channel are NaN."),
+    Column("brake", pa.float64(), "0..1",
+           "Brake pedal (or brake pressure / configured maximum pressure)."),
+    Column("gear", pa.int16(), "-", "Engaged gear; null when unknown (read back as NaN).",
+           nullable=True),
+    Column("gap", pa.bool_(), "-",
+           "True where a logged channel had no data within the importer's gap limit; the "
+           "sample's values from that channel are NaN."),
 )  # fmt: skip
 
 #: The pyarrow schema of a dataset's rows (all columns, in this order).
@@ -109,6 +130,26 @@ def schema_markdown() -> str:
         "or NaN; `completed` ⇔ `lap_time` finite and > 0; lap fields constant within a lap; "
         "lap keys unique.",
         "",
+        "## Imported logs (`promod.data.importers`)",
+        "",
+        "- Channels are resampled onto a uniform grid at `sampling.rate_hz` (default 50 Hz) over "
+        "the time in which every mapped channel has data. A grid point between two samples of a "
+        "channel at most `sampling.max_gap_s` apart (default 0.5 s) is interpolated (linearly; "
+        "gear holds the earlier value). Inside a longer hole the channel's value is "
+        "NaN and the row's `gap` is true, and the lap holding it is stored with `completed` = "
+        "false and `lap_time` NaN (or, with `on_gap = \"error\"`, the import fails).",
+        "- Repairs: empty/NaN cells are missing samples; of duplicate time stamps the first finite "
+        "value is kept; pedal values within 0.05 outside 0..1 are clipped (further is an error).",
+        "- GPS: WGS84 latitude/longitude → east/north of the tangent plane at the first fix (or "
+        "`position.origin`); the plane shortens a distance d from the origin by ≈ d³/(6R²) "
+        "(< 1 mm within 5 km); ignoring altitude moves a point by ≈ Δh·d/R (≈ 2 cm for 50 m of "
+        "climb 2 km away).",
+        "- Laps: by a lap-number column (a lap starts at the first sample with its number; "
+        "the first and last runs are partial), or by crossing the track's s = 0 or a configured "
+        "line (crossing times interpolated). Only laps bounded by two crossings and free of gaps "
+        "are completed. Without a track, `s` is distance travelled since the lap began and `n` is "
+        "NaN; a log with no completed lap is an error.",
+        "",
     ]
     return "\n".join(lines)
 
@@ -137,7 +178,9 @@ def conform_table(table: pa.Table, where: str = "table") -> pa.Table:
     missing = [c.name for c in COLUMNS if c.name not in names]
     extra = sorted(names - set(SCHEMA.names))
     if missing or extra:
-        raise DataError(f"{where}: columns do not match the schema: missing {missing}, extra {extra}")
+        raise DataError(
+            f"{where}: columns do not match the schema: missing {missing}, extra {extra}"
+        )
     cols = []
     for c in COLUMNS:
         col = table.column(c.name)
@@ -150,7 +193,9 @@ def conform_table(table: pa.Table, where: str = "table") -> pa.Table:
         try:
             col = col.cast(c.type)
         except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
-            raise DataError(f"{where}: column '{c.name}' cannot be read as {c.type}: {exc}") from None
+            msg = str(exc).splitlines()[0]
+            where_col = f"{where}: column '{c.name}'"
+            raise DataError(f"{where_col} cannot be read as {c.type}: {msg}") from None
         if not c.nullable and col.null_count:
             raise DataError(f"{where}: column '{c.name}' has {col.null_count} null values")
         cols.append(col)

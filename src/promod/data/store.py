@@ -10,11 +10,9 @@ else by two renames (a crash between them leaves the old dataset at ``.NAME.old-
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import shutil
-import sys
 import uuid
 from collections.abc import Iterable, Sequence
 from datetime import datetime, timezone
@@ -28,9 +26,15 @@ import pyarrow.compute as pc
 import pyarrow.dataset as pads
 
 from promod import __version__
+from promod.data._atomic import fsync_tree, replace_dir
 from promod.data.records import LapData, LapRecord
 from promod.data.schema import (
-    FORMAT_VERSION, LAP_FIELDS, LAP_KEYS, SAMPLE_FIELDS, SCHEMA, conform_table,
+    FORMAT_VERSION,
+    LAP_FIELDS,
+    LAP_KEYS,
+    SAMPLE_FIELDS,
+    SCHEMA,
+    conform_table,
 )  # fmt: skip
 from promod.errors import DataError
 
@@ -104,8 +108,8 @@ def write_dataset(
         tmp.mkdir()
         _write_parquet(table, tmp)
         _write_manifest(tmp, full)
-        _fsync_tree(tmp)
-        _replace_dir(tmp, path)
+        fsync_tree(tmp)
+        replace_dir(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -201,8 +205,8 @@ class Dataset:
         bounds = _lap_bounds(table)
         cols = {n: _as_numpy(table.column(n)) for n in SCHEMA.names}
         out = []
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            meta = {n: cols[n][a].item() if hasattr(cols[n][a], "item") else cols[n][a] for n in LAP_FIELDS}
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            meta = {n: _scalar(cols[n][a]) for n in LAP_FIELDS}
             out.append(LapData(**meta, samples={n: cols[n][a:b] for n in SAMPLE_FIELDS}))
         return out
 
@@ -221,7 +225,8 @@ def dataset_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     data = Dataset.open(path)
     table = data.table(columns=list(LAP_FIELDS))
     bounds = _lap_bounds(table)[:-1]
-    laps = {n: _as_numpy(table.column(n))[bounds] for n in ("driver", "track", "completed", "lap_time")}
+    names = ("driver", "track", "completed", "lap_time")
+    laps = {n: _as_numpy(table.column(n))[bounds] for n in names}
     stats: dict[str, dict[str, dict[str, Any]]] = {}
     for drv in data.drivers:
         for trk in data.tracks:
@@ -252,6 +257,11 @@ def _lap_time_stats(times: np.ndarray) -> dict[str, Any]:
     }
 
 
+def _scalar(value: Any) -> Any:
+    """A numpy scalar as the Python value (str, int, float, bool)."""
+    return value.item() if hasattr(value, "item") else value
+
+
 def _as_numpy(col: pa.ChunkedArray) -> np.ndarray:
     if pa.types.is_integer(col.type) and col.null_count:
         return pc.cast(col, pa.float64()).fill_null(np.nan).to_numpy()
@@ -280,7 +290,8 @@ def _collect(laps: Iterable[LapRecord] | pa.Table) -> pa.Table:
         parts, seen = [], set()
         for rec in laps:
             if not isinstance(rec, LapRecord):
-                raise DataError(f"write_dataset: expected LapRecord items, got {type(rec).__name__}")
+                what = type(rec).__name__
+                raise DataError(f"write_dataset: expected LapRecord items, got {what}")
             if rec.key in seen:
                 raise DataError(f"write_dataset: duplicate lap {rec.key}")
             seen.add(rec.key)
@@ -309,7 +320,9 @@ def _check_laps(table: pa.Table) -> None:
     if bad.size:
         row = table.slice(int(bad[0]), 1).to_pylist()[0]
         key = tuple(row[k] for k in LAP_KEYS)
-        raise DataError(f"lap {key}: t is not strictly increasing at t = {row['t']} s (or duplicate lap)")
+        raise DataError(
+            f"lap {key}: t is not strictly increasing at t = {row['t']} s (or duplicate lap)"
+        )
     for name in ("completed", "lap_time", "track_length"):
         a = table.column(name).to_numpy(zero_copy_only=False)
         differs = (a[1:] != a[:-1]) & ~(_isnan(a[1:]) & _isnan(a[:-1]))
@@ -328,7 +341,7 @@ def _full_manifest(table: pa.Table, manifest: dict[str, Any], path: Path) -> dic
     drv, trk = (table.column(k).to_numpy(zero_copy_only=False)[bounds] for k in ("driver", "track"))
     done = table.column("completed").to_numpy(zero_copy_only=False)[bounds]
     by: dict[str, dict[str, dict[str, int]]] = {}
-    for d, t, c in zip(drv, trk, done):
+    for d, t, c in zip(drv, trk, done, strict=True):
         entry = by.setdefault(d, {}).setdefault(t, {"laps": 0, "completed": 0})
         entry["laps"] += 1
         entry["completed"] += int(c)
@@ -360,56 +373,3 @@ def _write_parquet(table: pa.Table, directory: Path) -> None:
 def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
     text = json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False)
     (directory / MANIFEST_NAME).write_text(text + "\n", encoding="utf-8")
-
-
-def _fsync_tree(root: Path) -> None:
-    """Flush every file and directory under root to disk (so the rename publishes whole data)."""
-    for dirpath, _, files in os.walk(root):
-        for name in files:
-            fd = os.open(os.path.join(dirpath, name), os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-        _fsync_dir(dirpath)
-
-
-def _fsync_dir(path: str | Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory handles
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-def _replace_dir(src: Path, dst: Path) -> None:
-    """Move directory src to dst, replacing a dataset at dst atomically where the OS allows."""
-    if not (dst.exists() or dst.is_symlink()):
-        os.rename(src, dst)
-    elif _exchange(src, dst):  # src now holds the old dataset
-        shutil.rmtree(src, ignore_errors=True)
-    else:
-        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:12]}")
-        os.rename(dst, old)
-        os.rename(src, dst)
-        shutil.rmtree(old, ignore_errors=True)
-    _fsync_dir(dst.parent)
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Swap two paths in one step (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        fn = ctypes.CDLL(None, use_errno=True).renameat2
-    except (OSError, AttributeError):
-        return False
-    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    fn.restype = ctypes.c_int
-    at_fdcwd, rename_exchange = -100, 2
-    return fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0

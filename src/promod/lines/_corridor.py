@@ -124,11 +124,15 @@ def periodic_bspline_basis(s: FloatArray, length: float, k: int) -> sp.csr_array
     return sp.csr_array((weights.ravel(), (rows, cols.ravel())), shape=(s.size, k))
 
 
-def difference_operators(corr: Corridor) -> tuple[sp.csr_array, FloatArray, sp.csr_array, FloatArray]:
-    """Periodic first and second differences of the knot positions, affine in n.
+Affine = tuple[sp.csr_array, FloatArray]
 
-    Returns (A1, b1, A2, b2) with P_{k+1} - P_k = b1 + A1·n and
-    P_{k+1} - 2 P_k + P_{k-1} = b2 + A2·n, x components stacked over y: shapes (2M, M), (2M,).
+
+def difference_operators(corr: Corridor) -> tuple[Affine, Affine, Affine]:
+    """Periodic differences of the knot positions P = C + n·N, each affine in n: (A, b) with A·n + b.
+
+    Returns the forward difference P_{k+1} - P_k, the central difference P_{k+1} - P_{k-1} and
+    the second difference P_{k+1} - 2 P_k + P_{k-1}; x components stacked over y, so each A has
+    shape (2M, M) and each b shape (2M,).
     """
     m = corr.n_knots
     j = np.arange(m)
@@ -141,8 +145,7 @@ def difference_operators(corr: Corridor) -> tuple[sp.csr_array, FloatArray, sp.c
         vals = np.concatenate([w * nx[cc] for cc, w in cols] + [w * ny[cc] for cc, w in cols])
         return sp.csr_array((vals, (rows, idx)), shape=(2 * m, m))
 
-    a1 = op([(nxt, 1.0), (j, -1.0)])
-    b1 = (c[nxt] - c).T.ravel()
-    a2 = op([(nxt, 1.0), (j, -2.0), (prv, 1.0)])
-    b2 = (c[nxt] - 2.0 * c + c[prv]).T.ravel()
-    return a1, b1, a2, b2
+    forward = op([(nxt, 1.0), (j, -1.0)]), (c[nxt] - c).T.ravel()
+    central = op([(nxt, 1.0), (prv, -1.0)]), (c[nxt] - c[prv]).T.ravel()
+    second = op([(nxt, 1.0), (j, -2.0), (prv, 1.0)]), (c[nxt] - 2.0 * c + c[prv]).T.ravel()
+    return forward, central, second

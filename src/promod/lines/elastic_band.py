@@ -22,15 +22,23 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.lines._corridor import DEFAULT_STEP, corridor, difference_operators
-from promod.lines._qp import solve_qp
 from promod.lines.line import DrivingLine
-from promod.lines.min_curvature import DEFAULT_ITERATIONS, DEFAULT_MARGIN, curvature_terms
+from promod.lines.min_curvature import (
+    DEFAULT_ITERATIONS,
+    DEFAULT_MARGIN,
+    _check_iterations,
+    curvature_objective,
+    curvature_terms,
+    sequential_qp,
+)
 from promod.track import Circuit
 
 DEFAULT_CONTRACTION = 1.0  # weight of ∫|p'|² ds [m]
-DEFAULT_BENDING = 1000.0  # m², weight of ∫κ² ds [1/m]; √(bending/contraction) ≈ 32 m
-DEFAULT_REPULSION = 0.01  # weight of -∫ ln d ds; the force at d from the margin is repulsion / d
+DEFAULT_BENDING = 1.0e4  # m², weight of ∫κ² ds [1/m]; √(bending/contraction) = 100 m
+DEFAULT_REPULSION = 1.0e-3  # weight of -∫ ln d ds; the force at d from the margin is repulsion / d
 
 
 def elastic_band(
@@ -60,7 +68,8 @@ def elastic_band(
         Weight of the edge repulsion -∫ (ln d_left + ln d_right) ds, d in metres beyond the margin;
         0 leaves only the hard margin.
     iterations : int
-        QPs solved when bending > 0; each relinearises the curvature about the previous band.
+        Most QPs solved when bending > 0; each relinearises the curvature about the previous band
+        (the energy is quadratic without bending: one QP).
     step : float, m
         Control-point spacing of the B-spline offsets n(s).
 
@@ -71,32 +80,39 @@ def elastic_band(
     """
     for key, value in (("contraction", contraction), ("bending", bending), ("repulsion", repulsion)):
         if not np.isfinite(value) or value < 0.0:
-            raise ValueError(f"{key} must be a finite number >= 0, got {value}")
+            raise ConfigError(f"{key} must be a finite number >= 0, got {value}")
     if contraction == 0.0 and bending == 0.0:
-        raise ValueError("contraction and bending cannot both be 0: the band would have no shape")
-    if int(iterations) < 1:
-        raise ValueError(f"iterations must be >= 1, got {iterations}")
+        raise ConfigError("contraction and bending cannot both be 0: the band would have no shape")
+    _check_iterations(iterations)
     corr = corridor(circuit, margin, step)
-    a1, b1, a2, b2 = difference_operators(corr)
+    (a1, b1), central, second = difference_operators(corr)
     a1s = sp.csr_array(a1 @ corr.basis)
-    p_stretch = (2.0 * contraction / corr.ds) * (a1s.T @ a1s)  # Σ |P_{k+1} - P_k|² / ds
+    p_stretch = sp.csr_array((2.0 * contraction / corr.ds) * (a1s.T @ a1s))  # Σ|ΔP|² / ds
     q_stretch = (2.0 * contraction / corr.ds) * (a1s.T @ b1)
-    g, h = corr.box()
-    coef = np.zeros(corr.n_coef)
-    for _ in range(int(iterations) if bending > 0.0 else 1):
-        p, q = p_stretch, q_stretch
-        if bending > 0.0:
-            p_bend, q_bend = curvature_terms(corr, coef, a2, b2)
-            p, q = p + bending * p_bend, q + bending * q_bend
-        scale = 1.0 / max(float(np.abs(p.diagonal()).max()), 1e-300)
-        coef = solve_qp(
-            p * scale,
-            q * scale,
-            g,
-            h,
-            x0=coef,
-            barrier=repulsion * corr.ds * scale,
-            what=f"{circuit.name} elastic band",
-        )
+
+    def terms(coef: FloatArray) -> tuple[sp.csr_array, FloatArray]:
+        if bending == 0.0:
+            return p_stretch, q_stretch
+        p_bend, q_bend = curvature_terms(corr, coef, central, second)
+        return p_stretch + bending * p_bend, q_stretch + bending * q_bend
+
+    def energy(coef: FloatArray) -> float:
+        n = corr.offsets(coef)
+        stretch = contraction / corr.ds * float(np.sum((a1 @ n + b1) ** 2))
+        bend = bending * curvature_objective(corr, coef, central, second) if bending else 0.0
+        if repulsion == 0.0:
+            return stretch + bend
+        with np.errstate(invalid="ignore", divide="ignore"):
+            logs = np.log(n - corr.lo) + np.log(corr.hi - n)
+        return stretch + bend - repulsion * corr.ds * float(np.sum(logs))
+
+    coef = sequential_qp(
+        corr,
+        terms,
+        energy,
+        iterations=iterations if bending > 0.0 else 1,  # without bending the energy is quadratic
+        barrier=repulsion * corr.ds,
+        what=f"{circuit.name} elastic band",
+    )
     n = np.clip(corr.offsets(coef), corr.lo, corr.hi)  # round-off only: the QP holds the bounds
     return DrivingLine(circuit.name, "elastic", n, margin=float(margin))

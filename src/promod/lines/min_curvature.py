@@ -1,25 +1,39 @@
-"""Minimum-curvature racing line: a sequence of box-constrained QPs in the lateral offsets.
+"""Minimum-curvature racing line: a short sequence of box-constrained sparse QPs in the offsets.
 
 As TUM's global_racetrajectory_optimization "mincurv" (Heilmeier et al. 2019, Vehicle System
-Dynamics 58(10)): the line's curvature is linearised in the offsets n — the second derivative of
-the line is linear in n, its first derivative is frozen at the previous iterate — and Σ κ² Δs is
-minimised subject to -w_right + margin ≤ n ≤ w_left - margin; the linearisation is then redone
-about the new line (the "IQP") a few times.
+Dynamics 58(10)): the line's curvature is linearised in the lateral offsets n, Σ κ² Δs is minimised
+subject to -w_right + margin ≤ n ≤ w_left - margin, and the linearisation is redone about the new
+line a few times (TUM's "IQP"). Two linearisations are offered:
+
+- "exact" (default): κ and Δs are linearised completely (Gauss-Newton), with a backtracking step,
+  so the iteration converges to a true minimum of ∫κ² ds.
+- "tum": as TUM's opt_min_curv, the line's first derivative is frozen and only the second
+  derivative moves with n. This model underestimates the curvature on the inside of a corner
+  (κ·(1 - nκ) instead of κ / (1 - nκ)), so its lines hug the inside: on a ring it picks the inner
+  circle. It reproduces TUMFTM's published racelines to a few decimetres.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
 
 from promod._types import FloatArray
-from promod.lines._corridor import DEFAULT_STEP, Corridor, corridor, difference_operators
+from promod.errors import ConfigError
+from promod.lines._corridor import DEFAULT_STEP, Affine, Corridor, corridor, difference_operators
 from promod.lines._qp import solve_qp
 from promod.lines.line import DrivingLine
 from promod.track import Circuit
 
+Linearisation = Literal["exact", "tum"]
+
 DEFAULT_MARGIN = 0.75  # m, see `min_curvature_line`
-DEFAULT_ITERATIONS = 3
+DEFAULT_ITERATIONS = 10  # QPs at most; the iteration stops when the line moves < TOL_MOVE
+TOL_MOVE = 1e-3  # m
+_BACKTRACK = 6  # halvings of a step that would raise the objective
 
 
 def min_curvature_line(
@@ -27,77 +41,160 @@ def min_curvature_line(
     *,
     margin: float = DEFAULT_MARGIN,
     iterations: int = DEFAULT_ITERATIONS,
+    linearisation: Linearisation = "exact",
     step: float = DEFAULT_STEP,
 ) -> DrivingLine:
-    """The closed line of least summed squared curvature that keeps `margin` to both edges.
+    """The closed line of least Σ κ² Δs that keeps `margin` to both track edges.
 
-    Minimises Σ_k κ_k² Δs_k over the circuit's knots, κ_k the line's curvature by central
-    differences, subject to -w_right + margin ≤ n ≤ w_left - margin at every knot.
+    κ_k is the line's curvature at knot k by central differences and Δs_k its length there; the
+    offsets are a periodic cubic B-spline with control points every `step` metres and satisfy
+    -w_right + margin ≤ n ≤ w_left - margin at every knot.
 
     Parameters
     ----------
     circuit : Circuit
     margin : float, m
         Distance kept from the line (the car's centre) to each track edge. The default 0.75 m is
-        the clearance of TUMFTM's published racelines (the 23 racetrack-database lines keep
-        0.75–0.80 m at their apexes, i.e. they were computed with width_opt = 1.5 m, not the
-        3.4 m of global_racetrajectory_optimization's racecar.ini, which would mean 1.7 m).
-        For a car, half its width (AV-21: 0.95 m) plus a safety distance is the physical choice.
+        the clearance of TUMFTM's published racelines: over the 23 racetrack-database circuits
+        their distance to the nearer edge peaks sharply at 0.75–0.80 m, so they were computed
+        with a width_opt of 1.5 m, not the 3.4 m of global_racetrajectory_optimization's
+        racecar.ini (a 1.7 m margin, which puts the apexes ~0.9 m further out than theirs).
+        With a 1.9 m wide car (AV-21) 0.75 m puts 0.2 m of tyre over the edge line, as drivers do
+        on kerbs; for a whole car inside plus a safety distance pass 0.95 m + safety.
     iterations : int
-        QPs solved; each relinearises the curvature about the previous line (≥ 1; TUM's IQP).
+        Most QPs solved; each relinearises about the previous line, and the iteration stops
+        early once the line moves less than 1 mm (≥ 1).
+    linearisation : {"exact", "tum"}
+        "exact" minimises the true ∫κ² ds (Gauss-Newton); "tum" freezes the line's first
+        derivative as TUM's opt_min_curv does (see the module docstring).
     step : float, m
-        Control-point spacing of the B-spline offsets n(s); 3 m as TUM's optimisation grid.
+        Control-point spacing of the B-spline offsets n(s); the line does not depend on it
+        below ~4 m (the curvature lives on tens of metres), the run time does.
 
     Returns
     -------
     DrivingLine
         method "mincurv", n at the circuit's knots.
     """
-    if int(iterations) < 1:
-        raise ValueError(f"iterations must be >= 1, got {iterations}")
+    _check_iterations(iterations)
+    if linearisation not in ("exact", "tum"):
+        raise ConfigError(f"linearisation must be 'exact' or 'tum', got {linearisation!r}")
     corr = corridor(circuit, margin, step)
-    _, _, a2, b2 = difference_operators(corr)
-    g, h = corr.box()
-    coef = np.zeros(corr.n_coef)
-    for _ in range(int(iterations)):
-        p, q = curvature_terms(corr, coef, a2, b2)
-        scale = 1.0 / max(float(np.abs(p.diagonal()).max()), 1e-300)
-        coef = solve_qp(p * scale, q * scale, g, h, x0=coef, what=f"{circuit.name} mincurv")
+    _, central, second = difference_operators(corr)
+    if linearisation == "exact":
+        terms = lambda coef: curvature_terms(corr, coef, central, second)  # noqa: E731
+        objective = lambda coef: curvature_objective(corr, coef, central, second)  # noqa: E731
+    else:
+        terms = lambda coef: frozen_curvature_terms(corr, coef, central, second)  # noqa: E731
+        objective = None  # a fixed-point iteration: no objective it descends
+    coef = sequential_qp(corr, terms, objective, iterations=iterations, what=f"{circuit.name} mincurv")
     n = np.clip(corr.offsets(coef), corr.lo, corr.hi)  # round-off only: the QP holds the bounds
     return DrivingLine(circuit.name, "mincurv", n, margin=float(margin))
 
 
+def sequential_qp(
+    corr: Corridor,
+    terms: Callable[[FloatArray], tuple[sp.csr_array, FloatArray]],
+    objective: Callable[[FloatArray], float] | None,
+    *,
+    iterations: int,
+    barrier: float = 0.0,
+    what: str,
+) -> FloatArray:
+    """Minimise by QPs in the B-spline coefficients within the corridor.
+
+    `terms(coef)` gives the local quadratic model (P, q) about `coef`; with an `objective`, a
+    step that raises it is halved until it does not (the box is convex, so every point between
+    two feasible lines is feasible). `barrier` weights -Σ ln(distance to the bounds) per knot,
+    in the units of the objective.
+    """
+    g, h = corr.box()
+    coef = np.zeros(corr.n_coef)
+    current = None if objective is None else objective(coef)
+    for _ in range(int(iterations)):
+        p, q = terms(coef)
+        scale = 1.0 / max(float(np.abs(p.diagonal()).max()), 1e-300)
+        new = solve_qp(p * scale, q * scale, g, h, x0=coef, barrier=barrier * scale, what=what)
+        if objective is not None and current is not None and np.isfinite(current):
+            value = objective(new)
+            for _ in range(_BACKTRACK):
+                if value <= current:
+                    break
+                new = 0.5 * (coef + new)
+                value = objective(new)
+            current = value
+        moved = float(np.abs(corr.offsets(new - coef)).max())
+        coef = new
+        if moved < TOL_MOVE:
+            break
+    return coef
+
+
 def curvature_terms(
-    corr: Corridor, coef: FloatArray, a2: sp.csr_array, b2: FloatArray
+    corr: Corridor, coef: FloatArray, central: Affine, second: Affine
 ) -> tuple[sp.csr_array, FloatArray]:
-    """(P, q) with ½ cᵀPc + qᵀc = Σ_k κ_k² Δs_k + const, κ linearised about the line `coef`.
+    """(P, q) with ½ cᵀPc + qᵀc ≈ Σ_k κ_k² Δs_k + const, linearised about the line `coef`.
 
-    Δs_k is the line's own length per knot; κ_k = (P'_k × P''_k) / |P'_k|³ by central
-    differences, with P' frozen at the line `coef` and P'' affine in the offsets (TUM's IQP).
+    κ_k = (P'_k × P''_k) / |P'_k|³ by central differences and Δs_k = |P'_k|·ds, so the sum is
+    Σ ρ_k² with ρ_k = √ds (P'_k × P''_k) / |P'_k|^{5/2}; ρ is linearised in n completely
+    (Gauss-Newton).
     """
+    d1, d2, jac_d1, jac_d2 = _derivatives(corr, coef, central, second)
+    m = corr.n_knots
+    speed2 = d1[0] ** 2 + d1[1] ** 2
+    root = np.sqrt(corr.ds) / speed2**1.25
+    rho = root * (d1[0] * d2[1] - d1[1] * d2[0])
+    diag = sp.diags_array
+    cross = (
+        diag(d2[1]) @ jac_d1[:m]
+        - diag(d2[0]) @ jac_d1[m:]
+        + diag(d1[0]) @ jac_d2[m:]
+        - diag(d1[1]) @ jac_d2[:m]
+    )
+    dot = diag(d1[0]) @ jac_d1[:m] + diag(d1[1]) @ jac_d1[m:]
+    jac = diag(root) @ cross - diag(2.5 * rho / speed2) @ dot
+    js = sp.csr_array(jac @ corr.basis)
+    r0 = rho - js @ coef  # ρ ≈ js·c + r0
+    return sp.csr_array(2.0 * (js.T @ js)), 2.0 * (js.T @ r0)
+
+
+def frozen_curvature_terms(
+    corr: Corridor, coef: FloatArray, central: Affine, second: Affine
+) -> tuple[sp.csr_array, FloatArray]:
+    """(P, q) for Σ κ_k² Δs_k with P' and Δs frozen at the line `coef`: TUM's linearisation."""
+    d1, _, _, jac_d2 = _derivatives(corr, coef, central, second)
+    m = corr.n_knots
+    (_, b2) = second
+    speed = np.hypot(d1[0], d1[1])
+    g3 = speed**3
+    # κ = (P' × P'') / |P'|³ with P'' = (b2 + A2·n) / ds² affine in n
+    left = sp.hstack([sp.diags_array(-d1[1] / g3), sp.diags_array(d1[0] / g3)], format="csr")
+    b = sp.csr_array(left @ jac_d2 @ corr.basis)
+    a = left @ (b2 / corr.ds**2)
+    bw = sp.diags_array(speed * corr.ds) @ b
+    return sp.csr_array(2.0 * (b.T @ bw)), 2.0 * (bw.T @ a)
+
+
+def curvature_objective(corr: Corridor, coef: FloatArray, central: Affine, second: Affine) -> float:
+    """Σ_k κ_k² Δs_k of the line `coef` [1/m], by the same differences as `curvature_terms`."""
+    d1, d2, _, _ = _derivatives(corr, coef, central, second)
+    speed2 = d1[0] ** 2 + d1[1] ** 2
+    kappa = (d1[0] * d2[1] - d1[1] * d2[0]) / speed2**1.5
+    return float(np.sum(kappa**2 * np.sqrt(speed2)) * corr.ds)
+
+
+def _derivatives(
+    corr: Corridor, coef: FloatArray, central: Affine, second: Affine
+) -> tuple[FloatArray, FloatArray, sp.csr_array, sp.csr_array]:
+    """P' and P'' at the knots (each shape (2, M): x row, y row) and their Jacobians in n."""
+    (ac, bc), (a2, b2) = central, second
+    m, ds = corr.n_knots, corr.ds
     n = corr.offsets(coef)
-    b, a = _linear_curvature(corr, n, a2, b2)
-    w = corr.ds * np.hypot(*_tangent(corr, n).T)  # Δs of the line at each knot
-    bs = sp.csr_array(b @ corr.basis)
-    bw = sp.diags_array(w) @ bs
-    return sp.csr_array(2.0 * (bs.T @ bw)), 2.0 * (bw.T @ a)
+    d1 = ((ac @ n + bc) / (2.0 * ds)).reshape(2, m)
+    d2 = ((a2 @ n + b2) / ds**2).reshape(2, m)
+    return d1, d2, sp.csr_array(ac / (2.0 * ds)), sp.csr_array(a2 / ds**2)
 
 
-def _tangent(corr: Corridor, n: FloatArray) -> FloatArray:
-    """Central-difference derivative dP/ds of the knot positions, shape (M, 2)."""
-    pts = corr.points(n)
-    return (np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0)) / (2.0 * corr.ds)
-
-
-def _linear_curvature(
-    corr: Corridor, n0: FloatArray, a2: sp.csr_array, b2: FloatArray
-) -> tuple[sp.csr_array, FloatArray]:
-    """κ ≈ B·n + a at the knots, with the line's first derivative frozen at n0.
-
-    κ_k = (P'_k × P''_k) / |P'_k|³ with P'' = (P_{k+1} - 2P_k + P_{k-1}) / ds², affine in n.
-    """
-    t = _tangent(corr, n0)
-    g3 = np.hypot(*t.T) ** 3 * corr.ds**2
-    # cross(t, v) = t_x v_y - t_y v_x applied to the stacked (x over y) rows of a2, b2
-    cross = sp.hstack([sp.diags_array(-t[:, 1] / g3), sp.diags_array(t[:, 0] / g3)], format="csr")
-    return sp.csr_array(cross @ a2), np.asarray(cross @ b2).reshape(corr.n_knots)
+def _check_iterations(iterations: int) -> None:
+    if int(iterations) != iterations or iterations < 1:
+        raise ConfigError(f"iterations must be an integer >= 1, got {iterations}")

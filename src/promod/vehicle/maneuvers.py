@@ -159,3 +159,165 @@ def top_speed_run(model: VehicleModel, *, start: float = 60.0, duration: float =
     for _ in range(int(duration / (n * model.dt))):
         state = model.advance(state, inputs, n)
     return float(state[0, vx])
+
+
+# ---------------------------------------------------------------------------------------------
+# Path following: a steering controller that holds a reference path, a speed controller that
+# holds a reference speed (using all the power and brake the car has)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class PathRun:
+    """Cars following reference paths (`follow_path`), sampled at control rate.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,), s
+    s : ndarray, shape (T, B), m
+        Arc length of each car's projection on its path.
+    e : ndarray, shape (T, B), m
+        Lateral error from the path, positive to the left.
+    beta : ndarray, shape (T, B), rad
+        Sideslip atan2(vy, vx).
+    speed, v_ref : ndarray, shape (T, B), m/s
+        Speed and the path's reference speed at s.
+    an : ndarray, shape (T, B), m/s²
+        Path-normal acceleration v·r (steady: v²/R), signed like the yaw rate.
+    kappa_ref : ndarray, shape (T, B), 1/m
+        The path's curvature at s.
+    locked : ndarray, shape (T, B), bool
+        A wheel's surface speed below (1 - LOCK_SLIP)·vx (needs "omega_*" states and a radius).
+    """
+
+    t: FloatArray
+    s: FloatArray
+    e: FloatArray
+    beta: FloatArray
+    speed: FloatArray
+    v_ref: FloatArray
+    an: FloatArray
+    kappa_ref: FloatArray
+    locked: np.ndarray
+
+
+def _path_geometry(kappa: FloatArray, ds: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Heading and position (B, M) of paths from the origin along x with curvature kappa (B, M)."""
+    heading = np.concatenate(
+        [np.zeros((kappa.shape[0], 1)), np.cumsum(0.5 * ds * (kappa[:, 1:] + kappa[:, :-1]), axis=1)],
+        axis=1,
+    )
+    mid = 0.5 * (heading[:, 1:] + heading[:, :-1])
+    px = np.concatenate([np.zeros((kappa.shape[0], 1)), np.cumsum(ds * np.cos(mid), axis=1)], axis=1)
+    py = np.concatenate([np.zeros((kappa.shape[0], 1)), np.cumsum(ds * np.sin(mid), axis=1)], axis=1)
+    return heading, px, py
+
+
+def _sample(table: FloatArray, ds: float, s: FloatArray) -> FloatArray:
+    """Linear interpolation of table (B, M) at s (B,) [m] on the grid k·ds, clamped at its ends."""
+    m = table.shape[1]
+    u = np.clip(s / ds, 0.0, m - 1.000001)
+    i = u.astype(np.int64)
+    w = u - i
+    rows = np.arange(table.shape[0])
+    return table[rows, i] * (1.0 - w) + table[rows, i + 1] * w
+
+
+def follow_path(
+    model: VehicleModel,
+    kappa: FloatArray,
+    v_ref: FloatArray,
+    ds: float,
+    *,
+    duration: float,
+    control_dt: float = 0.01,
+    preview_time: float = 0.5,
+    min_preview: float = 10.0,
+    damping: float = 1.0,
+    yaw_gain: float = 2.0,
+    yaw_integral: float = 4.0,
+    speed_gain: float = 2.0,
+) -> PathRun:
+    """Drive B cars along reference paths with reference speeds; record how well they hold them.
+
+    Each car starts at the origin heading along x at v_ref[:, 0], straight (so kappa[:, 0]
+    should be 0 and rise gently). Steering: a curvature command (the path's curvature one
+    preview time ahead, plus lateral- and course-error feedback over the preview distance L,
+    e'' = -e/L² - 2ζe'/L) held by yaw-rate control, δ = (L_wb/v)·(v·κ_cmd + k_p·ε_r) + ∫k_i·(L_wb/v)·ε_r,
+    ε_r = v·κ_cmd - r: the integral finds the car's understeer or oversteer, the proportional
+    term stabilises the yaw of a car past its steering reversal. Pedals: the path tangential
+    acceleration is driven to a_ref(s) + k_v·(v_ref(s) - v) by integrating the pedal position
+    (throttle up to 1 when the corner needs all the power, brake without ABS).
+
+    Parameters
+    ----------
+    kappa, v_ref : ndarray, shape (B, M)
+        Curvature [1/m] and speed [m/s] of each car's path at arc lengths k·ds.
+    ds : float, m
+    duration : float, s
+
+    Returns
+    -------
+    PathRun
+    """
+    kappa = np.atleast_2d(np.asarray(kappa, dtype=np.float64))
+    v_ref = np.atleast_2d(np.asarray(v_ref, dtype=np.float64))
+    if kappa.shape != v_ref.shape or kappa.shape[1] < 2:
+        raise ValueError(f"kappa and v_ref must have the same shape (B, M ≥ 2), got {kappa.shape}, {v_ref.shape}")
+    b_n = kappa.shape[0]
+    heading, px, py = _path_geometry(kappa, ds)
+    a_ref = np.gradient(0.5 * v_ref**2, ds, axis=1)
+    f = model.state_fields
+    ix, iy, iyaw, ivx, ivy, ir = (f.index(k) for k in ("x", "y", "yaw", "vx", "vy", "r"))
+    iax, iay = f.index("ax"), f.index("ay")
+    wheels = [f.index(k) for k in f if k.startswith("omega_")]
+    radius = getattr(getattr(getattr(model, "params", None), "tire", None), "radius", None)
+    wb, ratio, mx = float(model.wheelbase), float(model.steering_ratio), float(model.max_steer)
+    n = _control_steps(model, control_dt)
+    dt = n * model.dt
+    steps = int(round(duration / dt))
+    state = np.ascontiguousarray(model.initial_state(v_ref[:, 0].copy()))
+    out = np.empty_like(state)
+    inputs = np.zeros((b_n, 3))
+    s = np.zeros(b_n)
+    d_int = np.zeros(b_n)
+    pedal = np.zeros(b_n)  # > 0 throttle, < 0 brake
+    rec = {k: np.empty((steps, b_n)) for k in ("s", "e", "beta", "speed", "v_ref", "an", "kappa_ref")}
+    locked = np.zeros((steps, b_n), dtype=bool)
+    for k in range(steps):
+        x, y, yaw = state[:, ix], state[:, iy], state[:, iyaw]
+        vx, vy, r = state[:, ivx], state[:, ivy], state[:, ir]
+        speed = np.hypot(vx, vy)
+        v = np.maximum(speed, 1.0)
+        for _ in range(2):  # projection on the path: Newton steps along its tangent
+            th = _sample(heading, ds, s)
+            s = s + (x - _sample(px, ds, s)) * np.cos(th) + (y - _sample(py, ds, s)) * np.sin(th)
+        th = _sample(heading, ds, s)
+        e = -(x - _sample(px, ds, s)) * np.sin(th) + (y - _sample(py, ds, s)) * np.cos(th)
+        beta = np.arctan2(vy, np.maximum(vx, 0.5))
+        dpsi = (yaw + beta - th + np.pi) % (2.0 * np.pi) - np.pi
+        lp = np.maximum(min_preview, preview_time * v)
+        k_cmd = _sample(kappa, ds, s + 0.1 * v) - e / lp**2 - 2.0 * damping * np.sin(dpsi) / lp
+        eps_r = v * k_cmd - r
+        d_int = np.clip(d_int + dt * yaw_integral * wb / v * eps_r, -mx, mx)
+        delta = np.clip(wb / v * (v * k_cmd + yaw_gain * eps_r) + d_int, -mx, mx)
+        inputs[:, 0] = delta * ratio
+        # longitudinal: integrate the pedal towards the commanded tangential acceleration
+        vr = _sample(v_ref, ds, s)
+        a_cmd = _sample(a_ref, ds, s) + speed_gain * (vr - speed)
+        a_t = state[:, iax] * np.cos(beta) + state[:, iay] * np.sin(beta)
+        gain = np.where(pedal > 0.0, 2.5, 0.5)
+        pedal = np.clip(pedal + dt * gain * (a_cmd - a_t), -1.0, 1.0)
+        inputs[:, 1] = np.maximum(pedal, 0.0)
+        inputs[:, 2] = np.maximum(-pedal, 0.0)
+        model.advance_into(state, inputs, n, out)
+        state, out = out, state
+        rec["s"][k], rec["e"][k], rec["beta"][k] = s, e, beta
+        rec["speed"][k], rec["v_ref"][k] = speed, vr
+        rec["an"][k] = speed * r
+        rec["kappa_ref"][k] = _sample(kappa, ds, s)
+        if wheels and radius is not None:
+            surface = state[:, wheels] * radius
+            locked[k] = np.any(surface < (1.0 - LOCK_SLIP) * state[:, ivx : ivx + 1], axis=1)
+    t = (np.arange(steps) + 1) * dt
+    return PathRun(t=t, locked=locked, **rec)

@@ -63,7 +63,9 @@ def _parse_time(col: pa.ChunkedArray, fmt: str, file: Path, channel: str) -> Flo
             ) from None
     aware = {d.tzinfo is not None for d in stamps}
     if len(aware) > 1:
-        raise DataError(f"{file}: time channel '{channel}': mixes stamps with and without UTC offset")
+        raise DataError(
+            f"{file}: time channel '{channel}': mixes stamps with and without UTC offset"
+        )
     if not stamps:
         return np.empty(0)
     t0 = stamps[0]
@@ -108,7 +110,8 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         msg = str(exc).splitlines()[0]
         raise DataError(f"{file}: {msg}") from None
-    t = _parse_time(table.column(mapping.time.channel), mapping.time.format, file, mapping.time.channel)
+    tname = mapping.time.channel
+    t = _parse_time(table.column(tname), mapping.time.format, file, tname)
     check_time(t, str(file), mapping.time.channel)
     out = []
     for field, ch in sources.items():

@@ -129,7 +129,7 @@ def read_log(
     sm = mapping.sampling
     grid_in = [ch for ch in raw if ch.field != "lap"]
     t, v, gap = resample(grid_in, sm.rate_hz, sm.max_gap_s, name, on_gap=sm.on_gap)
-    x, y, origin = _positions(v, mapping)
+    x, y, origin = _positions(v, mapping, name)
     _derive_motion(t, x, y, v)
     if circuit is not None:
         s, n = np.full_like(t, np.nan), np.full_like(t, np.nan)
@@ -173,11 +173,14 @@ def read_log(
         )
     if not any(r.completed for r in records):
         gaps = sum(bool(np.any(r.samples["gap"])) for r in records)
-        how = f"lap column '{mapping.laps.column}'" if lap_raw is not None else (
-            "start/finish line crossings" if mapping.laps.line is not None else "crossings of the track's s = 0"
-        )  # fmt: skip
+        if lap_raw is not None:
+            how = f"lap changes in column '{mapping.laps.column}'"
+        elif mapping.laps.line is not None:
+            how = "start/finish line crossings"
+        else:
+            how = "crossings of the track's s = 0"
         raise DataError(
-            f"{name}: no lap found: {crossings.size} {how} give no complete lap"
+            f"{name}: no lap found: {crossings.size} {how}, no complete lap between two"
             + (f" ({gaps} laps have data gaps)" if gaps else "")
         )
     return records
@@ -194,15 +197,16 @@ def _to_si(ch: RawChannel, mapping: LogMapping, file: str) -> RawChannel:
         fin = v[np.isfinite(v)]
         if fin.size and (fin.min() < -PEDAL_SLACK or fin.max() > 1 + PEDAL_SLACK):
             raise DataError(
-                f"{file}: channel '{ch.source}' ({ch.field}) spans {fin.min():.4g}..{fin.max():.4g} "
-                f"after converting from {cm.unit!r}, not 0..1: check its unit"
+                f"{file}: channel '{ch.source}' ({ch.field}) spans "
+                f"{fin.min():.4g}..{fin.max():.4g} after converting from {cm.unit!r}, not 0..1: "
+                "check its unit"
             )
         v = np.clip(v, 0.0, 1.0)
     return RawChannel(ch.field, ch.source, ch.t, v, ch.hold)
 
 
 def _positions(
-    v: dict[str, FloatArray], mapping: LogMapping
+    v: dict[str, FloatArray], mapping: LogMapping, file: str
 ) -> tuple[FloatArray, FloatArray, tuple[float, float] | None]:
     """x, y [m] on the grid (tangent plane for GPS) and the GPS origin (lat, lon) [deg]."""
     if not mapping.position.is_gps:
@@ -210,7 +214,11 @@ def _positions(
     lat, lon = v["lat"], v["lon"]
     origin = mapping.position.origin
     if origin is None:
-        i = int(np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))[0])
+        fixes = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
+        if fixes.size == 0:
+            pos = mapping.position
+            raise DataError(f"{file}: channels '{pos.lat.name}'/'{pos.lon.name}': no GPS fix")
+        i = int(fixes[0])
         origin = (float(lat[i]), float(lon[i]))
     x, y = geodetic_to_enu(lat, lon, *origin)
     return x, y, origin

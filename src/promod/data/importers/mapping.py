@@ -35,7 +35,8 @@ Example (``mapping.toml``)::
 
 Units per field are listed in `units.UNITS`; `scale` multiplies after conversion (−1 flips a
 sign convention) and `offset` [SI] is added last: a compass heading (clockwise from north, deg)
-becomes the schema's psi (counter-clockwise from east) with ``scale = -1.0, offset = 1.5707963``. A typo (unknown key), an unknown unit or a missing ratio is a `DataError`.
+becomes the schema's psi (counter-clockwise from east) with ``scale = -1.0, offset = 1.5707963``.
+A typo (unknown key), an unknown unit or a missing ratio is a `DataError`.
 """
 
 from __future__ import annotations

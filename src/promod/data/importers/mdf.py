@@ -48,7 +48,8 @@ def read_mdf(file: Path, mapping: LogMapping) -> list[RawChannel]:
                 names = sorted(n for n in mdf.channels_db if n not in ("t", "time"))
                 listed = ", ".join(repr(n) for n in names[:30])
                 raise DataError(
-                    f"{file}: channel '{ch.name}' (mapped to {field}) not in the file; it has {listed}"
+                    f"{file}: channel '{ch.name}' (mapped to {field}) not in the file; "
+                    f"it has {listed}"
                 )
             group, index = where[0]
             sig = mdf.get(ch.name, group=group, index=index)
