@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from promod._types import FloatArray
-from promod.errors import TrackError
+from promod.errors import ConfigError, TrackError
 from promod.track import Circuit
 
 DEFAULT_STEP = 3.0  # m, control-point spacing: TUM's optimisation grid (stepsize_reg = 3.0 m)
@@ -72,9 +72,9 @@ def corridor(circuit: Circuit, margin: float, step: float) -> Corridor:
     """The corridor of `circuit` keeping `margin` metres to both edges, control points `step` apart."""
     margin, step = float(margin), float(step)
     if not np.isfinite(margin) or margin < 0.0:
-        raise TrackError(f"{circuit.name}: margin must be a finite number >= 0 m, got {margin}")
+        raise ConfigError(f"{circuit.name}: margin must be a finite number >= 0 m, got {margin}")
     if not np.isfinite(step) or step <= 0.0:
-        raise TrackError(f"{circuit.name}: step must be > 0 m, got {step}")
+        raise ConfigError(f"{circuit.name}: step must be > 0 m, got {step}")
     width = circuit.w_left + circuit.w_right
     narrow = width < 2.0 * margin
     if np.any(narrow):

@@ -15,14 +15,19 @@ interior-point method with direct solves converges in 20-40 iterations regardles
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 from scipy.sparse.linalg import splu
 
 from promod._types import FloatArray
 from promod.errors import ModelError
 
 _FRACTION = 0.995  # of the step to the boundary of the positive orthant
+_MAX_BAND = 64  # half-bandwidth up to which the Newton matrix is factored as a band
 
 
 def solve_qp(
@@ -76,11 +81,14 @@ def solve_qp(
     qnorm = 1.0 + float(np.abs(q).max(initial=0.0))
     hnorm = 1.0 + float(np.abs(h).max(initial=0.0))
     reg = 1e-15 * max(float(np.abs(p.diagonal()).max(initial=0.0)), 1.0)
-    eye = sp.identity(q.size, format="csc")
+    newton = _NewtonMatrix(p, g, reg)
+    mu_start = float(s @ z) / m
     for _ in range(max_iter):
         r_d = p @ x + q - gt @ z  # dual residual
         r_p = g @ x - s - h  # primal residual
         mu = float(s @ z) / m
+        if not (np.isfinite(mu) and mu < 1e12 * mu_start and np.all(np.isfinite(x))):
+            break  # diverging: an infeasible (or unbounded) problem
         if (
             np.abs(r_d).max() <= tol * qnorm
             and np.abs(r_p).max() <= tol * hnorm
@@ -88,14 +96,13 @@ def solve_qp(
         ):
             return x
         w = z / s
-        kkt = sp.csc_array(p + gt @ sp.diags_array(w) @ g + reg * eye)
         try:
-            lu = splu(kkt, permc_spec="MMD_ATA", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            solve = newton.factor(w)
         except RuntimeError as err:  # an exactly singular Newton matrix
             raise ModelError(f"{what}: singular Newton system in the QP ({err})") from err
 
         def direction(r_c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-            dx = lu.solve(-r_d - gt @ ((r_c + z * r_p) / s))
+            dx = solve(-r_d - gt @ ((r_c + z * r_p) / s))
             ds = g @ dx + r_p
             dz = -(r_c + z * ds) / s
             return dx, ds, dz
@@ -115,8 +122,8 @@ def solve_qp(
         s = s + a * ds
         z = z + a * dz
     raise ModelError(
-        f"{what}: the interior-point QP did not converge in {max_iter} iterations "
-        f"(is the corridor empty somewhere?)"
+        f"{what}: the interior-point QP did not converge (is the problem infeasible, e.g. the "
+        f"corridor empty somewhere?)"
     )
 
 
@@ -126,3 +133,78 @@ def _max_step(v: FloatArray, dv: FloatArray) -> float:
     if not np.any(neg):
         return np.inf
     return float(np.min(-v[neg] / dv[neg]))
+
+
+class _NewtonMatrix:
+    """P + Gᵀ diag(w) G + reg·I for changing w ≥ 0, factored; fast when it is banded.
+
+    A periodic band (the B-spline offsets of a closed line) becomes an ordinary band of about
+    twice the width under the reverse Cuthill-McKee ordering; then the matrix is assembled
+    straight into LAPACK's band storage (each row of G adds w_i·g_iᵀg_i) and factored by banded
+    Cholesky in O(N·b²). Anything wider, or not numerically positive definite, goes to SuperLU.
+    """
+
+    def __init__(self, p: sp.csc_array, g: sp.csr_array, reg: float) -> None:
+        self.p, self.g, self.gt, self.reg = p, g, sp.csr_array(g.T), reg
+        n = p.shape[0]
+        self.size = n
+        eye = sp.identity(n, format="csc")
+        pattern = sp.csr_array(abs(p) + self.gt @ abs(g) + eye)
+        self.perm = reverse_cuthill_mckee(pattern, symmetric_mode=True)
+        self.inv = np.empty_like(self.perm)
+        self.inv[self.perm] = np.arange(n)
+        coo = sp.coo_array(pattern)
+        self.band = int(np.abs(self.inv[coo.row] - self.inv[coo.col]).max(initial=0))
+        if self.band > _MAX_BAND:
+            return
+        b = self.band
+        pc = sp.coo_array(p + reg * eye)
+        self.p_band = np.zeros((b + 1) * n)
+        i, j = self.inv[pc.row], self.inv[pc.col]
+        up = i <= j
+        np.add.at(self.p_band, (b + i[up] - j[up]) * n + j[up], pc.data[up])
+        # every pair (a, c) of nonzeros in a row r of G: w_r·g_ra·g_rc goes to band cell (a, c)
+        rows, cols, vals = [], [], []
+        indptr, indices, data = g.indptr, g.indices, g.data
+        counts = np.diff(indptr)
+        for k in np.unique(counts):
+            sel = np.flatnonzero(counts == k)
+            if k == 0:
+                continue
+            start = indptr[sel][:, None] + np.arange(k)[None, :]
+            ci, vi = self.inv[indices[start]], data[start]
+            a, c = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+            ia, ic = ci[:, a.ravel()], ci[:, c.ravel()]
+            keep = ia <= ic
+            rows.append(np.broadcast_to(sel[:, None], ia.shape)[keep])
+            cols.append(((b + ia - ic) * n + ic)[keep])
+            vals.append((vi[:, a.ravel()] * vi[:, c.ravel()])[keep])
+        self.pair_row = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+        self.pair_cell = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        self.pair_val = np.concatenate(vals) if vals else np.zeros(0)
+
+    def factor(self, w: FloatArray) -> Callable[[FloatArray], FloatArray]:
+        """A solver r ↦ (P + Gᵀ diag(w) G + reg·I)⁻¹ r."""
+        n, b = self.size, self.band
+        if b <= _MAX_BAND:
+            weights = w[self.pair_row] * self.pair_val
+            ab = self.p_band + np.bincount(self.pair_cell, weights=weights, minlength=(b + 1) * n)
+            try:
+                chol = cholesky_banded(ab.reshape(b + 1, n), lower=False, check_finite=False)
+            except LinAlgError:
+                pass  # not numerically positive definite: let the LU pivot
+            else:
+                perm, inv = self.perm, self.inv
+
+                def solve(r: FloatArray) -> FloatArray:
+                    return cho_solve_banded((chol, False), r[perm], check_finite=False)[inv]
+
+                return solve
+        a = self.p + self.gt @ sp.diags_array(w) @ self.g + self.reg * sp.identity(n, format="csc")
+        lu = splu(
+            sp.csc_array(a),
+            permc_spec="MMD_ATA",
+            diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )
+        return lu.solve

@@ -9,7 +9,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from promod._types import FloatArray
-from promod.errors import TrackError
+from promod.errors import ConfigError, TrackError
 from promod.lines.path import line_as_circuit
 from promod.track import Circuit
 
@@ -40,10 +40,12 @@ class DrivingLine:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+            raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         n = np.array(self.n, dtype=float)  # a private copy, frozen like the dataclass
         if n.ndim != 1 or not np.all(np.isfinite(n)):
-            raise ValueError(f"{self.circuit_name}: n must be a finite 1-d array, got shape {n.shape}")
+            raise ConfigError(
+                f"{self.circuit_name}: n must be a finite 1-d array, got shape {n.shape}"
+            )
         n.setflags(write=False)
         object.__setattr__(self, "n", n)
 

@@ -32,7 +32,7 @@ Linearisation = Literal["exact", "tum"]
 
 DEFAULT_MARGIN = 0.75  # m, see `min_curvature_line`
 DEFAULT_ITERATIONS = 10  # QPs at most; the iteration stops when the line moves < TOL_MOVE
-TOL_MOVE = 1e-3  # m
+TOL_MOVE = 1e-2  # m
 _BACKTRACK = 6  # halvings of a step that would raise the objective
 
 

@@ -23,6 +23,9 @@ from promod.vehicle.protocol import VehicleModel
 
 __all__ = ["FailureCriteria", "simulate_laps", "start_pose"]
 
+# Driver rate: the top of DESIGN's 50–100 Hz. At 50 Hz the baseline's yaw-rate feedback, acting
+# on a car whose yaw responds within one 20 ms hold, settles into a 25 Hz steering limit cycle.
+DEFAULT_CONTROL_HZ = 100.0
 _REQUIRED = ("x", "y", "yaw", "vx", "vy", "r")
 _OPTIONAL = ("ax", "ay", "gear")
 
@@ -106,7 +109,7 @@ def simulate_laps(
     *,
     batch: int = 1,
     laps: int = 1,
-    control_hz: float = 50.0,
+    control_hz: float = DEFAULT_CONTROL_HZ,
     start_speed: float | FloatArray | None = None,
     off_track_margin: float = 1.0,
     criteria: FailureCriteria | None = None,

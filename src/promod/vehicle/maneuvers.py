@@ -188,6 +188,10 @@ class PathRun:
         The path's curvature at s.
     locked : ndarray, shape (T, B), bool
         A wheel's surface speed below (1 - LOCK_SLIP)·vx (needs "omega_*" states and a radius).
+    states : ndarray, shape (T, B, n_state)
+        The model's states after each control step.
+    inputs : ndarray, shape (T, B, 3)
+        The inputs applied over each control step.
     """
 
     t: FloatArray
@@ -199,6 +203,8 @@ class PathRun:
     an: FloatArray
     kappa_ref: FloatArray
     locked: np.ndarray
+    states: FloatArray
+    inputs: FloatArray
 
 
 def _path_geometry(kappa: FloatArray, ds: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -284,6 +290,8 @@ def follow_path(
     pedal = np.zeros(b_n)  # > 0 throttle, < 0 brake
     rec = {k: np.empty((steps, b_n)) for k in ("s", "e", "beta", "speed", "v_ref", "an", "kappa_ref")}
     locked = np.zeros((steps, b_n), dtype=bool)
+    states = np.empty((steps, b_n, state.shape[1]))
+    applied = np.empty((steps, b_n, 3))
     for k in range(steps):
         x, y, yaw = state[:, ix], state[:, iy], state[:, iyaw]
         vx, vy, r = state[:, ivx], state[:, ivy], state[:, ir]
@@ -312,6 +320,7 @@ def follow_path(
         inputs[:, 2] = np.maximum(-pedal, 0.0)
         model.advance_into(state, inputs, n, out)
         state, out = out, state
+        states[k], applied[k] = state, inputs
         rec["s"][k], rec["e"][k], rec["beta"][k] = s, e, beta
         rec["speed"][k], rec["v_ref"][k] = speed, vr
         rec["an"][k] = speed * r
@@ -320,4 +329,104 @@ def follow_path(
             surface = state[:, wheels] * radius
             locked[k] = np.any(surface < (1.0 - LOCK_SLIP) * state[:, ivx : ivx + 1], axis=1)
     t = (np.arange(steps) + 1) * dt
-    return PathRun(t=t, locked=locked, **rec)
+    return PathRun(t=t, locked=locked, states=states, inputs=applied, **rec)
+
+
+@dataclass(frozen=True, slots=True)
+class TurnBrakingResult:
+    """Braking in a turn (`braking_in_turn`): the run and how well each car held its path.
+
+    Attributes
+    ----------
+    run : PathRun
+    brake_from, brake_to : ndarray, shape (B,), m
+        Arc lengths where the braking phase starts and ends on each car's path.
+    max_error : ndarray, shape (B,), m
+        Largest |lateral error| from the start of braking to the end of the run.
+    max_sideslip : ndarray, shape (B,), rad
+        Largest |sideslip| over the same stretch.
+    locked : ndarray, shape (B,), bool
+        Whether a wheel locked over that stretch.
+    """
+
+    run: PathRun
+    brake_from: FloatArray
+    brake_to: FloatArray
+    max_error: FloatArray
+    max_sideslip: FloatArray
+    locked: np.ndarray
+
+    def controllable(self, *, error: float = 1.0, sideslip: float = 0.2) -> np.ndarray:
+        """Cars that held the path within `error` [m] and `sideslip` [rad], no wheel locked."""
+        return (self.max_error <= error) & (self.max_sideslip <= sideslip) & ~self.locked
+
+
+def braking_in_turn(
+    model: VehicleModel,
+    v0: float,
+    v_end: float,
+    v_grid: FloatArray,
+    ay: FloatArray,
+    decel: FloatArray,
+    *,
+    lead_in: float = 1.5,
+    hold: float = 2.0,
+    hold_after: float = 1.0,
+    ds: float = 0.25,
+) -> TurnBrakingResult:
+    """Brake from v0 to v_end in a turn at the lateral and longitudinal accelerations given.
+
+    Each car's path is a corner entry as a quasi-steady-state lap simulation drives it: a
+    clothoid (`lead_in` s) into an arc at v0 held for `hold` s, then, from `brake_from`, a
+    tightening spiral along which the reference speed falls at decel(v) while the curvature
+    keeps the lateral acceleration at ay(v), down to v_end, then an arc at v_end for
+    `hold_after` s. `follow_path` steers and pedals along it.
+
+    Parameters
+    ----------
+    v0, v_end : float, m/s
+    v_grid : ndarray, shape (K,), m/s, ascending
+    ay, decel : ndarray, shape (B, K), m/s²
+        Path-normal acceleration and deceleration (positive) the reference asks of each car.
+    """
+    v_grid = np.asarray(v_grid, dtype=float)
+    ay = np.atleast_2d(np.asarray(ay, dtype=float))
+    decel = np.atleast_2d(np.asarray(decel, dtype=float))
+    b_n = ay.shape[0]
+    kap_rows, v_rows, s_from, s_to = [], [], np.empty(b_n), np.empty(b_n)
+    for b in range(b_n):
+        a0 = np.interp(v0, v_grid, ay[b])
+        s1, s2 = v0 * lead_in, v0 * (lead_in + hold)
+        ss = [np.arange(0.0, s2, ds)]
+        kk = [a0 / v0**2 * np.clip(ss[0] / s1, 0.0, 1.0)]
+        vv = [np.full(ss[0].size, v0)]
+        v2, s = v0 * v0, s2
+        seg_s, seg_v = [], []
+        while v2 > v_end * v_end:
+            v = np.sqrt(v2)
+            seg_s.append(s)
+            seg_v.append(v)
+            v2 -= 2.0 * ds * np.interp(v, v_grid, decel[b])
+            s += ds
+        seg_v = np.array(seg_v)
+        ss.append(np.array(seg_s))
+        vv.append(seg_v)
+        kk.append(np.interp(seg_v, v_grid, ay[b]) / seg_v**2)
+        tail = np.arange(s, s + v_end * hold_after + 10.0, ds)
+        ss.append(tail)
+        vv.append(np.full(tail.size, v_end))
+        kk.append(np.full(tail.size, np.interp(v_end, v_grid, ay[b]) / v_end**2))
+        kap_rows.append(np.concatenate(kk))
+        v_rows.append(np.concatenate(vv))
+        s_from[b], s_to[b] = s2, s
+    m = max(k.size for k in kap_rows)
+    kappa = np.array([np.pad(k, (0, m - k.size), mode="edge") for k in kap_rows])
+    v_ref = np.array([np.pad(v, (0, m - v.size), mode="edge") for v in v_rows])
+    t_brake = float(np.max(np.cumsum(ds / np.maximum(v_ref, 1.0), axis=1)[np.arange(b_n), (s_to / ds).astype(int)]))
+    run = follow_path(model, kappa, v_ref, ds, duration=t_brake + hold_after)
+    after = run.s >= s_from[None, :]
+    max_e = np.max(np.where(after, np.abs(run.e), 0.0), axis=0)
+    max_b = np.max(np.where(after, np.abs(run.beta), 0.0), axis=0)
+    locked = np.any(after & run.locked, axis=0)
+    return TurnBrakingResult(run=run, brake_from=s_from, brake_to=s_to, max_error=max_e,
+                             max_sideslip=max_b, locked=locked)  # fmt: skip

@@ -1,0 +1,267 @@
+"""Compiled control law of the reference drivers, for a batch of cars.
+
+A two-point preview steering model (Salvucci & Gray 2004) with an internal model of the car, a
+speed controller on the persona's own QSS profile, and the human elements, per car:
+
+- Perception. Each car is tracked on the persona's line. The far point (`G_T_FAR` seconds
+  ahead) gives the anticipatory part: the line's curvature there, turned into a road-wheel
+  angle by the car's steady-state steering map (the driver's internal model of the car). The
+  near point (`L = max(L_min, T_near·v)` ahead) gives the compensatory part: the lateral and
+  heading error to this lap's target line, predicted over the driver's own delay (the course
+  turning at the felt yaw rate), closed in the distance domain e'' = -e/L² - 2ζe'/L, with a
+  clamped integral; yaw-rate damping stands for the vestibular cue.
+- This lap's targets. Per corner and lap (arrays `par[b, slot, c, field]`, drawn by the Python
+  face): a lateral apex offset (a raised-cosine bump around the apex), a brake-point and a
+  throttle-point shift and a corner speed factor. The shifts warp s piecewise linearly within
+  the corner's domain (start → brake point → apex → exit → end), so the braking curve keeps the
+  apex speed but starts earlier or later (harder or softer), and the exit curve likewise.
+- Motor output. Commands pass a throttle-rise and brake-release rate limit, signal-dependent
+  motor noise (std = floor + fraction·|command|, band-limited by an AR(1) filter), a pure delay
+  of `G_DELAY_STEPS` control steps (sensory-motor delay), and a first-order lag (neuromuscular).
+
+Corner c occupies [start_c, start_c + len_c) of the line's arc length; its lap slot at a car's
+unwrapped line progress p is (⌊(p − start_c)/L⌋ + 1) mod 2, so a corner's draw changes on the
+straight before it, never inside it.
+"""
+
+import numpy as np
+from numba import njit
+
+from promod.drivers._kernels import _interp_periodic, _pedals, _steer_map
+from promod.track.frenet import eval_line, project_point
+
+# gains vector entries
+(G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
+ G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
+ G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
+ G_LAT_LIMIT) = range(24)  # fmt: skip
+N_GAINS = 24
+# per-corner geometry entries (local coordinates from the corner's start, m)
+(K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
+N_GEO = 9
+# per-car, per-lap, per-corner draws
+F_APEX, F_BRAKE, F_THROTTLE, F_VSCALE = range(4)
+N_FIELDS = 4
+# state columns
+C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
+N_BUF = 64  # delay buffer length (steps): 0.32 s at 200 Hz
+
+
+@njit(cache=True)
+def _corner(s, prog, dom, ds, length, geo):
+    """Corner index c owning line position s (−1: none), its lap slot and the local u [m]."""
+    m = dom.shape[0]
+    i = int((s - length * np.floor(s / length)) / ds) % m
+    c = dom[i]
+    if c < 0:
+        return -1, 0, 0.0
+    start = geo[c, K_START]
+    u = s - start
+    u -= length * np.floor(u / length)
+    lap_c = int(np.floor((prog - start) / length)) + 1
+    slot = lap_c % 2
+    if slot < 0:
+        slot += 2
+    return c, slot, u
+
+
+@njit(cache=True)
+def _bump(u, centre, h1, h2):
+    """Raised cosine of height 1 at `centre`, half widths h1 before and h2 after; and d/du."""
+    d = u - centre
+    h = h1 if d < 0.0 else h2
+    if h <= 0.0 or abs(d) >= h:
+        return 0.0, 0.0
+    x = np.pi * d / h
+    return 0.5 * (1.0 + np.cos(x)), -0.5 * np.sin(x) * np.pi / h
+
+
+@njit(cache=True)
+def warp(s, prog, dom, ds, length, geo, par, b):
+    """Where on the persona's profile this lap's target at s is read, and the speed factor.
+
+    Within corner c the map is piecewise linear through (0→0, brake−Δb→brake, apex→apex,
+    exit−Δt→exit, len→len): Δb > 0 brakes earlier (and gentler), Δt > 0 opens the throttle
+    earlier. Returns (s', factor) with factor = 1 + vscale·bump around the apex.
+    """
+    c, slot, u = _corner(s, prog, dom, ds, length, geo)
+    if c < 0:
+        return s, 1.0
+    g = geo[c]
+    q1 = g[K_BRAKE] - par[b, slot, c, F_BRAKE]
+    q2 = g[K_APEX]
+    q3 = g[K_EXIT] - par[b, slot, c, F_THROTTLE]
+    q4 = g[K_LEN]
+    if u < q1:
+        phi = u * g[K_BRAKE] / q1
+    elif u < q2:
+        phi = g[K_BRAKE] + (u - q1) * (g[K_APEX] - g[K_BRAKE]) / (q2 - q1)
+    elif u < q3:
+        phi = g[K_APEX] + (u - q2) * (g[K_EXIT] - g[K_APEX]) / (q3 - q2)
+    else:
+        phi = g[K_EXIT] + (u - q3) * (q4 - g[K_EXIT]) / (q4 - q3)
+    w, _ = _bump(u, g[K_APEX], g[K_V_H1], g[K_V_H2])
+    return g[K_START] + phi, 1.0 + par[b, slot, c, F_VSCALE] * w
+
+
+@njit(cache=True)
+def target_offset(s, prog, dom, ds, length, geo, par, b):
+    """This lap's lateral target relative to the persona's line at s [m], and its slope d/ds."""
+    c, slot, u = _corner(s, prog, dom, ds, length, geo)
+    if c < 0:
+        return 0.0, 0.0
+    g = geo[c]
+    w, dw = _bump(u, g[K_APEX], g[K_LAT_H1], g[K_LAT_H2])
+    a = par[b, slot, c, F_APEX]
+    return a * w, a * dw
+
+
+@njit(cache=True)
+def act_batch(
+    state, dt, cols, cx, cy, ds, length, kappa, v_ref, sv, sa, steer_tab, pv, thr_lv, a_thr,
+    brk_lv, a_brk, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
+):  # fmt: skip
+    """Inputs for every car into out (B, 3).
+
+    Per-car memory: s_line (line arc length), prog (unwrapped line progress), e_int (integral),
+    init (0: locate and fill the delay line at this call), cmd (B, 3) the rate-limited command,
+    nz (B, 3) the motor-noise filter, buf (B, N_BUF, 3) the delay line, out the lagged output;
+    pos (1,) the delay line's write index. noise (B, 3): white normals for this step.
+    """
+    n_delay = int(gains[G_DELAY_STEPS])
+    if n_delay > N_BUF - 1:
+        n_delay = N_BUF - 1
+    p_w = pos[0]
+    p_r = (p_w - n_delay) % N_BUF
+    a_s = 1.0 - np.exp(-dt / max(gains[G_LAG_STEER], 1e-6))
+    a_p = 1.0 - np.exp(-dt / max(gains[G_LAG_PEDAL], 1e-6))
+    an = gains[G_NOISE_A]
+    bn = np.sqrt(max(1.0 - an * an, 0.0))
+    mx = gains[G_MAX_STEER]
+    ratio = gains[G_RATIO]
+    for b in range(state.shape[0]):
+        x = state[b, cols[C_X]]
+        y = state[b, cols[C_Y]]
+        yaw = state[b, cols[C_YAW]]
+        vx = state[b, cols[C_VX]]
+        vy = state[b, cols[C_VY]]
+        r = state[b, cols[C_R]]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
+                and np.isfinite(vy) and np.isfinite(r) and np.isfinite(s_line[b])):  # fmt: skip
+            out[b, 0] = 0.0
+            out[b, 1] = 0.0
+            out[b, 2] = 1.0
+            continue
+        speed = np.sqrt(vx * vx + vy * vy)
+        v = max(speed, 1.0)
+        first = init[b] == 0
+        s_old = s_line[b]
+        s, e = project_point(cx, cy, ds, length, x, y, s_old if first else s_old + vx * dt)
+        if first:
+            prog[b] = s if s < 0.5 * length else s - length
+        else:
+            dmove = s - s_old
+            dmove -= length * np.floor(dmove / length + 0.5)
+            prog[b] += dmove
+        s_line[b] = s
+        pg = prog[b]
+        _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
+        course = yaw + np.arctan2(vy, max(vx, 0.5))
+        dpsi = course - np.arctan2(ty, tx)
+        dpsi = (dpsi + np.pi) % (2.0 * np.pi) - np.pi
+
+        # ---- steering: far point (anticipation through the internal model) + near point
+        tau = gains[G_T_PRED]
+        lp = max(gains[G_L_MIN], gains[G_T_NEAR] * v)
+        far = s + gains[G_T_FAR] * v
+        k_ff = (
+            _interp_periodic(kappa, ds, length, far - 0.25 * lp)
+            + _interp_periodic(kappa, ds, length, far)
+            + _interp_periodic(kappa, ds, length, far + 0.25 * lp)
+        ) / 3.0
+        # errors to this lap's target line, predicted over the driver's horizon tau
+        dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
+        e_now = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
+        et, det = target_offset(s + v * tau, pg + v * tau, dom, ds, length, geo, par, b)
+        e_p = e_now - et
+        dpsi_p -= np.arctan(det)
+        ei = e_int[b] + e_p * v * dt / (lp * lp)
+        lim = gains[G_INT_MAX]
+        if ei > lim:
+            ei = lim
+        elif ei < -lim:
+            ei = -lim
+        e_int[b] = ei
+        k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
+        ay_cmd = v * v * k_cmd
+        a_abs = abs(ay_cmd)
+        if a_abs > gains[G_LAT_LIMIT]:
+            a_abs = gains[G_LAT_LIMIT]
+        delta = _steer_map(v, a_abs, sv, sa, steer_tab)
+        if ay_cmd < 0.0:
+            delta = -delta
+        a_lo = max(a_abs - 0.5, 0.0)
+        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, a_lo, sv, sa, steer_tab)
+        slope /= a_abs + 0.5 - a_lo
+        slope = max(slope, gains[G_WB] / (v * v))
+        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r)
+        if delta > mx:
+            delta = mx
+        elif delta < -mx:
+            delta = -mx
+
+        # ---- speed: this lap's target one preview ahead
+        dsp = max(gains[G_T_SPEED] * v, 2.0)
+        sw, fac = warp(s + dsp, pg + dsp, dom, ds, length, geo, par, b)
+        vt = _interp_periodic(v_ref, ds, length, sw) * fac
+        a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
+        thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
+        if gains[G_SLIP_1] > 0.0:
+            over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]
+            if over > 0.0:
+                f = max(1.0 - over / gains[G_SLIP_1], 0.0)
+                thr *= f
+                brk *= f
+
+        # ---- motor output: rate limits, signal-dependent noise, delay, neuromuscular lag
+        sw_cmd = delta * ratio
+        if first:
+            cmd[b, 0] = sw_cmd
+            cmd[b, 1] = thr
+            cmd[b, 2] = brk
+            for k in range(3):
+                nz[b, k] = 0.0
+        else:
+            cmd[b, 0] = sw_cmd
+            up = gains[G_THR_RATE] * dt
+            cmd[b, 1] = min(thr, cmd[b, 1] + up)
+            down = gains[G_BRK_RELEASE] * dt
+            cmd[b, 2] = max(brk, cmd[b, 2] - down)
+        for k in range(3):
+            nz[b, k] = an * nz[b, k] + bn * noise[b, k]
+        u0 = cmd[b, 0] + (gains[G_NOISE_STEER_0] * ratio + gains[G_NOISE_STEER] * abs(cmd[b, 0])) * nz[b, 0]
+        u1 = cmd[b, 1] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 1])
+        u2 = cmd[b, 2] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 2])
+        u1 = min(max(u1, 0.0), 1.0)
+        u2 = min(max(u2, 0.0), 1.0)
+        if first:
+            for j in range(N_BUF):
+                buf[b, j, 0] = u0
+                buf[b, j, 1] = u1
+                buf[b, j, 2] = u2
+            out[b, 0] = u0
+            out[b, 1] = u1
+            out[b, 2] = u2
+            init[b] = 1
+        else:
+            buf[b, p_w, 0] = u0
+            buf[b, p_w, 1] = u1
+            buf[b, p_w, 2] = u2
+            out[b, 0] += a_s * (buf[b, p_r, 0] - out[b, 0])
+            out[b, 1] += a_p * (buf[b, p_r, 1] - out[b, 1])
+            out[b, 2] += a_p * (buf[b, p_r, 2] - out[b, 2])
+        lim_sw = mx * ratio
+        out[b, 0] = min(max(out[b, 0], -lim_sw), lim_sw)
+        out[b, 1] = min(max(out[b, 1], 0.0), 1.0)
+        out[b, 2] = min(max(out[b, 2], 0.0), 1.0)
+    pos[0] = (p_w + 1) % N_BUF

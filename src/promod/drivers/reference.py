@@ -1,0 +1,427 @@
+"""Reference drivers: virtual professionals who drive the car at the limit, lap after lap.
+
+No public professional telemetry exists, so these produce the built-in demonstrations and are
+"the human" ProMoD is compared with. They are a different mechanism from ProMoD (no ProMP, no
+learned policy): a two-point preview steering model (Salvucci & Gray 2004) with an internal
+model of the car (its measured steering and pedal maps, `identify_car`), a sensory-motor delay,
+a neuromuscular lag and signal-dependent motor noise (`drivers/_reference_kernels.py`), on a
+line and a speed profile that are the persona's own:
+
+- line: the minimum-curvature line blended with the shortest path (`elastic_band` without
+  bending) and its corners moved along s (early or late apex), within the track;
+- speed: the quasi-steady-state profile on that line on the envelope of the actual car
+  (`envelope_from_vehicle(params)`), of which the persona uses a share (lateral, braking) and a
+  combined shape (trail braking, throttle while turning) of its own;
+- each lap: per-corner brake-point and throttle-point shifts, lateral apex offsets (smooth in s)
+  and corner speed factors, drawn for every car and lap from the run's generator, and now and
+  then a mistake (an early lift, a late brake and a slower corner, a missed apex).
+Because the targets come from the car's own envelope, a setup change moves lap times the
+physical way without retuning (`Setup(downforce_scale=0.8)` is slower).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from scipy.signal import find_peaks
+
+from promod._types import FloatArray
+from promod.drivers import _identify
+from promod.drivers import _reference_kernels as K
+from promod.drivers.baseline import identify_car
+from promod.drivers.personas import Persona, get_persona
+from promod.lapsim.envelope import Envelope, envelope_from_vehicle
+from promod.lapsim.qss import SpeedProfile, lap_time_estimate, speed_profile
+from promod.lines import line_as_circuit
+from promod.lines.elastic_band import elastic_band
+from promod.lines.min_curvature import min_curvature_line
+from promod.sim.driver import Observation
+from promod.track import Circuit
+from promod.vehicle import SingleTrack, VehicleParams
+from promod.vehicle.protocol import VehicleModel
+
+__all__ = ["Corner", "ReferenceDriver", "persona_profile"]
+
+#: A speed minimum of the profile is a corner when it lies this far below both neighbouring maxima.
+CORNER_PROMINENCE = 1.0  # m/s
+#: The corner's exit point: where the speed has regained this share of the rise to the next maximum.
+EXIT_SHARE = 0.4
+#: Closest the lateral apex target may come to a track edge (car centre) [m].
+EDGE_CLEARANCE = 0.3
+_NOISE_BLOCK = 256  # control steps of motor noise drawn at a time per car
+
+
+@dataclass(frozen=True, slots=True)
+class Corner:
+    """A corner of the persona's line (arc length s of the line, m).
+
+    start, end : its domain (straight midpoints); brake, apex, exit : brake point (speed
+    maximum before), apex (speed minimum), exit (speed regained by EXIT_SHARE); direction :
+    +1 a left turn, -1 a right turn; apex_track_s : the apex as s on the circuit.
+    """
+
+    start: float
+    end: float
+    brake: float
+    apex: float
+    exit: float
+    direction: int
+    apex_track_s: float
+
+
+def _periodic_profile(v: FloatArray, kappa: FloatArray, ds: float) -> SpeedProfile:
+    m = v.size
+    v2 = v * v
+    seg = 2.0 * ds / np.maximum(v + np.roll(v, -1), 1e-9)
+    t = np.concatenate([[0.0], np.cumsum(seg[:-1])])
+    ax = (np.roll(v2, -1) - np.roll(v2, 1)) / (4.0 * ds)
+    return SpeedProfile(s=np.arange(m) * ds, v=v, t=t, lap_time=float(t[-1] + seg[-1]), ax=ax,
+                        ay=v2 * kappa, closed=True)  # fmt: skip
+
+
+def persona_profile(line: Circuit, envelope: Envelope, persona: Persona) -> SpeedProfile:
+    """The persona's QSS speed profile on `line` (a line as a Circuit) within `envelope`.
+
+    Lateral limit × `grip_use`, braking × `brake_use`; the braking pass combines with the
+    lateral on a superellipse of exponent 1 + trail_braking·(p − 1), the accelerating pass with
+    1 + throttle_exponent·(p − 1), p the envelope's own exponent. The two passes are solved
+    separately (each with the other's limit lifted) and the lower speed taken.
+    """
+    pos = envelope.ax_max > 0.0
+    base = replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use)
+    p_env = float(envelope.exponent)
+    p_brake = 1.0 + persona.trail_braking * (p_env - 1.0)
+    p_accel = 1.0 + persona.throttle_exponent * (p_env - 1.0)
+    braking = replace(base, ax_max=np.where(pos, base.ax_max * 1e3, base.ax_max), exponent=p_brake)
+    accel = replace(base, ax_min=base.ax_min * 1e3, exponent=p_accel)
+    kappa = np.ascontiguousarray(line.curvature, dtype=float)
+    v = np.minimum(speed_profile(kappa, line.ds, braking).v, speed_profile(kappa, line.ds, accel).v)
+    return _periodic_profile(v, kappa, line.ds)
+
+
+def _speed_minima(v: FloatArray, ds: float) -> np.ndarray:
+    """Indices of the profile's corner speed minima (periodic), ascending."""
+    m = v.size
+    tiled = np.concatenate([v, v, v])
+    idx, _ = find_peaks(-tiled, prominence=CORNER_PROMINENCE, distance=max(int(20.0 / ds), 1))
+    idx = idx[(idx >= m) & (idx < 2 * m)] - m
+    return np.unique(idx)
+
+
+def _find_corners(line: Circuit, profile: SpeedProfile, circuit: Circuit) -> list[Corner]:
+    """Corners of the profile on the line: domains, brake, apex and exit points."""
+    v, ds, length = profile.v, line.ds, line.length
+    m = v.size
+    apex = _speed_minima(v, ds)
+    if apex.size == 0:
+        return []
+    nc = apex.size
+    brake = np.empty(nc)
+    exit_ = np.empty(nc)
+    for c in range(nc):
+        a = apex[c]
+        prev = apex[c - 1] if nc > 1 else a - m
+        if prev >= a:
+            prev -= m
+        seg = np.arange(prev + 1, a + 1)
+        brake[c] = seg[np.argmax(v[seg % m])] * ds
+    for c in range(nc):
+        a = apex[c]
+        nxt_brake = brake[(c + 1) % nc] / ds
+        if nxt_brake <= a:
+            nxt_brake += m
+        seg = np.arange(a, int(nxt_brake) + 1)
+        vs = v[seg % m]
+        rise = vs.max() - v[a]
+        k = np.flatnonzero(vs >= v[a] + EXIT_SHARE * rise)
+        k_exit = k[0] if k.size else len(seg) // 2
+        k_exit = min(k_exit, (len(seg) - 1) // 2 + 1)
+        exit_[c] = (a + max(k_exit, 1)) * ds
+    apex_s = apex * ds
+    # unwrap: brake < apex < exit within one lap's ordering
+    brake = np.where(brake > apex_s, brake - length, brake)
+    exit_ = np.where(exit_ < apex_s, exit_ + length, exit_)
+    corners = []
+    for c in range(nc):
+        prev_exit = exit_[c - 1] - (length if c == 0 else 0.0) if nc > 1 else exit_[c] - length
+        nxt_brake = brake[(c + 1) % nc] + (length if c == nc - 1 else 0.0) if nc > 1 else brake[c] + length
+        start = 0.5 * (prev_exit + brake[c])
+        end = 0.5 * (exit_[c] + nxt_brake)
+        seg = np.arange(int(np.floor(brake[c] / ds)), int(np.ceil(exit_[c] / ds)) + 1) % m
+        direction = 1 if float(np.mean(line.curvature[seg])) >= 0.0 else -1
+        x, y, _ = line.to_cartesian(apex_s[c], 0.0)
+        s_track, _ = circuit.to_frenet(x, y)
+        corners.append(Corner(float(start), float(end), float(brake[c]), float(apex_s[c]), float(exit_[c]),
+                              direction, float(s_track)))  # fmt: skip
+    return corners
+
+
+def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], shift: float,
+                  margin: float) -> FloatArray:  # fmt: skip
+    """The line n (at the circuit's knots) with each corner's shape moved `shift` m along s."""
+    if shift == 0.0 or not corners:
+        return n
+    s = circuit.s
+    length = circuit.length
+    x, y, _ = circuit.to_cartesian(s, n)
+    s_line, _ = line.to_frenet(x, y)
+    w = np.zeros_like(s)
+    for c in corners:
+        d = s_line - c.apex
+        d -= line.length * np.round(d / line.length)
+        h1, h2 = c.apex - c.start, c.end - c.apex
+        inside = (d > -h1) & (d < h2)
+        h = np.where(d < 0.0, h1, h2)
+        w = np.where(inside, 0.5 * (1.0 + np.cos(np.pi * d / np.maximum(h, 1e-9))), w)
+    shifted = np.interp(s - shift * w, s, n, period=length)
+    sigma = 4.0 / circuit.ds
+    lo, hi = -circuit.w_right + margin, circuit.w_left - margin
+    out = np.clip(shifted, lo, hi)
+    out = gaussian_filter1d(out, sigma, mode="wrap")
+    return np.clip(out, lo, hi)
+
+
+def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> FloatArray:
+    """The persona's line on `circuit` as offsets n at its knots [m]."""
+    n = np.asarray(min_curvature_line(circuit, margin=persona.line_margin).n, dtype=float)
+    if persona.shortest_path_blend > 0.0:
+        short = np.asarray(elastic_band(circuit, margin=persona.line_margin, bending=0.0).n, dtype=float)
+        n = (1.0 - persona.shortest_path_blend) * n + persona.shortest_path_blend * short
+    if persona.apex_shift != 0.0:
+        line = line_as_circuit(circuit, n)
+        corners = _find_corners(line, persona_profile(line, envelope, persona), circuit)
+        n = _shift_apexes(circuit, n, line, corners, persona.apex_shift, persona.line_margin)
+    return n
+
+
+class ReferenceDriver:
+    """A virtual professional driving a batch of cars (a `StartingDriver`).
+
+    Parameters
+    ----------
+    persona : str or Persona
+        A shipped persona (`persona_names()`), a `.toml` file of `Persona` fields, or one.
+    params_or_model : VehicleParams or VehicleModel
+        The car (params become `SingleTrack(params)`); its maps are identified on it once.
+    circuit : Circuit
+    envelope : Envelope or None
+        The car's envelope; None: `envelope_from_vehicle(params)`. The persona's targets are
+        shares of it.
+    line_n : ndarray (M,) or None, m
+        Use this line instead of the persona's own (offsets at the circuit's knots).
+
+    Attributes
+    ----------
+    line_n : ndarray (M,), m
+        The persona's line (simulate_laps starts the cars on it).
+    speed_profile : SpeedProfile
+        The persona's nominal speed profile on that line (no per-lap variation).
+    reference_profile : SpeedProfile
+        QSS on the persona's line with the full envelope: the lap-time yardstick.
+    corners : list of Corner
+    """
+
+    def __init__(
+        self,
+        persona: str | Persona,
+        params_or_model: VehicleParams | VehicleModel,
+        circuit: Circuit,
+        *,
+        envelope: Envelope | None = None,
+        line_n: FloatArray | None = None,
+    ) -> None:
+        self.persona: Persona = get_persona(persona)
+        p = self.persona
+        if isinstance(params_or_model, VehicleParams):
+            model = SingleTrack(params_or_model)
+        else:
+            model = params_or_model
+        self.model = model
+        self.circuit = circuit
+        self.envelope = envelope if envelope is not None else envelope_from_vehicle(model.params)
+        if line_n is None:
+            n = persona_line(circuit, p, self.envelope)
+        else:
+            n = np.asarray(line_n, dtype=float)
+            if n.shape != circuit.s.shape:
+                raise ValueError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
+        self.line_n: FloatArray = n
+        self.line: Circuit = line_as_circuit(circuit, n)
+        self.speed_profile: SpeedProfile = persona_profile(self.line, self.envelope, p)
+        self.reference_profile: SpeedProfile = lap_time_estimate(self.line, self.envelope)
+        self.corners: list[Corner] = _find_corners(self.line, self.speed_profile, circuit)
+        top = float(min(self.envelope.top_speed, self.envelope.v[-1]))
+        self.maps = identify_car(model, top_speed=top)
+        fields = tuple(model.state_fields)
+        self._cols = np.array([fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")], dtype=np.int64)
+        self._gains = self._pack_gains(model)
+        self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
+        self._v_ref = np.ascontiguousarray(self.speed_profile.v, dtype=float)
+        self._geo, self._dom, self._amp = self._corner_tables()
+        self.reset(1, rng=np.random.default_rng(0))
+
+    # ------------------------------------------------------------------ set-up
+    def _pack_gains(self, model: VehicleModel) -> FloatArray:
+        p = self.persona
+        g = np.zeros(K.N_GAINS)
+        g[K.G_T_NEAR], g[K.G_L_MIN], g[K.G_ZETA] = p.near_time, 8.0, p.damping
+        g[K.G_T_FAR], g[K.G_K_INT], g[K.G_INT_MAX] = p.far_time + p.reaction_delay + p.neuromuscular_lag, p.integral_gain, 0.01
+        g[K.G_K_YAW], g[K.G_T_SPEED] = p.yaw_gain, p.speed_preview + p.reaction_delay + p.neuromuscular_lag
+        g[K.G_RATIO], g[K.G_MAX_STEER] = float(model.steering_ratio), float(model.max_steer)
+        g[K.G_T_PRED] = p.predict_time + p.reaction_delay + p.neuromuscular_lag
+        g[K.G_SLIP_0], g[K.G_SLIP_1] = 0.12, 0.08
+        g[K.G_WB] = float(model.wheelbase)
+        g[K.G_LAG_STEER] = g[K.G_LAG_PEDAL] = p.neuromuscular_lag
+        g[K.G_NOISE_STEER], g[K.G_NOISE_STEER_0], g[K.G_NOISE_PEDAL] = p.steer_noise, p.steer_noise_floor, p.pedal_noise
+        g[K.G_THR_RATE], g[K.G_BRK_RELEASE] = p.throttle_rate, p.brake_release_rate
+        g[K.G_LAT_LIMIT] = 1e9
+        return g
+
+    def _corner_tables(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """Per-corner geometry (local coordinates), the knot → corner map and apex limits."""
+        line, corners = self.line, self.corners
+        m, ds, length = line.n_points, line.ds, line.length
+        nc = len(corners)
+        geo = np.zeros((max(nc, 1), K.N_GEO))
+        dom = np.full(m, -1, dtype=np.int64)
+        amp = np.zeros((max(nc, 1), 2))  # largest apex offset to the left (n > 0), to the right
+        s = line.s
+        for c, cn in enumerate(corners):
+            start = cn.start % length
+            span = cn.end - cn.start
+            u = (s - start) % length
+            dom[u < span] = c
+            g = geo[c]
+            g[K.K_START], g[K.K_LEN] = start, span
+            g[K.K_BRAKE], g[K.K_APEX], g[K.K_EXIT] = cn.brake - cn.start, cn.apex - cn.start, cn.exit - cn.start
+            a, lo_room, hi_room = g[K.K_APEX], g[K.K_APEX] - 1.0, span - g[K.K_APEX] - 1.0
+            g[K.K_LAT_H1] = min(max(0.5 * (g[K.K_APEX] - g[K.K_BRAKE]), 15.0), 80.0, lo_room)
+            g[K.K_LAT_H2] = min(max(0.6 * (g[K.K_EXIT] - a) + 10.0, 15.0), 80.0, hi_room)
+            g[K.K_V_H1] = min(max(g[K.K_APEX] - g[K.K_BRAKE], 10.0), lo_room)
+            g[K.K_V_H2] = min(max(1.5 * (g[K.K_EXIT] - a), 10.0), hi_room)
+            # room for the apex offset: edge clearance over the bump, divided by the bump height
+            sel = (u < span)
+            d = u[sel] - a
+            h = np.where(d < 0.0, g[K.K_LAT_H1], g[K.K_LAT_H2])
+            w = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / h)), 0.0)
+            big = w > 0.05
+            left = line.w_left[sel][big] - EDGE_CLEARANCE  # line → left edge
+            right = line.w_right[sel][big] - EDGE_CLEARANCE
+            amp[c, 0] = max(float(np.min(left / w[big])), 0.0) if big.any() else 0.0
+            amp[c, 1] = max(float(np.min(right / w[big])), 0.0) if big.any() else 0.0
+        return geo, dom, amp
+
+    # ------------------------------------------------------------------ per-lap draws
+    def _draw_lap(self, b: int, slot: int) -> None:
+        """This car's next lap: per-corner offsets (and mistakes) into par[b, slot]."""
+        p, gen, nc = self.persona, self._gens[b], len(self.corners)
+        if nc == 0:
+            return
+        z = gen.standard_normal((nc, 4))
+        lap_pace = p.lap_pace_std * gen.standard_normal()
+        mistake = gen.random(nc) < p.mistake_rate
+        kind = gen.integers(0, 3, nc)
+        size = gen.uniform(0.6, 1.2, nc)
+        par = self._par[b, slot]
+        geo = self._geo
+        for c in range(nc):
+            g = geo[c]
+            d_b = p.brake_point_std * z[c, 0]
+            d_t = p.throttle_point_std * z[c, 1]
+            outward = p.apex_bias + p.apex_std * z[c, 2]
+            vs = lap_pace + p.corner_speed_std * z[c, 3]
+            if mistake[c]:
+                if kind[c] == 0:  # early lift: off the throttle and onto the brakes early
+                    d_b += p.early_lift * size[c]
+                elif kind[c] == 1:  # late brake, then a slower corner
+                    d_b -= p.late_brake * size[c]
+                    vs -= p.slow_corner * size[c]
+                else:  # missed apex: wide, and a little slower
+                    outward += p.missed_apex * size[c]
+                    vs -= 0.25 * p.slow_corner * size[c]
+            # keep the warp monotone: shifted points stay well inside their segments
+            brake_zone = g[K.K_APEX] - g[K.K_BRAKE]
+            d_b = min(max(d_b, -0.4 * brake_zone), 0.6 * g[K.K_BRAKE])
+            exit_zone = g[K.K_EXIT] - g[K.K_APEX]
+            d_t = min(max(d_t, -0.6 * (g[K.K_LEN] - g[K.K_EXIT])), 0.4 * exit_zone)
+            n_apex = -self.corners[c].direction * outward  # outward is −n in a left turn
+            n_apex = min(max(n_apex, -self._amp[c, 1]), self._amp[c, 0])
+            par[c, K.F_APEX], par[c, K.F_BRAKE], par[c, K.F_THROTTLE], par[c, K.F_VSCALE] = n_apex, d_b, d_t, vs
+
+    def _refill_noise(self) -> None:
+        for b, gen in enumerate(self._gens):
+            self._noise[:, b, :] = gen.standard_normal((_NOISE_BLOCK, 3))
+        self._k_noise = 0
+
+    # ------------------------------------------------------------------ Driver protocol
+    def reset(self, batch: int, *, rng: np.random.Generator) -> None:
+        """Start a run of `batch` cars: each car gets its own stream from `rng` (lap draws, noise)."""
+        batch = int(batch)
+        self._batch = batch
+        self._gens = _spawn(rng, batch)
+        nc = max(len(self.corners), 1)
+        self._par = np.zeros((batch, 2, nc, K.N_FIELDS))
+        for b in range(batch):
+            self._draw_lap(b, 0)
+            self._draw_lap(b, 1)
+        self._next_lap = np.full(batch, 2, dtype=np.int64)
+        self._noise = np.empty((_NOISE_BLOCK, batch, 3))
+        self._refill_noise()
+        self._s_line = np.zeros(batch)
+        self._prog = np.zeros(batch)
+        self._e_int = np.zeros(batch)
+        self._init = np.zeros(batch, dtype=np.int64)
+        self._cmd = np.zeros((batch, 3))
+        self._nz = np.zeros((batch, 3))
+        self._buf = np.zeros((batch, K.N_BUF, 3))
+        self._pos = np.zeros(1, dtype=np.int64)
+        self._out = np.zeros((batch, 3))
+        self._t_prev = None
+        self._set_dt(0.02)
+        lc, m = self.line, self.maps
+        self._args_pre = (self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref,
+                          m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
+                          m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._dom, self._geo, self._par,
+                          self._gains)  # fmt: skip
+        self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
+                           self._pos, self._out)  # fmt: skip
+
+    def _set_dt(self, dt: float) -> None:
+        self._dt = dt
+        p = self.persona
+        self._gains[K.G_DELAY_STEPS] = float(round(p.reaction_delay / dt))
+        self._gains[K.G_NOISE_A] = float(np.exp(-dt / p.noise_time))
+
+    def act(self, obs: Observation) -> FloatArray:
+        """Inputs (B, 3) for every car; the returned buffer is reused at the next call."""
+        t, tp = obs.t, self._t_prev
+        if tp is None or t <= tp:  # a new run (or a check's replay): locate the cars afresh
+            self._init[:] = 0
+            self._e_int[:] = 0.0
+        elif abs((t - tp) - self._dt) > 1e-9:
+            self._set_dt(t - tp)
+        self._t_prev = t
+        if self._k_noise >= _NOISE_BLOCK:
+            self._refill_noise()
+        noise = self._noise[self._k_noise]
+        self._k_noise += 1
+        K.act_batch(obs.state, self._dt, *self._args_pre, noise, *self._args_post)
+        # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)
+        lap = np.floor(self._prog / self.line.length).astype(np.int64)
+        due = lap + 1 >= self._next_lap
+        if due.any():
+            for b in np.flatnonzero(due):
+                self._draw_lap(int(b), int(self._next_lap[b] % 2))
+                self._next_lap[b] += 1
+        return self._out
+
+
+def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
+    """n independent child generators of rng (car b's stream does not depend on the batch size)."""
+    try:
+        return rng.spawn(n)
+    except (AttributeError, TypeError, ValueError):  # a generator without a seed sequence
+        seeds = rng.integers(0, 2**63 - 1, size=n)
+        return [np.random.default_rng(int(s)) for s in seeds]
