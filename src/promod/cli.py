@@ -21,8 +21,10 @@ from promod.errors import PromodError
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0])
 track_app = typer.Typer(no_args_is_help=True, help="Circuits: the built-in library and CSV files.")
 vehicle_app = typer.Typer(no_args_is_help=True, help="Vehicle presets and their envelope.")
+demos_app = typer.Typer(no_args_is_help=True, help="Demonstration datasets: import and inspect.")
 app.add_typer(track_app, name="track")
 app.add_typer(vehicle_app, name="vehicle")
+app.add_typer(demos_app, name="demos")
 
 _out = Console()
 _err = Console(stderr=True)
@@ -112,6 +114,37 @@ def vehicle_envelope(preset: PresetOpt = "av21", as_json: JsonOpt = False) -> No
 
     with _user_errors():
         _emit(vehicle_summary(load_preset(preset)), as_json, f"envelope of {preset}")
+
+
+@demos_app.command("info")
+def demos_info(
+    dataset: Annotated[Path, typer.Argument(help="Dataset directory.")],
+    as_json: JsonOpt = False,
+) -> None:
+    """Drivers, tracks, lap counts and lap-time statistics of a dataset."""
+    from promod.data import dataset_info
+
+    with _user_errors():
+        _emit(dataset_info(dataset), as_json, str(dataset))
+
+
+@demos_app.command("import")
+def demos_import(
+    file: Annotated[Path, typer.Argument(help="Telemetry log: CSV or ASAM MDF 4.")],
+    mapping: Annotated[Path, typer.Option(help="TOML mapping of the log's channels.")],
+    out: Annotated[Path, typer.Option(help="Dataset directory to write.")],
+    track: Annotated[str, typer.Option(help="Circuit for Frenet (s, n): name or CSV.")] = "",
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Import a real telemetry log into a demonstration dataset."""
+    from promod.data import import_log
+    from promod.track import load_track
+
+    with _user_errors():
+        circuit = load_track(track) if track else None
+        result = import_log(file, mapping, out, track=circuit, overwrite=overwrite)
+        _emit(result, as_json, f"imported {file.name}")
 
 
 @app.command()
