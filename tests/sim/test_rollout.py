@@ -67,9 +67,10 @@ def test_circle_lap_time_is_analytic(toy, circle):
         for lap in car:
             tr = lap.trace
             assert lap.failure is None and np.isnan(lap.failure_s)
-            assert 0.0 <= tr.t[0] < 1 / 50 + 1e-12 and np.all(np.diff(tr.t) > 0)
-            assert_allclose(np.diff(tr.t), 1 / 50, rtol=1e-9)
-            assert tr.t[-1] <= lap.lap_time < tr.t[-1] + 1 / 50 + 1e-9
+            period = 1 / res.control_hz
+            assert 0.0 <= tr.t[0] < period + 1e-12 and np.all(np.diff(tr.t) > 0)
+            assert_allclose(np.diff(tr.t), period, rtol=1e-9)
+            assert tr.t[-1] <= lap.lap_time < tr.t[-1] + period + 1e-9
             assert_allclose(tr.n, 0.0, atol=1e-4)
             assert_allclose(tr.speed, v)
             assert_allclose(tr.sideslip, 0.0, atol=1e-12)
