@@ -131,13 +131,16 @@ def test_non_finite_inputs_are_a_numerical_failure(car, small_circuit, ostravel_
 
 @pytest.mark.slow
 def test_sweep_of_the_real_circuits(car, shared_tracks):
-    done = []
+    """2 laps at 95 % of the car's own envelope (its combined shape too) on each real circuit."""
+    done, ratios = {}, []
     for path in shared_tracks:
         circuit = _load(shared_tracks, path.stem)
         drv = BaselineDriver(car, circuit, envelope_scale=0.95)
-        res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(7))
-        done.append(bool(res.completed.all()))
-    assert len(done) == 23 and sum(done) >= 20, dict(zip([p.stem for p in shared_tracks], done))
+        res = simulate_laps(car, drv, circuit, laps=2, rng=np.random.default_rng(7))
+        done[path.stem] = bool(res.completed.all())
+        ratios.extend(res.lap_times[res.completed] / drv.speed_profile.lap_time)
+    assert len(done) == 23 and sum(done.values()) >= 20, done
+    assert LAP_RATIO[0] < min(ratios) and max(ratios) < LAP_RATIO[1], (min(ratios), max(ratios))
 
 
 @pytest.mark.slow
@@ -145,8 +148,10 @@ def test_sweep_of_the_real_circuits(car, shared_tracks):
 def test_every_builtin_circuit(car, name):
     circuit = builtin(name)
     drv = BaselineDriver(car, circuit, envelope_scale=0.95)
-    res = simulate_laps(car, drv, circuit, laps=1, rng=np.random.default_rng(8))
+    res = simulate_laps(car, drv, circuit, laps=2, rng=np.random.default_rng(8))
     assert res.completed.all(), (res.failures, res[0][0].failure_s)
+    ratio = res.lap_times[0] / drv.speed_profile.lap_time
+    assert np.all((ratio > LAP_RATIO[0]) & (ratio < LAP_RATIO[1])), ratio
 
 
 def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_path):

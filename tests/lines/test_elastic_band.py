@@ -44,7 +44,7 @@ def test_pure_contraction_clips_the_apexes(oval):
 def test_bending_lowers_the_curvature_energy(wavy_circuit):
     contraction = elastic_band(wavy_circuit, bending=0.0)
     band = elastic_band(wavy_circuit)
-    mincurv = min_curvature_line(wavy_circuit)
+    mincurv = min_curvature_line(wavy_circuit, linearisation="exact")
     e_contraction, e_band, e_min = (curvature_energy(x, wavy_circuit) for x in (contraction, band, mincurv))
     assert e_min <= e_band * (1 + 1e-6) < e_contraction
     assert e_band < 1.5 * e_min

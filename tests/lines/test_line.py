@@ -5,7 +5,13 @@ import pytest
 from numpy.testing import assert_allclose
 
 from promod.errors import ConfigError, TrackError
-from promod.lines import DrivingLine, as_circuit, driving_line, elastic_band, min_curvature_line
+from promod.lines import (
+    DrivingLine,
+    as_circuit,
+    driving_line,
+    elastic_band,
+    min_curvature_line,
+)
 from promod.track import Circuit
 
 
@@ -23,7 +29,7 @@ def test_driving_line_is_frozen_and_owns_its_offsets(circle):
 
 
 def test_xy_clearance_and_as_circuit(circle):
-    line = min_curvature_line(circle)
+    line = min_curvature_line(circle, linearisation="exact")
     xy = line.xy(circle)
     assert xy.shape == (circle.n_points, 2)
     assert_allclose(np.hypot(*xy.T), 100.0 + 6.0 - 0.75, atol=1e-5)  # the outer allowed circle

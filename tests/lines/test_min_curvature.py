@@ -12,7 +12,7 @@ MARGIN = 0.75
 
 
 def test_ring_line_is_the_outermost_allowed_circle(circle):
-    line = min_curvature_line(circle, margin=MARGIN)
+    line = min_curvature_line(circle, margin=MARGIN, linearisation="exact")
     # CCW ring: the left is the inside, so the largest radius is n = -(w_right - margin)
     assert_allclose(line.n, -(circle.w_right - MARGIN), atol=1e-6)  # IPM interior tolerance
     assert line.method == "mincurv" and line.margin == MARGIN
@@ -25,14 +25,14 @@ def test_tum_linearisation_picks_the_inner_circle(circle):
 
 
 def test_curvature_energy_of_a_ring_is_analytic(circle):
-    line = min_curvature_line(circle, margin=MARGIN)
+    line = min_curvature_line(circle, margin=MARGIN, linearisation="exact")
     r = 100.0 + circle.w_right[0] - MARGIN
     assert_allclose(curvature_energy(line, circle), 2 * np.pi / r, rtol=1e-5)  # ∫κ² ds = 2π/r
     assert_allclose(curvature_energy(np.zeros(circle.n_points), circle), 2 * np.pi / 100.0, rtol=1e-5)
 
 
 def test_oval_line_keeps_the_margins_and_cuts_the_curvature(oval):
-    line = min_curvature_line(oval, margin=MARGIN)
+    line = min_curvature_line(oval, margin=MARGIN, linearisation="exact")
     assert line.clearance(oval).min() >= MARGIN - 1e-9
     assert curvature_energy(line, oval) < 0.9 * curvature_energy(np.zeros(oval.n_points), oval)  # 0.84
     # between parallel straights a bend's widest arc is the outside one, so the line rides the
@@ -42,7 +42,7 @@ def test_oval_line_keeps_the_margins_and_cuts_the_curvature(oval):
 
 
 def test_exact_is_lower_than_tum_and_both_keep_margins(wavy_circuit):
-    exact = min_curvature_line(wavy_circuit)
+    exact = min_curvature_line(wavy_circuit, linearisation="exact")
     tum = min_curvature_line(wavy_circuit, linearisation="tum")
     for line in (exact, tum):
         assert line.clearance(wavy_circuit).min() >= MARGIN - 1e-9

@@ -30,7 +30,7 @@ def results(shared_tracks):
         ref = np.loadtxt(path.parent.parent / "racelines" / path.name, delimiter=",")
         s_ref, n_ref = circuit.to_frenet(ref[:, 0], ref[:, 1])
         lines = {
-            "exact": min_curvature_line(circuit),
+            "exact": min_curvature_line(circuit, linearisation="exact"),
             "tum": min_curvature_line(circuit, linearisation="tum"),
             "elastic": elastic_band(circuit),
             "contraction": elastic_band(circuit, bending=0.0),

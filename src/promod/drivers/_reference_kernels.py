@@ -34,8 +34,8 @@ from promod.track.frenet import eval_line, project_point
 (G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
  G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
  G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
- G_LAT_LIMIT) = range(24)  # fmt: skip
-N_GAINS = 24
+ G_LAT_LIMIT, G_T_YAW) = range(25)  # fmt: skip
+N_GAINS = 25
 # per-corner geometry entries (local coordinates from the corner's start, m)
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
 N_GEO = 9
@@ -117,6 +117,30 @@ def target_offset(s, prog, dom, ds, length, geo, par, b):
 
 
 @njit(cache=True)
+def _ay_of_delta(v, delta, sv, sa, steer_tab):
+    """Steady lateral acceleration [m/s²] the road-wheel angle delta ≥ 0 holds at speed v
+    (the steering map inverted by bisection; beyond the car's capacity, the capacity)."""
+    lo, hi = 0.0, sa[sa.shape[0] - 1]
+    d_max = _steer_map(v, hi, sv, sa, steer_tab)  # the map is flat beyond the capacity
+    if delta >= d_max:
+        delta = d_max - 1e-9
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        if _steer_map(v, mid, sv, sa, steer_tab) < delta:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def _yaw_of_delta(v, delta, sv, sa, steer_tab):
+    """Steady yaw rate [rad/s] of road-wheel angle delta at speed v (internal model)."""
+    ay = _ay_of_delta(v, abs(delta), sv, sa, steer_tab)
+    return ay / v if delta >= 0.0 else -ay / v
+
+
+@njit(cache=True)
 def act_batch(
     state, dt, cols, cx, cy, ds, length, kappa, v_ref, sv, sa, steer_tab, pv, thr_lv, a_thr,
     brk_lv, a_brk, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
@@ -173,16 +197,35 @@ def act_batch(
         # ---- steering: far point (anticipation through the internal model) + near point
         tau = gains[G_T_PRED]
         lp = max(gains[G_L_MIN], gains[G_T_NEAR] * v)
-        far = s + gains[G_T_FAR] * v
+        # internal model: where the commands already issued (delay line + lag) take the car
+        # before the new one acts; the near-point law then acts on that predicted state
+        r_p = r
+        s_p = s
+        e_pp = e
+        dpsi_pp = dpsi
+        if not first and n_delay > 0:
+            # incremental: the model predicts only the change the pending commands make (so
+            # its bias, e.g. the extra yaw of a car braking into a corner, cancels)
+            w = out[b, 0] / ratio
+            r_ss0 = _yaw_of_delta(v, w, sv, sa, steer_tab)
+            t_yaw = max(gains[G_T_YAW], dt)
+            for j in range(n_delay):
+                w += a_s * (buf[b, (p_w - n_delay + j) % N_BUF, 3] - w)
+                r_target = r + _yaw_of_delta(v, w, sv, sa, steer_tab) - r_ss0
+                r_p += (dt / t_yaw) * (r_target - r_p)
+                dpsi_pp += dt * (r_p - v * _interp_periodic(kappa, ds, length, s_p))
+                e_pp += dt * v * np.sin(dpsi_pp)
+                s_p += dt * v
+        far = s_p + gains[G_T_FAR] * v
         k_ff = (
             _interp_periodic(kappa, ds, length, far - 0.25 * lp)
             + _interp_periodic(kappa, ds, length, far)
             + _interp_periodic(kappa, ds, length, far + 0.25 * lp)
         ) / 3.0
         # errors to this lap's target line, predicted over the driver's horizon tau
-        dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
-        e_now = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
-        et, det = target_offset(s + v * tau, pg + v * tau, dom, ds, length, geo, par, b)
+        dpsi_p = dpsi_pp + tau * (r_p - v * _interp_periodic(kappa, ds, length, s_p))
+        e_now = e_pp + v * tau * np.sin(0.5 * (dpsi_pp + dpsi_p))
+        et, det = target_offset(s_p + v * tau, pg + (s_p - s) + v * tau, dom, ds, length, geo, par, b)
         e_p = e_now - et
         dpsi_p -= np.arctan(det)
         ei = e_int[b] + e_p * v * dt / (lp * lp)
@@ -204,7 +247,7 @@ def act_batch(
         slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, a_lo, sv, sa, steer_tab)
         slope /= a_abs + 0.5 - a_lo
         slope = max(slope, gains[G_WB] / (v * v))
-        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r)
+        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r_p)
         if delta > mx:
             delta = mx
         elif delta < -mx:
@@ -249,6 +292,7 @@ def act_batch(
                 buf[b, j, 0] = u0
                 buf[b, j, 1] = u1
                 buf[b, j, 2] = u2
+                buf[b, j, 3] = u0 / ratio
             out[b, 0] = u0
             out[b, 1] = u1
             out[b, 2] = u2
@@ -257,6 +301,7 @@ def act_batch(
             buf[b, p_w, 0] = u0
             buf[b, p_w, 1] = u1
             buf[b, p_w, 2] = u2
+            buf[b, p_w, 3] = u0 / ratio
             out[b, 0] += a_s * (buf[b, p_r, 0] - out[b, 0])
             out[b, 1] += a_p * (buf[b, p_r, 1] - out[b, 1])
             out[b, 2] += a_p * (buf[b, p_r, 2] - out[b, 2])

@@ -106,11 +106,10 @@ class BaselineDriver:
     envelope_scale : float
         Share of the envelope the speed profile uses (`envelope.scaled`); > 1 overspeeds.
     combine_exponent : float or None
-        Superellipse exponent p of the combined (a_x, a_y) limit the profile uses, at most the
-        envelope's own (None: the envelope's). A single-track car with a fixed brake bias cannot
-        brake while cornering on the friction ellipse (p = 2) without the rear letting go; with
-        the AV-21 preset, p = 1.5 completes 22 of the 23 shared real circuits at 95 %, p = 2
-        only 1 (tests/drivers, slow sweep).
+        Superellipse exponent p of the combined (a_x, a_y) limit the profile uses, braking and
+        accelerating, at most the envelope's own (None: the envelope's own shape, the default:
+        `envelope_from_vehicle` fits both exponents to what the car can do, e.g. p ≈ 1.3 braking
+        and 1.75 accelerating for the AV-21 with its fixed brake bias).
     envelope : Envelope or None
         The car's envelope; None: `envelope_from_vehicle(params)`.
     preview_time, min_preview : float (s, m)
@@ -145,7 +144,7 @@ class BaselineDriver:
         line_n: FloatArray | None = None,
         *,
         envelope_scale: float = 0.95,
-        combine_exponent: float | None = 1.5,
+        combine_exponent: float | None = None,
         envelope: Envelope | None = None,
         preview_time: float = 0.3,
         min_preview: float = 8.0,
@@ -170,7 +169,8 @@ class BaselineDriver:
         self.line: Circuit = line_as_circuit(circuit, n)
         target = self.envelope.scaled(envelope_scale)
         if combine_exponent is not None:
-            target = replace(target, exponent=min(float(combine_exponent), target.exponent))
+            c = float(combine_exponent)
+            target = replace(target, exponent=min(c, target.exponent), exponent_accel=min(c, target.accel_exponent))
         self.target_envelope: Envelope = target
         self.speed_profile: SpeedProfile = lap_time_estimate(self.line, target)
         self.maps = identify_car(model, top_speed=float(min(self.envelope.top_speed, self.envelope.v[-1])))

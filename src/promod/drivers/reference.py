@@ -33,7 +33,7 @@ from promod.drivers import _reference_kernels as K
 from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
-from promod.lapsim.qss import SpeedProfile, lap_time_estimate, speed_profile
+from promod.lapsim.qss import SpeedProfile, lap_time_estimate
 from promod.lines import line_as_circuit
 from promod.lines.elastic_band import elastic_band
 from promod.lines.min_curvature import min_curvature_line
@@ -50,6 +50,10 @@ CORNER_PROMINENCE = 1.0  # m/s
 EXIT_SHARE = 0.4
 #: Closest the lateral apex target may come to a track edge (car centre) [m].
 EDGE_CLEARANCE = 0.3
+#: Bending weight [m²] of the "shortest path" a persona blends in: an elastic band that is mostly
+#: contraction (√(1e3) ≈ 30 m of stiffness). The pure contraction band (bending 0) has kinks at
+#: its apexes that no car can follow (Spielberg: max |κ| 0.32 1/m, QSS +26 %).
+SHORT_LINE_BENDING = 1.0e3
 _NOISE_BLOCK = 256  # control steps of motor noise drawn at a time per car
 
 
@@ -71,34 +75,19 @@ class Corner:
     apex_track_s: float
 
 
-def _periodic_profile(v: FloatArray, kappa: FloatArray, ds: float) -> SpeedProfile:
-    m = v.size
-    v2 = v * v
-    seg = 2.0 * ds / np.maximum(v + np.roll(v, -1), 1e-9)
-    t = np.concatenate([[0.0], np.cumsum(seg[:-1])])
-    ax = (np.roll(v2, -1) - np.roll(v2, 1)) / (4.0 * ds)
-    return SpeedProfile(s=np.arange(m) * ds, v=v, t=t, lap_time=float(t[-1] + seg[-1]), ax=ax,
-                        ay=v2 * kappa, closed=True)  # fmt: skip
-
-
 def persona_profile(line: Circuit, envelope: Envelope, persona: Persona) -> SpeedProfile:
     """The persona's QSS speed profile on `line` (a line as a Circuit) within `envelope`.
 
     Lateral limit × `grip_use`, braking × `brake_use`; the braking pass combines with the
-    lateral on a superellipse of exponent 1 + trail_braking·(p − 1), the accelerating pass with
-    1 + throttle_exponent·(p − 1), p the envelope's own exponent. The two passes are solved
-    separately (each with the other's limit lifted) and the lower speed taken.
+    lateral on a superellipse of exponent 1 + trail_braking·(p_b − 1), the accelerating pass on
+    1 + throttle_exponent·(p_a − 1), p_b and p_a the envelope's own braking and accelerating
+    exponents (what the car can do, `envelope_from_vehicle`).
     """
-    pos = envelope.ax_max > 0.0
-    base = replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use)
-    p_env = float(envelope.exponent)
-    p_brake = 1.0 + persona.trail_braking * (p_env - 1.0)
-    p_accel = 1.0 + persona.throttle_exponent * (p_env - 1.0)
-    braking = replace(base, ax_max=np.where(pos, base.ax_max * 1e3, base.ax_max), exponent=p_brake)
-    accel = replace(base, ax_min=base.ax_min * 1e3, exponent=p_accel)
-    kappa = np.ascontiguousarray(line.curvature, dtype=float)
-    v = np.minimum(speed_profile(kappa, line.ds, braking).v, speed_profile(kappa, line.ds, accel).v)
-    return _periodic_profile(v, kappa, line.ds)
+    p_brake = 1.0 + persona.trail_braking * (float(envelope.exponent) - 1.0)
+    p_accel = 1.0 + persona.throttle_exponent * (float(envelope.accel_exponent) - 1.0)
+    target = replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use,
+                     exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
+    return lap_time_estimate(line, target)
 
 
 def _speed_minima(v: FloatArray, ds: float) -> np.ndarray:
@@ -187,7 +176,7 @@ def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> Floa
     """The persona's line on `circuit` as offsets n at its knots [m]."""
     n = np.asarray(min_curvature_line(circuit, margin=persona.line_margin).n, dtype=float)
     if persona.shortest_path_blend > 0.0:
-        short = np.asarray(elastic_band(circuit, margin=persona.line_margin, bending=0.0).n, dtype=float)
+        short = np.asarray(elastic_band(circuit, margin=persona.line_margin, bending=SHORT_LINE_BENDING).n, dtype=float)
         n = (1.0 - persona.shortest_path_blend) * n + persona.shortest_path_blend * short
     if persona.apex_shift != 0.0:
         line = line_as_circuit(circuit, n)
@@ -266,17 +255,18 @@ class ReferenceDriver:
     def _pack_gains(self, model: VehicleModel) -> FloatArray:
         p = self.persona
         g = np.zeros(K.N_GAINS)
-        g[K.G_T_NEAR], g[K.G_L_MIN], g[K.G_ZETA] = p.near_time, 8.0, p.damping
-        g[K.G_T_FAR], g[K.G_K_INT], g[K.G_INT_MAX] = p.far_time + p.reaction_delay + p.neuromuscular_lag, p.integral_gain, 0.01
+        g[K.G_T_NEAR], g[K.G_L_MIN], g[K.G_ZETA] = p.near_time, p.near_min, p.damping
+        g[K.G_T_FAR], g[K.G_K_INT], g[K.G_INT_MAX] = p.far_time + p.neuromuscular_lag, p.integral_gain, 0.01
         g[K.G_K_YAW], g[K.G_T_SPEED] = p.yaw_gain, p.speed_preview + p.reaction_delay + p.neuromuscular_lag
         g[K.G_RATIO], g[K.G_MAX_STEER] = float(model.steering_ratio), float(model.max_steer)
-        g[K.G_T_PRED] = p.predict_time + p.reaction_delay + p.neuromuscular_lag
+        g[K.G_T_PRED] = p.predict_time + p.neuromuscular_lag
         g[K.G_SLIP_0], g[K.G_SLIP_1] = 0.12, 0.08
         g[K.G_WB] = float(model.wheelbase)
         g[K.G_LAG_STEER] = g[K.G_LAG_PEDAL] = p.neuromuscular_lag
         g[K.G_NOISE_STEER], g[K.G_NOISE_STEER_0], g[K.G_NOISE_PEDAL] = p.steer_noise, p.steer_noise_floor, p.pedal_noise
         g[K.G_THR_RATE], g[K.G_BRK_RELEASE] = p.throttle_rate, p.brake_release_rate
         g[K.G_LAT_LIMIT] = 1e9
+        g[K.G_T_YAW] = p.yaw_time
         return g
 
     def _corner_tables(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
@@ -375,7 +365,7 @@ class ReferenceDriver:
         self._init = np.zeros(batch, dtype=np.int64)
         self._cmd = np.zeros((batch, 3))
         self._nz = np.zeros((batch, 3))
-        self._buf = np.zeros((batch, K.N_BUF, 3))
+        self._buf = np.zeros((batch, K.N_BUF, 4))
         self._pos = np.zeros(1, dtype=np.int64)
         self._out = np.zeros((batch, 3))
         self._t_prev = None

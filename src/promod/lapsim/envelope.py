@@ -2,10 +2,11 @@
 
 Per speed on a grid: the lateral limit, the net longitudinal acceleration (power- and
 traction-limited, drag included) and the net deceleration (brakes and drag), all in m/s² on a
-flat road in quasi-steady state. Combined use follows a superellipse of exponent p:
-(|ax|/ax_lim)^p + (|ay|/ay_lim)^p ≤ 1. `scaled(f)` gives the reduced envelope a cautious driver
-uses on a new track. `envelope_from_vehicle` computes P from the race-car model itself, calling
-the same compiled tire, load, aero and powertrain functions as the time-stepping kernel.
+flat road in quasi-steady state. Combined use follows superellipses, one for braking and one
+for accelerating: (|ax|/ax_lim)^p + (|ay|/ay_lim)^p ≤ 1 with p = `exponent` when braking and
+p = `exponent_accel` when accelerating. `scaled(f)` gives the reduced envelope a cautious
+driver uses on a new track. `envelope_from_vehicle` computes P from the race-car model itself,
+calling the same compiled tire, load, aero and powertrain functions as the time-stepping kernel.
 """
 
 from __future__ import annotations
@@ -18,15 +19,19 @@ from numba import njit
 from promod._types import FloatArray
 from promod.vehicle import VehicleParams, params_to_array
 from promod.vehicle.layout import (
-    G0, P_BRAKE_BIAS, P_BRAKE_TORQUE, P_D_LONG, P_EPS_LONG, P_FZ0, P_IZ, P_LF, P_LR, P_MASS,
-    P_N_GEARS, P_RADIUS, P_REV_LIMIT, P_TRACK_F, P_TRACK_R,
+    G0, P_BRAKE_BIAS, P_BRAKE_TORQUE, P_G, P_INERTIA_F, P_INERTIA_R, P_IZ, P_LF, P_LR, P_MASS,
+    P_MAX_STEER, P_N_GEARS, P_RADIUS, P_REV_LIMIT, P_TRACK_F, P_TRACK_R,
 )  # fmt: skip
 from promod.vehicle.physics import (
-    aero_forces, gear_ratio, initial_gear, peak_mu, rolling_resistance, slip_denominator,
+    aero_forces, gear_ratio, initial_gear, rolling_resistance, slip_denominator, tc_factor,
     tire_forces, wheel_loads, wheel_torque,
 )  # fmt: skip
 
 __all__ = ["Envelope", "envelope_from_vehicle", "vehicle_summary"]
+
+#: Least lateral limit [m/s²] an envelope reports (beyond top speed no corner is holdable; the
+#: floor keeps the combined shares defined there).
+AY_FLOOR = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,7 +49,10 @@ class Envelope:
     ax_min : ndarray, shape (K,), m/s²
         Largest net deceleration at ay = 0, as a positive magnitude.
     exponent : float
-        Superellipse exponent p of the combined (ax, ay) limit.
+        Superellipse exponent p of the combined (ax, ay) limit when braking (`decel`), and when
+        accelerating too unless `exponent_accel` is given.
+    exponent_accel : float or None
+        Superellipse exponent of the combined limit when accelerating (`accel`); None: `exponent`.
     """
 
     v: FloatArray
@@ -52,6 +60,12 @@ class Envelope:
     ax_max: FloatArray
     ax_min: FloatArray
     exponent: float = 2.0
+    exponent_accel: float | None = None
+
+    @property
+    def accel_exponent(self) -> float:
+        """The exponent `accel` uses: `exponent_accel`, or `exponent` when that is None."""
+        return float(self.exponent if self.exponent_accel is None else self.exponent_accel)
 
     def lateral(self, v: FloatArray | float) -> FloatArray:
         """Lateral limit [m/s²] at speed v [m/s]."""
@@ -59,15 +73,17 @@ class Envelope:
 
     def accel(self, v: FloatArray | float, ay: FloatArray | float = 0.0) -> FloatArray:
         """Net forward acceleration available [m/s²] at speed v while using lateral ay."""
-        return np.interp(v, self.v, self.ax_max) * self._longitudinal_share(v, ay)
+        return np.interp(v, self.v, self.ax_max) * self._longitudinal_share(v, ay, self.accel_exponent)
 
     def decel(self, v: FloatArray | float, ay: FloatArray | float = 0.0) -> FloatArray:
         """Net deceleration available [m/s², positive] at speed v while using lateral ay."""
-        return np.interp(v, self.v, self.ax_min) * self._longitudinal_share(v, ay)
+        return np.interp(v, self.v, self.ax_min) * self._longitudinal_share(v, ay, float(self.exponent))
 
-    def _longitudinal_share(self, v: FloatArray | float, ay: FloatArray | float) -> FloatArray:
-        ratio = np.clip(np.abs(ay) / self.lateral(v), 0.0, 1.0)
-        return (1.0 - ratio**self.exponent) ** (1.0 / self.exponent)
+    def _longitudinal_share(self, v: FloatArray | float, ay: FloatArray | float, p: float) -> FloatArray:
+        lat = self.lateral(v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.clip(np.where(lat > 0.0, np.abs(ay) / lat, np.where(ay == 0.0, 0.0, 1.0)), 0.0, 1.0)
+        return (1.0 - ratio**p) ** (1.0 / p)
 
     @property
     def top_speed(self) -> float:
@@ -97,12 +113,26 @@ class Envelope:
 
 #: Default speed grid [m/s] of `envelope_from_vehicle`: beyond any preset's top speed.
 DEFAULT_V_GRID = np.arange(0.0, 122.5, 2.5)
-#: Below this speed [m/s] the lateral limit is extrapolated linearly in v² (grip ∝ normal load ∝
-#: mg + ½ρClA·v²) from V_MIN_CORNER and 1.25·V_MIN_CORNER: steady circles there would be tighter
-#: than the car's turning circle, so they say nothing about grip.
-V_MIN_CORNER = 16.0
-#: Sideslip [rad] beyond which a steady cornering state is not accepted as driveable.
+#: Below this speed [m/s] the lateral limit keeps the curvature it has there (the turning circle
+#: at the steering lock, ay ∝ v²), floored at half this speed: there the slips are regularised
+#: (v_low) and a steady state says little more.
+V_MIN_CORNER = 5.0
+#: Sideslip [rad] beyond which a quasi-steady state is not accepted as driveable.
 BETA_MAX = 0.35
+#: Growth rate [1/s] of the sideslip–yaw motion (largest real eigenvalue of the lateral
+#: dynamics at fixed steer and wheel torques) beyond which a state that needs lateral
+#: acceleration is not accepted: a steering controller catches a slow divergence, not a fast
+#: one (braking in a turn with the fixed bias diverges ever faster as the rear unloads; closed
+#: loop with `promod.vehicle.maneuvers.braking_in_turn` loses the path at about 3 1/s).
+LAMBDA_MAX = 2.0
+#: Speeds [m/s] and lateral fractions ay/ay_max at which the combined limits are solved for the
+#: superellipse fits.
+FIT_SPEEDS = np.array([20.0, 30.0, 40.0, 50.0, 60.0, 70.0])
+FIT_FRACTIONS = np.array([0.25, 0.5, 0.7, 0.85, 0.95])
+#: Range of the fitted superellipse exponents.
+EXPONENT_RANGE = (1.0, 3.0)
+
+_DRIVE, _BRAKE = 0, 1  # quasi-steady actuation: rear drive torque [N m], or brake pedal [0, 1]
 
 
 @njit(cache=True)
@@ -123,13 +153,14 @@ def _best_wheel_torque(v, throttle, p):
 
 
 @njit(cache=True)
-def _rear_slip(target, tan_a, fz, p):
-    """Slip ratio κ at which a rear tire gives fx = target [N], by safeguarded Newton.
+def _wheel_slip(target, tan_a, fz, p):
+    """Slip ratio κ at which a tire gives fx = target [N], by safeguarded Newton.
 
-    Returns (κ, ok); ok is False when the target exceeds the tire's combined-slip capacity.
+    Returns (κ, ok); ok is False when the target exceeds the tire's combined-slip capacity
+    (the wheel would lock or spin up: no quasi-steady state on the stable branch).
     """
     lo, hi = -1.0, 1.0
-    k = 0.0
+    k = 1e-7 if target >= 0.0 else -1e-7  # off exactly zero slip (no direction there)
     for _ in range(60):
         fx, _, dfx = tire_forces(k, tan_a, fz, p)
         err = fx - target
@@ -149,18 +180,40 @@ def _rear_slip(target, tan_a, fz, p):
 
 
 @njit(cache=True)
-def _corner_residual(v, an, beta, delta, torque, p, res):
-    """Steady-cornering residuals (Fx, Fy, Mz balance) at speed v, path acceleration an.
+def _wheel_targets(v, at, beta, delta, u, mode, p):
+    """Longitudinal tire forces [N] (front, rear wheel) that the wheels' torque balance sets.
 
-    Same car as the kernel: loads from the body accelerations, front wheels free rolling, the
-    rear wheels sharing `torque` equally (open differential). Writes res (3,); returns ok.
+    I·ω̇ = T - R·Fx with ω̇ = (wheel-centre acceleration)/R, as in the kernel: the front wheels
+    roll free or brake (bias share), the rear ones share the drive torque equally (open
+    differential). _DRIVE: u is the rear drive torque [N m]; _BRAKE: u ≥ 0 is the brake pedal
+    with the closed-throttle engine brake of the gear the car holds, u < 0 a throttle -u.
     """
-    vx = v * np.cos(beta)
-    vy = v * np.sin(beta)
-    r = an / v
-    ax_b = -r * vy
-    ay_b = r * vx
-    fz_fl, fz_fr, fz_rl, fz_rr = wheel_loads(vx, ax_b, ay_b, p)
+    rad = p[P_RADIUS]
+    if mode == _DRIVE:
+        t_f = 0.0
+        t_r = 0.5 * u
+    else:
+        gear = initial_gear(v / rad, p)
+        omega_e = v / rad * gear_ratio(gear, p)
+        if u >= 0.0:  # brake pedal u, closed throttle
+            t_b = u * p[P_BRAKE_TORQUE]
+            t_f = -0.5 * t_b * p[P_BRAKE_BIAS]
+            t_r = -0.5 * t_b * (1.0 - p[P_BRAKE_BIAS]) + 0.5 * wheel_torque(omega_e, 0.0, gear, p)
+        else:  # throttle -u (continuous at 0: the coasting car)
+            t_f = 0.0
+            t_r = 0.5 * wheel_torque(omega_e, -u, gear, p)
+    a_f = at * np.cos(beta - delta)
+    a_r = at * np.cos(beta)
+    return (t_f - p[P_INERTIA_F] * a_f / rad) / rad, (t_r - p[P_INERTIA_R] * a_r / rad) / rad
+
+
+@njit(cache=True)
+def _body_forces(vx, vy, r, delta, fl, fr, rl, rr, tgt_f, tgt_r, p):
+    """Tire forces on the body: Fx, Fy [N], Mz [N m], all wheels on the stable branch, max rear κ.
+
+    Same geometry as the kernel: wheel-centre velocities, front ones in the steered frame,
+    slips regularised; each wheel's slip ratio is the one that gives its target force.
+    """
     lf = p[P_LF]
     lr = p[P_LR]
     hf = 0.5 * p[P_TRACK_F]
@@ -169,40 +222,73 @@ def _corner_residual(v, an, beta, delta, torque, p, res):
     sd = np.sin(delta)
     vyf = vy + r * lf
     vyr = vy - r * lr
-    fy_front = 0.0
-    mz = 0.0
-    fx_b = 0.0
-    for side in range(2):
-        sign = 1.0 if side == 0 else -1.0  # left, right
-        vxw = vx - sign * r * hf
-        ux = vxw * cd + vyf * sd
-        uy = -vxw * sd + vyf * cd
-        fz = fz_fl if side == 0 else fz_fr
-        _, fy, _ = tire_forces(0.0, -uy / slip_denominator(ux, p), fz, p)
-        fy_front += fy * cd
-        fx_b -= fy * sd
-        mz += lf * fy * cd + sign * hf * fy * sd
     ok = True
-    fy_rear = 0.0
-    target = 0.5 * torque / p[P_RADIUS]
-    for side in range(2):
-        sign = 1.0 if side == 0 else -1.0
-        vxw = vx - sign * r * hr
-        fz = fz_rl if side == 0 else fz_rr
-        tan_a = -vyr / slip_denominator(vxw, p)
-        k, good = _rear_slip(target, tan_a, fz, p)
+    fx_b = 0.0
+    fy_b = 0.0
+    mz = 0.0
+    k_rear = -1.0
+    for w in range(4):
+        sign = 1.0 if w % 2 == 0 else -1.0  # left, right
+        if w < 2:
+            vxw = vx - sign * r * hf
+            ux = vxw * cd + vyf * sd
+            uy = -vxw * sd + vyf * cd
+            fz = fl if w == 0 else fr
+            target = tgt_f
+        else:
+            ux = vx - sign * r * hr
+            uy = vyr
+            fz = rl if w == 2 else rr
+            target = tgt_r
+        tan_a = -uy / slip_denominator(ux, p)
+        k, good = _wheel_slip(target, tan_a, fz, p)
         ok = ok and good
         fx, fy, _ = tire_forces(k, tan_a, fz, p)
-        fy_rear += fy
-        fx_b += fx
-        mz += -lr * fy - sign * hr * fx
+        if w < 2:
+            bx = fx * cd - fy * sd
+            by = fx * sd + fy * cd
+            fx_b += bx
+            fy_b += by
+            mz += lf * by - sign * hf * bx
+        else:
+            if k > k_rear:
+                k_rear = k
+            fx_b += fx
+            fy_b += fy
+            mz += -lr * fy - sign * hr * fx
+    return fx_b, fy_b, mz, ok, k_rear
+
+
+@njit(cache=True)
+def _kinematics(v, an, at, beta):
+    """Body velocity (vx, vy), yaw rate r and body accelerations (ax, ay) of the path state.
+
+    Speed v [m/s] along a path with tangential acceleration at and normal an [m/s²], sideslip
+    beta held (quasi-steady: yaw rate = course rate an/v).
+    """
+    cb = np.cos(beta)
+    sb = np.sin(beta)
+    return v * cb, v * sb, an / v, at * cb - an * sb, at * sb + an * cb
+
+
+@njit(cache=True)
+def _residual(v, an, at, z, mode, p, res):
+    """Quasi-steady balance of Fx, Fy, Mz at (v, an, at) for z = (β, δ, u); writes res (3,).
+
+    Loads from the body accelerations (quasi-static transfer, downforce), combined-slip tires
+    with the torque-balance longitudinal forces. Returns (all wheels stable, max rear κ).
+    """
+    vx, vy, r, ax_b, ay_b = _kinematics(v, an, at, z[0])
+    fl, fr, rl, rr = wheel_loads(vx, ax_b, ay_b, p)
+    tgt_f, tgt_r = _wheel_targets(v, at, z[0], z[1], z[2], mode, p)
+    fx_b, fy_b, mz, ok, k_rear = _body_forces(vx, vy, r, z[1], fl, fr, rl, rr, tgt_f, tgt_r, p)
     drag, _, _ = aero_forces(vx, p)
-    fx_b -= drag + rolling_resistance(vx, fz_fl + fz_fr + fz_rl + fz_rr, p)
+    fx_b -= drag + rolling_resistance(vx, fl + fr + rl + rr, p)
     m = p[P_MASS]
     res[0] = fx_b - m * ax_b
-    res[1] = fy_front + fy_rear - m * ay_b
-    res[2] = mz * (p[P_MASS] / p[P_IZ])  # scaled to force-like units
-    return ok
+    res[1] = fy_b - m * ay_b
+    res[2] = mz * (m / p[P_IZ])  # scaled to force-like units
+    return ok, k_rear
 
 
 @njit(cache=True)
@@ -229,36 +315,33 @@ def _solve3(a, b):
 
 
 @njit(cache=True)
-def _corner_newton(v, an, z, p):
-    """Newton on (β, δ, T) for steady cornering at (v, an) from guess z (3,), in place.
+def _newton(v, an, at, z, mode, p):
+    """Newton on z = (β, δ, u) for the quasi-steady state at (v, an, at), from guess z, in place.
 
-    Returns True when it converged to a driveable state: |β| ≤ BETA_MAX and rear slips on the
-    stable branch of the tire (drive torque is not limited by the engine: the GGV's lateral
-    limit is the tires'; the power the tires' slip consumes is the lap simulation's concern).
+    Returns (converged with all wheels on the stable branch, max rear κ).
     """
     res = np.zeros(3)
     res_j = np.zeros(3)
     trial = np.zeros(3)
     jac = np.zeros((3, 3))
-    steps = np.array([1e-6, 1e-6, 1e-3])
+    steps = np.array([1e-6, 1e-6, 1e-3 if mode == _DRIVE else 1e-6])
     tol = 1e-3 * p[P_MASS]
     for _ in range(30):
-        ok = _corner_residual(v, an, z[0], z[1], z[2], p, res)
+        ok, k_rear = _residual(v, an, at, z, mode, p, res)
         if not ok:
-            return False
-        norm = abs(res[0]) + abs(res[1]) + abs(res[2])
-        if norm < tol:
-            return abs(z[0]) <= BETA_MAX
+            return False, k_rear
+        if abs(res[0]) + abs(res[1]) + abs(res[2]) < tol:
+            return True, k_rear
         for j in range(3):
             for i in range(3):
                 trial[i] = z[i]
             trial[j] += steps[j]
-            _corner_residual(v, an, trial[0], trial[1], trial[2], p, res_j)
+            _residual(v, an, at, trial, mode, p, res_j)
             for i in range(3):
                 jac[i, j] = (res_j[i] - res[i]) / steps[j]
         dz, good = _solve3(jac, -res)
         if not good:
-            return False
+            return False, k_rear
         # damp large steps (keeps Newton on the branch it started on)
         scale = 1.0
         if abs(dz[0]) > 0.05:
@@ -268,24 +351,84 @@ def _corner_newton(v, an, z, p):
         for i in range(3):
             z[i] += scale * dz[i]
         if abs(z[0]) > 1.0 or abs(z[1]) > 1.0:
-            return False
-    return False
+            return False, k_rear
+    return False, 0.0
 
 
 @njit(cache=True)
-def _steady_lateral(v, p):
-    """Largest steady path acceleration an = v²/R [m/s²] at speed v, by continuation in an."""
+def _divergence_rate(v, an, at, z, mode, p):
+    """Largest real part [1/s] of the eigenvalues of the sideslip–yaw motion at state z.
+
+    Linearised (vy, r) dynamics m(v̇y + r·vx) = Fy, Iz·ṙ = Mz at fixed steer and wheel torques
+    (each wheel's force along its heading held by its torque balance, the wheel motion being
+    fast), loads held. > 0: the state diverges without steering corrections.
+    """
+    vx, vy, r, ax_b, ay_b = _kinematics(v, an, at, z[0])
+    fl, fr, rl, rr = wheel_loads(vx, ax_b, ay_b, p)
+    tf, tr = _wheel_targets(v, at, z[0], z[1], z[2], mode, p)
+    hv = 1e-4
+    hr = 1e-5
+    d = z[1]
+    _, fy1, mz1, _, _ = _body_forces(vx, vy + hv, r, d, fl, fr, rl, rr, tf, tr, p)
+    _, fy0, mz0, _, _ = _body_forces(vx, vy - hv, r, d, fl, fr, rl, rr, tf, tr, p)
+    m = p[P_MASS]
+    iz = p[P_IZ]
+    a11 = (fy1 - fy0) / (2.0 * hv * m)
+    a21 = (mz1 - mz0) / (2.0 * hv * iz)
+    _, fy1, mz1, _, _ = _body_forces(vx, vy, r + hr, d, fl, fr, rl, rr, tf, tr, p)
+    _, fy0, mz0, _, _ = _body_forces(vx, vy, r - hr, d, fl, fr, rl, rr, tf, tr, p)
+    a12 = (fy1 - fy0) / (2.0 * hr * m) - vx
+    a22 = (mz1 - mz0) / (2.0 * hr * iz)
+    half = 0.5 * (a11 + a22)
+    disc = half * half - (a11 * a22 - a12 * a21)
+    return half + np.sqrt(disc) if disc > 0.0 else half
+
+
+@njit(cache=True)
+def _admissible(v, an, at, z, mode, k_rear, p, stability):
+    """Whether a converged quasi-steady state is one the car can hold.
+
+    Sideslip within BETA_MAX, road-wheel angle within the steering lock; drive torque within
+    what the engine (best gear) delivers at full throttle through the traction control at the
+    rear slip, brake pedal (or throttle, u < 0) at most 1;
+    with `stability`, a sideslip–yaw divergence no faster than LAMBDA_MAX.
+    """
+    if abs(z[0]) > BETA_MAX or abs(z[1]) > p[P_MAX_STEER]:
+        return False
+    if mode == _DRIVE:
+        t_full, _ = _best_wheel_torque(v, 1.0, p)
+        tc, _ = tc_factor(k_rear, p)
+        if z[2] > t_full * tc:
+            return False
+    elif z[2] > 1.0 or z[2] < -1.0:
+        return False
+    if stability and _divergence_rate(v, an, at, z, mode, p) > LAMBDA_MAX:
+        return False
+    return True
+
+
+@njit(cache=True)
+def _steady_lateral(v, p, z):
+    """Largest path acceleration an = v²/R [m/s²] held at speed v, by continuation in an.
+
+    The steady corner (at = 0) the car can hold: tires on their stable branch, steer within
+    the lock (low speed), drive within the power (high speed), stable enough. z (3,) returns
+    the state (β, δ, T) at the limit.
+    """
     drag, _, _ = aero_forces(v, p)
-    z = np.array([0.0, 0.0, drag * p[P_RADIUS]])
+    z[0] = 0.0
+    z[1] = 0.0
+    z[2] = drag * p[P_RADIUS]
     zt = np.zeros(3)
     an = 0.0
     step = 2.0
-    while step > 2e-3:
+    while step > 5e-3:
         for i in range(3):
             zt[i] = z[i]
         if an == 0.0:
             zt[1] = (p[P_LF] + p[P_LR]) * step / (v * v)
-        if _corner_newton(v, an + step, zt, p):
+        ok, k_rear = _newton(v, an + step, 0.0, zt, _DRIVE, p)
+        if ok and _admissible(v, an + step, 0.0, zt, _DRIVE, k_rear, p, True):
             an += step
             for i in range(3):
                 z[i] = zt[i]
@@ -296,67 +439,155 @@ def _steady_lateral(v, p):
 
 @njit(cache=True)
 def _lateral_limit(v, p):
-    """Lateral limit [m/s²] at speed v; below V_MIN_CORNER linear in v² (see there)."""
+    """Lateral limit [m/s²] at speed v; below V_MIN_CORNER at the curvature it has there."""
+    z = np.zeros(3)
     if v >= V_MIN_CORNER:
-        return _steady_lateral(v, p)
-    v1 = 1.25 * V_MIN_CORNER
-    a0 = _steady_lateral(V_MIN_CORNER, p)
-    a1 = _steady_lateral(v1, p)
-    return a0 + (a1 - a0) * (v * v - V_MIN_CORNER**2) / (v1 * v1 - V_MIN_CORNER**2)
+        return _steady_lateral(v, p, z)
+    a0 = _steady_lateral(V_MIN_CORNER, p, z)
+    u = max(v, 0.5 * V_MIN_CORNER) / V_MIN_CORNER
+    return a0 * u * u
 
 
 @njit(cache=True)
-def _accel_limit(v, p):
-    """Largest net forward acceleration [m/s²] at v, ay = 0: engine (best gear) or traction."""
-    t_drive, _ = _best_wheel_torque(v, 1.0, p)
-    f_engine = t_drive / p[P_RADIUS]
-    m = p[P_MASS]
-    ax = 0.0
-    for _ in range(8):  # fixed point: longitudinal load transfer ↔ acceleration
-        fz_fl, fz_fr, fz_rl, fz_rr = wheel_loads(v, ax, 0.0, p)
-        grip = (peak_mu(fz_rl, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * fz_rl
-                + peak_mu(fz_rr, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * fz_rr)
-        drag, _, _ = aero_forces(v, p)
-        fz_total = fz_fl + fz_fr + fz_rl + fz_rr
-        ax = (min(f_engine, grip) - drag - rolling_resistance(v, fz_total, p)) / m
-    return ax
+def _longitudinal_limit(v, an, z, mode, p, stability):
+    """Largest |at| [m/s²] at (v, an), accelerating (_DRIVE) or braking (_BRAKE).
 
-
-@njit(cache=True)
-def _decel_limit(v, p):
-    """Largest net deceleration [m/s², > 0] at speed v, ay = 0: brakes at fixed bias within grip.
-
-    The pedal rises until the first axle reaches its peak force (beyond, that axle locks); the
-    closed-throttle engine brake in the gear the car holds adds to the rear.
+    Continuation in the tangential acceleration from about the coast-down deceleration of the
+    straight car (beyond top speed a driving result is negative: the least deceleration), z (3,)
+    the steady corner state at an as the first guess (updated to the state at the limit);
+    nan when that start is not admissible.
     """
-    m = p[P_MASS]
-    r = p[P_RADIUS]
-    gear = initial_gear(v / r, p)
-    f_engine = -wheel_torque(v / r * gear_ratio(gear, p), 0.0, gear, p) / r
-    bias = p[P_BRAKE_BIAS]
-    t_max = p[P_BRAKE_TORQUE]
-    decel = 0.0
-    for _ in range(8):
-        fl, fr, rl, rr = wheel_loads(v, -decel, 0.0, p)
-        cap_f = (peak_mu(fl, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * fl
-                 + peak_mu(fr, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * fr)
-        cap_r = (peak_mu(rl, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * rl
-                 + peak_mu(rr, p[P_D_LONG], p[P_EPS_LONG], p[P_FZ0]) * rr)
-        pedal_f = cap_f * r / (t_max * bias)
-        pedal_r = max(cap_r - f_engine, 0.0) * r / (t_max * (1.0 - bias))
-        pedal = min(1.0, pedal_f, pedal_r)
-        drag, _, _ = aero_forces(v, p)
-        resist = drag + rolling_resistance(v, fl + fr + rl + rr, p)
-        decel = (pedal * t_max / r + f_engine + resist) / m
-    return decel
+    drag, _, _ = aero_forces(v, p)
+    a0 = -(drag + rolling_resistance(v, p[P_MASS] * p[P_G], p)) / p[P_MASS] - 0.5
+    sign = 1.0 if mode == _DRIVE else -1.0
+    at = a0 if mode == _DRIVE else a0 - 1.0
+    zt = np.zeros(3)
+    for i in range(3):
+        zt[i] = z[i]
+    if mode == _BRAKE:  # the corner's drive torque as a throttle
+        t_full, _ = _best_wheel_torque(v, 1.0, p)
+        zt[2] = -min(max(zt[2] / t_full, 0.0), 1.0) if t_full > 0.0 else 0.0
+    ok, k_rear = _newton(v, an, at, zt, mode, p)
+    if not (ok and _admissible(v, an, at, zt, mode, k_rear, p, stability)):
+        return np.nan
+    for i in range(3):
+        z[i] = zt[i]
+    step = 2.0
+    while step > 5e-3:
+        for i in range(3):
+            zt[i] = z[i]
+        ok, k_rear = _newton(v, an, at + sign * step, zt, mode, p)
+        if ok and _admissible(v, an, at + sign * step, zt, mode, k_rear, p, stability):
+            at += sign * step
+            for i in range(3):
+                z[i] = zt[i]
+        else:
+            step *= 0.5
+    return sign * at
+
+
+@njit(cache=True)
+def _steady_state(v, an, z, p):
+    """Steady corner state z = (β, δ, T) at (v, an) by continuation from straight; ok."""
+    drag, _, _ = aero_forces(v, p)
+    z[0] = 0.0
+    z[1] = 0.0
+    z[2] = drag * p[P_RADIUS]
+    n = int(an / 3.0) + 1
+    for k in range(1, n + 1):
+        a = an * k / n
+        if k == 1:
+            z[1] = (p[P_LF] + p[P_LR]) * a / (v * v)
+        ok, _ = _newton(v, a, 0.0, z, _DRIVE, p)
+        if not ok:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _envelope_table(v_grid, p, ay, ax, axn):
+    """Lateral, forward and braking limits [m/s²] per speed of v_grid (longitudinal ones at
+    least at V_MIN_CORNER: a quasi-steady state needs some speed, and they barely change there)."""
+    z = np.zeros(3)
     for i in range(v_grid.shape[0]):
+        v = max(v_grid[i], V_MIN_CORNER)
         ay[i] = _lateral_limit(v_grid[i], p)
-        ax[i] = _accel_limit(v_grid[i], p)
-        axn[i] = _decel_limit(v_grid[i], p)
+        z[:] = 0.0
+        ax[i] = _longitudinal_limit(v, 0.0, z, _DRIVE, p, False)
+        z[:] = 0.0
+        axn[i] = _longitudinal_limit(v, 0.0, z, _BRAKE, p, False)
+
+
+@njit(cache=True)
+def _combined_table(speeds, fractions, p, lat, acc0, dec0, acc, dec):
+    """Combined limits for the superellipse fits, at `speeds` (S,) and `fractions` (F,).
+
+    Writes the lateral limit lat (S,), the straight-line limits acc0, dec0 (S,) and the
+    limits acc, dec (S, F) [m/s²] at path acceleration an = fraction·lat (nan: none found).
+    """
+    z = np.zeros(3)
+    zs = np.zeros(3)
+    for i in range(speeds.shape[0]):
+        v = speeds[i]
+        lat[i] = _steady_lateral(v, p, z)
+        z[:] = 0.0
+        acc0[i] = _longitudinal_limit(v, 0.0, z, _DRIVE, p, False)
+        z[:] = 0.0
+        dec0[i] = _longitudinal_limit(v, 0.0, z, _BRAKE, p, False)
+        for j in range(fractions.shape[0]):
+            an = fractions[j] * lat[i]
+            if not _steady_state(v, an, zs, p):
+                acc[i, j] = np.nan
+                dec[i, j] = np.nan
+                continue
+            z[:] = zs
+            acc[i, j] = _longitudinal_limit(v, an, z, _DRIVE, p, True)
+            z[:] = zs
+            dec[i, j] = _longitudinal_limit(v, an, z, _BRAKE, p, True)
+
+
+def combined_limits(params: VehicleParams, speeds: FloatArray | None = None,
+                    fractions: FloatArray | None = None) -> dict[str, FloatArray]:  # fmt: skip
+    """The car's combined (ax, ay) limits in quasi-steady state, the points the exponents fit.
+
+    For each speed (default FIT_SPEEDS) and lateral fraction f (default FIT_FRACTIONS): the
+    largest net acceleration and deceleration [m/s²] at path acceleration an = f·ay_max(v)
+    from a steady corner, with the fixed brake bias, the open differential and the traction
+    control, each wheel on its stable branch, within the steering lock and the power, and a
+    sideslip–yaw divergence no faster than LAMBDA_MAX. Returns {"v", "fraction", "lateral",
+    "accel_straight", "decel_straight", "accel", "decel"} ((S,), (F,), (S,)×3, (S, F)×2).
+    """
+    v = FIT_SPEEDS if speeds is None else np.asarray(speeds, dtype=np.float64)
+    f = FIT_FRACTIONS if fractions is None else np.asarray(fractions, dtype=np.float64)
+    p = params_to_array(params)
+    lat, acc0, dec0 = np.empty(v.size), np.empty(v.size), np.empty(v.size)
+    acc, dec = np.empty((v.size, f.size)), np.empty((v.size, f.size))
+    _combined_table(v, f, p, lat, acc0, dec0, acc, dec)
+    return {"v": v.copy(), "fraction": f.copy(), "lateral": lat, "accel_straight": acc0,
+            "decel_straight": dec0, "accel": acc, "decel": dec}  # fmt: skip
+
+
+def _superellipse_exponent(fraction: FloatArray, share: FloatArray) -> float:
+    """Exponent p of the superellipse f^p + x^p = 1 fitted to points (f, x) in (0, 1)².
+
+    Each point's own exponent solves its equation (bisection); the fit is their median,
+    clipped to EXPONENT_RANGE (a superellipse is monotone in p at fixed f, so the median puts
+    half the points inside the curve).
+    """
+    f = np.asarray(fraction, dtype=float).ravel()
+    x = np.asarray(share, dtype=float).ravel()
+    good = np.isfinite(f) & np.isfinite(x) & (f > 0) & (f < 1)
+    f, x = f[good], np.clip(x[good], 1e-6, 1.0 - 1e-9)
+    if f.size == 0:
+        return 2.0
+    lo = np.full(f.size, 0.2)
+    hi = np.full(f.size, 20.0)
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        inside = f**mid + x**mid < 1.0  # the point lies inside the curve of exponent mid
+        hi = np.where(inside, mid, hi)
+        lo = np.where(inside, lo, mid)
+    return float(np.clip(np.median(np.sqrt(lo * hi)), *EXPONENT_RANGE))
 
 
 #: Envelopes kept per (packed params, speed grid); the oldest is dropped beyond this many.
@@ -367,15 +598,32 @@ _CACHE: dict[tuple[bytes, bytes], Envelope] = {}
 def envelope_from_vehicle(params: VehicleParams, *, v_grid: FloatArray | None = None) -> Envelope:
     """The GGV envelope of a race car, from its own model in quasi-steady state on a flat road.
 
-    Per speed: the lateral limit is the largest path acceleration v²/R of a steady cornering
-    state of the four-tire model (force and yaw-moment balance solved for sideslip, steer and
-    rear drive torque, by continuation to the fold; loads with downforce and load transfer,
-    load-sensitive combined-slip tires, drive torque within the engine's at that speed,
-    |β| ≤ 0.35 rad); the forward limit is the engine's best-gear force or the rear axle's
-    peak traction, less drag and rolling resistance; the braking limit is the fixed-bias brake
-    force when the first axle reaches its peak, plus drag, rolling resistance and engine brake.
-    The combined shape is the friction ellipse of the normalised-slip tire model (exponent 2).
-    All formulas are the compiled functions of `promod.vehicle.physics` the kernel uses.
+    Every figure is a quasi-steady state of the four-tire model: force and yaw-moment balance
+    solved (Newton, continuation to the limit) for sideslip, steer and the drive torque or
+    brake pedal, with loads from downforce and quasi-static load transfer, load-sensitive
+    combined-slip tires whose slip ratios follow from each wheel's torque balance (wheel
+    inertia included), the open differential and the fixed brake bias. A state is admissible
+    when every wheel is on its stable branch (none locks or spins up), |β| ≤ BETA_MAX, the
+    road-wheel angle is within the steering lock and the drive torque within what the engine
+    gives at full throttle through the traction control.
+
+    - lateral: the largest v²/R of a steady corner the car can hold at v. At low speed the
+      steering lock limits it (the front slip angles the corner needs included), at high
+      speed the power (the drive must cover drag plus cornering drag: at the top speed no
+      corner is holdable); also the corner must not diverge faster than LAMBDA_MAX.
+    - forward / braking: the largest net acceleration / deceleration on the straight (engine
+      in its best gear or the rear traction; brakes at the fixed bias until the first axle's
+      wheels reach their peak, engine brake, drag, rolling resistance).
+    - combined: superellipse exponents fitted (`_superellipse_exponent`) to the largest
+      acceleration and deceleration from steady corners at FIT_FRACTIONS of the lateral limit,
+      FIT_SPEEDS (`combined_limits`), where the state must also keep its sideslip–yaw
+      divergence within LAMBDA_MAX: braking in a turn with a fixed 54 % front bias unloads and
+      overworks the rear (and locks the inner front), so p ≈ 1.3 for the AV-21, not the
+      tire's friction ellipse; the traction side (open differential, inner rear wheel) ≈ 1.75.
+
+    All formulas are the compiled functions of `promod.vehicle.physics` the kernel uses; the
+    closed-loop checks are in `promod.vehicle.maneuvers` (`cornering_limit`,
+    `full_throttle_circle`, `braking_in_turn`, `braking_test`, `top_speed_run`).
 
     Parameters
     ----------
@@ -399,9 +647,15 @@ def envelope_from_vehicle(params: VehicleParams, *, v_grid: FloatArray | None = 
     if key not in _CACHE:
         ay, ax, axn = np.empty_like(v), np.empty_like(v), np.empty_like(v)
         _envelope_table(v, p, ay, ax, axn)
+        lim = combined_limits(params)
+        f = np.broadcast_to(lim["fraction"][None, :], lim["accel"].shape)
+        fast = lim["accel_straight"] > 0.5  # well below top speed: a share means something
+        p_accel = _superellipse_exponent(f[fast], lim["accel"][fast] / lim["accel_straight"][fast, None])
+        p_brake = _superellipse_exponent(f, lim["decel"] / lim["decel_straight"][:, None])
         if len(_CACHE) >= CACHE_SIZE:
             del _CACHE[next(iter(_CACHE))]  # oldest first
-        _CACHE[key] = Envelope(v=v.copy(), ay_max=ay, ax_max=ax, ax_min=axn, exponent=2.0)
+        _CACHE[key] = Envelope(v=v.copy(), ay_max=np.maximum(ay, AY_FLOOR), ax_max=ax, ax_min=axn,
+                               exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
     return _CACHE[key]
 
 

@@ -191,8 +191,10 @@ def _pass(kappa, vlim, ds, ev, hinv, eay, elong, p, start, v0, step, n_steps, ou
 
 
 @njit(cache=True)
-def _profile(kappa, ds, ev, hinv, eay, eax, eaxn, p, v_cap, closed, v_start, v_end, vlat, vf, vb, v):
+def _profile(kappa, ds, ev, hinv, eay, eax, eaxn, p, p_accel, v_cap, closed, v_start, v_end, vlat, vf, vb, v):
     """Lateral limit, forward and backward passes and their minimum, written into the outputs.
+
+    p, p_accel: superellipse exponents of the braking (backward) and accelerating (forward) pass.
 
     Closed laps: the slowest point i0 of the lateral limit is attained by the periodic solution
     (no pass can undercut the global minimum of the limit, since the net forward acceleration is
@@ -206,10 +208,10 @@ def _profile(kappa, ds, ev, hinv, eay, eax, eaxn, p, v_cap, closed, v_start, v_e
         for i in range(m):
             if vlat[i] < vlat[i0]:
                 i0 = i
-        _pass(kappa, vlat, ds, ev, hinv, eay, eax, p, i0, vlat[i0], 1, m - 1, vf)
+        _pass(kappa, vlat, ds, ev, hinv, eay, eax, p_accel, i0, vlat[i0], 1, m - 1, vf)
         _pass(kappa, vlat, ds, ev, hinv, eay, eaxn, p, i0, vlat[i0], -1, m - 1, vb)
     else:
-        _pass(kappa, vlat, ds, ev, hinv, eay, eax, p, 0, v_start, 1, m - 1, vf)
+        _pass(kappa, vlat, ds, ev, hinv, eay, eax, p_accel, 0, v_start, 1, m - 1, vf)
         _pass(kappa, vlat, ds, ev, hinv, eay, eaxn, p, m - 1, v_end, -1, m - 1, vb)
     for i in range(m):
         v[i] = min(vf[i], vb[i])
@@ -296,7 +298,8 @@ def speed_profile(
     m = kappa.size
     vlat, vf, vb, v = (np.empty(m) for _ in range(4))
     _profile(
-        kappa, float(ds), ev, _grid_hinv(ev), eay, eax, eaxn, float(envelope.exponent), cap, bool(closed),
+        kappa, float(ds), ev, _grid_hinv(ev), eay, eax, eaxn, float(envelope.exponent),
+        envelope.accel_exponent, cap, bool(closed),
         np.inf if v_start is None else float(v_start), np.inf if v_end is None else float(v_end),
         vlat, vf, vb, v,
     )  # fmt: skip

@@ -59,10 +59,6 @@ class Corridor:
         """n at the knots, shape (M,) [m], for B-spline coefficients (K,)."""
         return self.basis @ coef
 
-    def points(self, n: FloatArray) -> FloatArray:
-        """Knot positions C + n·N of the line with offsets n (M,), shape (M, 2) [m]."""
-        return self.c + n[:, None] * self.normal
-
     def box(self) -> tuple[sp.csr_array, FloatArray]:
         """(G, h) with G·coef ≥ h ⇔ lo ≤ n ≤ hi at every knot."""
         return sp.vstack([self.basis, -self.basis], format="csr"), np.concatenate([self.lo, -self.hi])
@@ -94,7 +90,7 @@ def corridor(circuit: Circuit, margin: float, step: float) -> Corridor:
     lo = np.where(kappa < 0.0, np.maximum(lo, fold), lo)
     mid = 0.5 * (lo + hi)  # only where the guard meets a one-sided margin: no room, keep the middle
     lo, hi = np.minimum(lo, mid), np.maximum(hi, mid)
-    k = max(int(round(circuit.length / step)), 8)
+    k = max(round(circuit.length / step), 8)
     return Corridor(
         c=np.column_stack([circuit.x, circuit.y]).astype(float),
         normal=np.asarray(circuit.normal, dtype=float),

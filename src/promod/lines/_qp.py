@@ -82,11 +82,11 @@ def solve_qp(
     hnorm = 1.0 + float(np.abs(h).max(initial=0.0))
     reg = 1e-15 * max(float(np.abs(p.diagonal()).max(initial=0.0)), 1.0)
     newton = _NewtonMatrix(p, g, reg)
-    mu_start = float(s @ z) / m
+    mu_start = _mean_product(s, z)
     for _ in range(max_iter):
         r_d = p @ x + q - gt @ z  # dual residual
         r_p = g @ x - s - h  # primal residual
-        mu = float(s @ z) / m
+        mu = _mean_product(s, z)
         if not (np.isfinite(mu) and mu < 1e12 * mu_start and np.all(np.isfinite(x))):
             break  # diverging: an infeasible (or unbounded) problem
         if (
@@ -101,7 +101,10 @@ def solve_qp(
         except RuntimeError as err:  # an exactly singular Newton matrix
             raise ModelError(f"{what}: singular Newton system in the QP ({err})") from err
 
-        def direction(r_c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        def direction(r_c: FloatArray, solve=solve, r_d=r_d, r_p=r_p, s=s, z=z) -> tuple[
+            FloatArray, FloatArray, FloatArray
+        ]:
+            """Newton step (Δx, Δs, Δz) for the complementarity residual s∘z - target = r_c."""
             dx = solve(-r_d - gt @ ((r_c + z * r_p) / s))
             ds = g @ dx + r_p
             dz = -(r_c + z * ds) / s
@@ -114,7 +117,7 @@ def solve_qp(
             # predictor (affine scaling), then Mehrotra's centring and second-order correction
             dx, ds, dz = direction(s * z)
             a_aff = min(_max_step(s, ds), _max_step(z, dz))
-            mu_aff = float((s + a_aff * ds) @ (z + a_aff * dz)) / m
+            mu_aff = _mean_product(s + a_aff * ds, z + a_aff * dz)
             sigma = (mu_aff / mu) ** 3
             dx, ds, dz = direction(s * z + ds * dz - sigma * mu)
         a = min(1.0, _FRACTION * min(_max_step(s, ds), _max_step(z, dz)))  # one step: QP
@@ -125,6 +128,12 @@ def solve_qp(
         f"{what}: the interior-point QP did not converge (is the problem infeasible, e.g. the "
         f"corridor empty somewhere?)"
     )
+
+
+def _mean_product(u: FloatArray, v: FloatArray) -> float:
+    """Mean of u∘v. Not `u @ v`: BLAS threads a dot product over ~10⁴ elements, which on a busy
+    2-core machine costs milliseconds of synchronisation per call instead of microseconds."""
+    return float(np.mean(u * v))
 
 
 def _max_step(v: FloatArray, dv: FloatArray) -> float:

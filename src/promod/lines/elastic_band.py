@@ -14,7 +14,14 @@ the hard margin to each edge. Contraction pulls the band towards the shortest pa
 the apexes; bending pulls it towards the minimum-curvature line; the logarithmic repulsion is
 infinite at the margin, so the band keeps it everywhere, and pushes with force repulsion / d.
 Bending acts on the band's curvature (its second derivative across the band), not on the
-Cartesian p'': with nodes fixed in s the along-band part of p'' only measures uneven node spacing.
+Cartesian p'': with nodes fixed in s the along-band part of p'' only measures uneven node spacing
+(a Cartesian bending term gave up to 3x the curvature energy of the racing line).
+
+Defaults, chosen on the 23 TUMFTM circuits: with √(bending/contraction) = 100 m the band stays
+within 2.4 m RMS of TUMFTM's racelines at ≤ 1.04x the curvature energy of the minimum-curvature
+line; at 70 m (bending 5000) the oval IMS drifts 4.3 m off. The logarithmic repulsion reaches
+across the whole track and pulls long straights towards the middle, so it is kept weak
+(repulsion 0.01 already moves the band up to 4 m); the hard margin does the keeping.
 """
 
 from __future__ import annotations

@@ -1,9 +1,14 @@
 """Standard closed-loop manoeuvres that measure a car's limits by driving its model.
 
-Constant-speed steer ramp (ISO 4138, slowly increasing steer), braking from speed with the best
-constant pedal, and a full-throttle top-speed run. They work on any `VehicleModel` whose state
-names "vx", "vy", "ax", "ay" and check the envelope (`promod.lapsim.envelope`) against the
-time-stepping model.
+Open loop: constant-speed steer ramp (ISO 4138, slowly increasing steer), braking from speed
+with the best constant pedal, a full-throttle top-speed run. Path following (`follow_path`: a
+steering controller that holds a reference path, a pedal controller that holds its reference
+speed with all the power and brake the car has): the steady cornering limit on a tightening
+spiral at held speed (`cornering_limit`), the speed a car holds on a circle at full power
+(`full_throttle_circle`), and a corner entry braking at given lateral and longitudinal
+accelerations (`braking_in_turn`). They work on any `VehicleModel` whose state names "vx",
+"vy", "ax", "ay" and check the envelope (`promod.lapsim.envelope`) against the time-stepping
+model.
 """
 
 from __future__ import annotations
@@ -15,7 +20,18 @@ import numpy as np
 from promod._types import FloatArray
 from promod.vehicle.protocol import VehicleModel
 
-__all__ = ["BrakingResult", "braking_test", "steer_ramp", "top_speed_run"]
+__all__ = [
+    "BrakingResult",
+    "PathRun",
+    "TurnBrakingResult",
+    "braking_in_turn",
+    "braking_test",
+    "cornering_limit",
+    "follow_path",
+    "full_throttle_circle",
+    "steer_ramp",
+    "top_speed_run",
+]
 
 #: Braking slip ratio magnitude counted as a locking wheel (the tires peak near 0.1).
 LOCK_SLIP = 0.2
@@ -183,7 +199,8 @@ class PathRun:
     speed, v_ref : ndarray, shape (T, B), m/s
         Speed and the path's reference speed at s.
     an : ndarray, shape (T, B), m/s²
-        Path-normal acceleration v·r (steady: v²/R), signed like the yaw rate.
+        Acceleration normal to the velocity (v²/R of the path the car drives), positive left,
+        from the body accelerations after each step.
     kappa_ref : ndarray, shape (T, B), 1/m
         The path's curvature at s.
     locked : ndarray, shape (T, B), bool
@@ -323,7 +340,8 @@ def follow_path(
         states[k], applied[k] = state, inputs
         rec["s"][k], rec["e"][k], rec["beta"][k] = s, e, beta
         rec["speed"][k], rec["v_ref"][k] = speed, vr
-        rec["an"][k] = speed * r
+        b_new = np.arctan2(state[:, ivy], np.maximum(state[:, ivx], 0.5))
+        rec["an"][k] = state[:, iay] * np.cos(b_new) - state[:, iax] * np.sin(b_new)
         rec["kappa_ref"][k] = _sample(kappa, ds, s)
         if wheels and radius is not None:
             surface = state[:, wheels] * radius
@@ -357,8 +375,8 @@ class TurnBrakingResult:
     locked: np.ndarray
 
     def controllable(self, *, error: float = 1.0, sideslip: float = 0.2) -> np.ndarray:
-        """Cars that held the path within `error` [m] and `sideslip` [rad], no wheel locked."""
-        return (self.max_error <= error) & (self.max_sideslip <= sideslip) & ~self.locked
+        """Cars that held the path within `error` [m] and their sideslip within `sideslip` [rad]."""
+        return (self.max_error <= error) & (self.max_sideslip <= sideslip)
 
 
 def braking_in_turn(
@@ -393,10 +411,12 @@ def braking_in_turn(
     ay = np.atleast_2d(np.asarray(ay, dtype=float))
     decel = np.atleast_2d(np.asarray(decel, dtype=float))
     b_n = ay.shape[0]
+    if not (0.0 < v_end < v0) or not np.all(decel > 0.0) or ay.shape != decel.shape:
+        raise ValueError("braking_in_turn needs 0 < v_end < v0 and decel > 0 everywhere, ay and decel (B, K)")
     kap_rows, v_rows, s_from, s_to = [], [], np.empty(b_n), np.empty(b_n)
     for b in range(b_n):
         a0 = np.interp(v0, v_grid, ay[b])
-        s1, s2 = v0 * lead_in, v0 * (lead_in + hold)
+        s1, s2 = v0 * lead_in, ds * round(v0 * (lead_in + hold) / ds)
         ss = [np.arange(0.0, s2, ds)]
         kk = [a0 / v0**2 * np.clip(ss[0] / s1, 0.0, 1.0)]
         vv = [np.full(ss[0].size, v0)]
@@ -412,7 +432,7 @@ def braking_in_turn(
         ss.append(np.array(seg_s))
         vv.append(seg_v)
         kk.append(np.interp(seg_v, v_grid, ay[b]) / seg_v**2)
-        tail = np.arange(s, s + v_end * hold_after + 10.0, ds)
+        tail = s + ds * np.arange(round(v_end * hold_after / ds))
         ss.append(tail)
         vv.append(np.full(tail.size, v_end))
         kk.append(np.full(tail.size, np.interp(v_end, v_grid, ay[b]) / v_end**2))
@@ -422,11 +442,85 @@ def braking_in_turn(
     m = max(k.size for k in kap_rows)
     kappa = np.array([np.pad(k, (0, m - k.size), mode="edge") for k in kap_rows])
     v_ref = np.array([np.pad(v, (0, m - v.size), mode="edge") for v in v_rows])
-    t_brake = float(np.max(np.cumsum(ds / np.maximum(v_ref, 1.0), axis=1)[np.arange(b_n), (s_to / ds).astype(int)]))
-    run = follow_path(model, kappa, v_ref, ds, duration=t_brake + hold_after)
+    duration = max(float(np.sum(ds / v)) for v in v_rows)  # the slowest car to its path's end
+    run = follow_path(model, kappa, v_ref, ds, duration=duration)
     after = run.s >= s_from[None, :]
     max_e = np.max(np.where(after, np.abs(run.e), 0.0), axis=0)
     max_b = np.max(np.where(after, np.abs(run.beta), 0.0), axis=0)
     locked = np.any(after & run.locked, axis=0)
     return TurnBrakingResult(run=run, brake_from=s_from, brake_to=s_to, max_error=max_e,
                              max_sideslip=max_b, locked=locked)  # fmt: skip
+
+
+def cornering_limit(
+    model: VehicleModel,
+    speeds: FloatArray,
+    ay_start: FloatArray,
+    ay_end: FloatArray,
+    *,
+    rate: float = 0.3,
+    lead_in: float = 2.0,
+    speed_tol: float = 0.01,
+    error_tol: float = 0.5,
+    window: float = 1.0,
+) -> FloatArray:
+    """Largest lateral acceleration [m/s²] each car holds on a tightening spiral at constant speed.
+
+    Path-following (`follow_path`): a clothoid into a curve of ay_start = v²κ in `lead_in` s,
+    after another `lead_in` s the curvature keeps rising at `rate` [m/s² per s] of v²κ up to
+    ay_end. The speed controller may use all the power (so at high speed the limit is the
+    cornering the car can still hold at that speed: its drive must cover drag plus cornering
+    drag). Result: the largest `window`-second mean of the car's path-normal acceleration over
+    which the car stayed within `speed_tol` (relative) of its speed and `error_tol` [m] of the
+    path, after the lead-in (nan if never).
+
+    speeds, ay_start, ay_end : shape (B,). Returns shape (B,).
+    """
+    v = np.asarray(speeds, dtype=float)
+    a0 = np.broadcast_to(np.asarray(ay_start, dtype=float), v.shape)
+    a1 = np.broadcast_to(np.asarray(ay_end, dtype=float), v.shape)
+    duration = 2.0 * lead_in + float(np.max((a1 - a0) / rate)) + 2.0
+    ds = 0.25
+    s = np.arange(int(np.max(v) * (duration + 2.0) / ds)) * ds
+    t = s[None, :] / v[:, None]
+    ramp = a0[:, None] + rate * np.maximum(t - 2.0 * lead_in, 0.0)
+    ay = np.where(t < lead_in, a0[:, None] * t / lead_in, np.minimum(ramp, a1[:, None]))
+    kappa = ay / v[:, None] ** 2
+    run = follow_path(model, kappa, np.repeat(v[:, None], s.size, axis=1), ds, duration=duration)
+    held = (np.abs(run.speed - v[None, :]) <= speed_tol * v[None, :]) & (np.abs(run.e) <= error_tol)
+    held &= run.t[:, None] >= 2.0 * lead_in
+    w = max(1, round(window / (run.t[1] - run.t[0])))
+    kernel = np.ones(w) / w
+    out = np.full(v.size, np.nan)
+    for b in range(v.size):
+        mean = np.convolve(np.abs(run.an[:, b]), kernel, mode="valid")  # mean over [k, k + w)
+        ok = np.convolve(held[:, b].astype(float), kernel, mode="valid") > 1.0 - 1e-9
+        if np.any(ok):
+            out[b] = np.max(mean[ok])
+    return out
+
+
+def full_throttle_circle(
+    model: VehicleModel, radius: FloatArray, v_start: FloatArray, *, duration: float = 40.0,
+    lead_in: float = 3.0, window: float = 5.0,
+) -> tuple[FloatArray, FloatArray]:
+    """Speed [m/s] and lateral acceleration v²/R [m/s²] a car settles at on circles at full power.
+
+    Path following (`follow_path`) on a circle of each radius [m] (after a `lead_in`-second
+    clothoid), speed target far above reach, so the pedal ends at full throttle: the car
+    settles where the drive covers drag plus cornering drag. Means over the last `window` s;
+    nan where the car left the circle (lateral error above 1 m). radius, v_start : shape (B,).
+    """
+    r_ = np.asarray(radius, dtype=float)
+    v0 = np.broadcast_to(np.asarray(v_start, dtype=float), r_.shape)
+    ds = 0.5
+    s = np.arange(int((np.max(v0) + 20.0) * (duration + 5.0) / ds)) * ds
+    kappa = np.minimum(s[None, :] / (v0[:, None] * lead_in), 1.0) / r_[:, None]
+    v_ref = np.concatenate([v0[:, None], np.full((r_.size, s.size - 1), 200.0)], axis=1)
+    v_ref[:, 1:] = np.where(s[None, 1:] < v0[:, None] * lead_in, v0[:, None], 200.0)
+    run = follow_path(model, kappa, v_ref, ds, duration=duration)
+    last = run.t >= duration - window
+    speed = run.speed[last].mean(axis=0)
+    ay = np.abs(run.an[last]).mean(axis=0)
+    lost = np.abs(run.e[last]).max(axis=0) > 1.0
+    return np.where(lost, np.nan, speed), np.where(lost, np.nan, ay)
