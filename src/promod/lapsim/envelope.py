@@ -251,8 +251,7 @@ def _body_forces(vx, vy, r, delta, fl, fr, rl, rr, tgt_f, tgt_r, p):
             fy_b += by
             mz += lf * by - sign * hf * bx
         else:
-            if k > k_rear:
-                k_rear = k
+            k_rear = max(k_rear, k)
             fx_b += fx
             fy_b += fy
             mz += -lr * fy - sign * hr * fx
@@ -402,9 +401,7 @@ def _admissible(v, an, at, z, mode, k_rear, p, stability):
             return False
     elif z[2] > 1.0 or z[2] < -1.0:
         return False
-    if stability and _divergence_rate(v, an, at, z, mode, p) > LAMBDA_MAX:
-        return False
-    return True
+    return not (stability and _divergence_rate(v, an, at, z, mode, p) > LAMBDA_MAX)
 
 
 @njit(cache=True)

@@ -298,7 +298,7 @@ def follow_path(
     wb, ratio, mx = float(model.wheelbase), float(model.steering_ratio), float(model.max_steer)
     n = _control_steps(model, control_dt)
     dt = n * model.dt
-    steps = int(round(duration / dt))
+    steps = round(duration / dt)
     state = np.ascontiguousarray(model.initial_state(v_ref[:, 0].copy()))
     out = np.empty_like(state)
     inputs = np.zeros((b_n, 3))
