@@ -34,8 +34,8 @@ from promod.track.frenet import eval_line, project_point
 (G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
  G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
  G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
- G_LAT_LIMIT, G_T_YAW) = range(25)  # fmt: skip
-N_GAINS = 25
+ G_LAT_LIMIT, G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_BRAKE) = range(28)  # fmt: skip
+N_GAINS = 28
 # per-corner geometry entries (local coordinates from the corner's start, m)
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
 N_GEO = 9
@@ -141,9 +141,44 @@ def _yaw_of_delta(v, delta, sv, sa, steer_tab):
 
 
 @njit(cache=True)
+def _combined_clamp(a_cmd, v, ay, env, gains):
+    """a_cmd limited to the persona's envelope at lateral acceleration ay: superellipse shares
+    of the accelerating and braking limits (env rows: v, ay_max, ax_max, ax_min)."""
+    ev = env[0]
+    k = ev.shape[0]
+    if v <= ev[0]:
+        i, w = 0, 0.0
+    elif v >= ev[k - 1]:
+        i, w = k - 2, 1.0
+    else:
+        i = int((v - ev[0]) / (ev[1] - ev[0]))
+        if i > k - 2:
+            i = k - 2
+        while i > 0 and ev[i] > v:
+            i -= 1
+        while i < k - 2 and ev[i + 1] < v:
+            i += 1
+        w = (v - ev[i]) / (ev[i + 1] - ev[i])
+    lat = env[1, i] + w * (env[1, i + 1] - env[1, i])
+    acc = env[2, i] + w * (env[2, i + 1] - env[2, i])
+    dec = env[3, i] + w * (env[3, i + 1] - env[3, i])
+    ratio = min(ay / lat, 1.0) if lat > 0.0 else 1.0
+    pa = gains[G_P_ACCEL]
+    pb = gains[G_P_BRAKE]
+    if acc > 0.0:
+        acc *= (1.0 - ratio**pa) ** (1.0 / pa)
+    dec *= (1.0 - ratio**pb) ** (1.0 / pb)
+    if a_cmd > acc:
+        a_cmd = max(acc, 0.0) if acc > 0.0 else min(a_cmd, acc) if a_cmd < 0.0 else acc
+    if a_cmd < -dec and gains[G_CLAMP_BRAKE] > 0.0:
+        a_cmd = -dec
+    return a_cmd
+
+
+@njit(cache=True)
 def act_batch(
     state, dt, cols, cx, cy, ds, length, kappa, v_ref, sv, sa, steer_tab, pv, thr_lv, a_thr,
-    brk_lv, a_brk, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
+    brk_lv, a_brk, env, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
 ):  # fmt: skip
     """Inputs for every car into out (B, 3).
 
@@ -258,6 +293,8 @@ def act_batch(
         sw, fac = warp(s + dsp, pg + dsp, dom, ds, length, geo, par, b)
         vt = _interp_periodic(v_ref, ds, length, sw) * fac
         a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
+        # within the car's combined limit at the lateral acceleration its path asks for now
+        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(_interp_periodic(kappa, ds, length, s)), env, gains)
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
         if gains[G_SLIP_1] > 0.0:
             over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]

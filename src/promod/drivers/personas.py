@@ -76,22 +76,31 @@ class Persona(BaseModel):
     pedal_noise: float = Field(0.02, ge=0, le=0.3, description="motor noise std per unit pedal [-]")
     noise_time: float = Field(0.15, gt=0, description="correlation time of the motor noise [s]")
     # -- lap-to-lap variation (drawn per corner and lap)
-    brake_point_std: float = Field(3.0, ge=0, le=20, description="brake-point shift std [m]")
+    brake_point_std: float = Field(
+        3.0, ge=0, le=20,
+        description="brake-point shift std [m]; later than the persona's own only as far as the "
+        "braking envelope has room left (1/brake_use)",
+    )  # fmt: skip
     throttle_point_std: float = Field(3.0, ge=0, le=20, description="throttle-point shift std [m]")
     apex_std: float = Field(0.25, ge=0, le=1.5, description="lateral apex offset std [m]")
     apex_bias: float = Field(
         0.1, ge=-0.5, le=1.0, description="mean apex offset towards the outside of the corner [m]"
     )
-    corner_speed_std: float = Field(0.004, ge=0, le=0.03, description="corner speed factor std [-]")
-    lap_pace_std: float = Field(0.002, ge=0, le=0.02, description="whole-lap speed factor std [-]")
+    corner_speed_std: float = Field(
+        0.004, ge=0, le=0.03,
+        description="scale of the corner speed given away (half-normal: never above the persona's "
+        "own target) [-]",
+    )  # fmt: skip
+    lap_pace_std: float = Field(0.002, ge=0, le=0.02, description="as corner_speed_std, for the whole lap [-]")
     # -- mistakes (per corner and lap)
     mistake_rate: float = Field(0.01, ge=0, le=0.2, description="chance of a mistake per corner [-]")
-    early_lift: float = Field(25.0, ge=0, le=80, description="brake point of an early lift, earlier by [m]")
-    late_brake: float = Field(6.0, ge=0, le=30, description="brake point of a late brake, later by [m]")
-    slow_corner: float = Field(
-        0.04, ge=0, le=0.15, description="speed given away in the corner after a late brake [-]"
-    )
-    missed_apex: float = Field(1.0, ge=0, le=3, description="apex missed towards the outside by [m]")
+    early_lift: float = Field(25.0, ge=0, le=80, description="an early lift: brake point earlier by [m]")
+    late_throttle: float = Field(
+        12.0, ge=0, le=60,
+        description="a late brake (as late as the envelope allows) unsettles the car: back on "
+        "the throttle later by [m]",
+    )  # fmt: skip
+    missed_apex: float = Field(1.0, ge=0, le=3, description="a missed apex: wide by [m], and 1 % slower")
 
 
 PERSONAS: dict[str, Persona] = {

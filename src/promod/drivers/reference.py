@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from promod._types import FloatArray
@@ -42,7 +41,7 @@ from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleParams
 from promod.vehicle.protocol import VehicleModel
 
-__all__ = ["Corner", "ReferenceDriver", "persona_profile"]
+__all__ = ["Corner", "ReferenceDriver", "persona_envelope", "persona_line", "persona_profile"]
 
 #: A speed minimum of the profile is a corner when it lies this far below both neighbouring maxima.
 CORNER_PROMINENCE = 1.0  # m/s
@@ -50,6 +49,8 @@ CORNER_PROMINENCE = 1.0  # m/s
 EXIT_SHARE = 0.4
 #: Closest the lateral apex target may come to a track edge (car centre) [m].
 EDGE_CLEARANCE = 0.3
+#: Most a persona's apex shift may cost in a corner's QSS time (share of it); more: less shift.
+APEX_SHIFT_COST = 0.006
 #: Bending weight [m²] of the "shortest path" a persona blends in: an elastic band that is mostly
 #: contraction (√(1e3) ≈ 30 m of stiffness). The pure contraction band (bending 0) has kinks at
 #: its apexes that no car can follow (Spielberg: max |κ| 0.32 1/m, QSS +26 %).
@@ -75,19 +76,24 @@ class Corner:
     apex_track_s: float
 
 
-def persona_profile(line: Circuit, envelope: Envelope, persona: Persona) -> SpeedProfile:
-    """The persona's QSS speed profile on `line` (a line as a Circuit) within `envelope`.
+def persona_envelope(envelope: Envelope, persona: Persona) -> Envelope:
+    """The share of the car's envelope the persona uses.
 
-    Lateral limit × `grip_use`, braking × `brake_use`; the braking pass combines with the
-    lateral on a superellipse of exponent 1 + trail_braking·(p_b − 1), the accelerating pass on
-    1 + throttle_exponent·(p_a − 1), p_b and p_a the envelope's own braking and accelerating
+    Lateral limit × `grip_use`, braking × `brake_use`; braking combines with cornering on a
+    superellipse of exponent 1 + trail_braking·(p_b − 1), accelerating on 1 +
+    throttle_exponent·(p_a − 1), p_b and p_a the envelope's own braking and accelerating
     exponents (what the car can do, `envelope_from_vehicle`).
     """
     p_brake = 1.0 + persona.trail_braking * (float(envelope.exponent) - 1.0)
     p_accel = 1.0 + persona.throttle_exponent * (float(envelope.accel_exponent) - 1.0)
-    target = replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use,
-                     exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
-    return lap_time_estimate(line, target)
+    return replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use,
+                   exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
+
+
+def persona_profile(line: Circuit, envelope: Envelope, persona: Persona) -> SpeedProfile:
+    """The persona's QSS speed profile on `line` (a line as a Circuit) within the car's
+    `envelope` (`persona_envelope` of it)."""
+    return lap_time_estimate(line, persona_envelope(envelope, persona))
 
 
 def _speed_minima(v: FloatArray, ds: float) -> np.ndarray:
@@ -147,29 +153,63 @@ def _find_corners(line: Circuit, profile: SpeedProfile, circuit: Circuit) -> lis
     return corners
 
 
-def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], shift: float,
-                  margin: float) -> FloatArray:  # fmt: skip
-    """The line n (at the circuit's knots) with each corner's shape moved `shift` m along s."""
+def _knot_times(circuit: Circuit, n: FloatArray, envelope: Envelope, persona: Persona) -> FloatArray:
+    """Time [s] from the start at which the persona's profile on line n passes each knot."""
+    line = line_as_circuit(circuit, n)
+    prof = persona_profile(line, envelope, persona)
+    x, y, _ = circuit.to_cartesian(circuit.s, n)
+    s_line, _ = line.to_frenet(x, y)
+    t = np.interp(s_line, np.append(prof.s, line.length), np.append(prof.t, prof.lap_time))
+    return t
+
+
+def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], persona: Persona,
+                  envelope: Envelope) -> FloatArray:  # fmt: skip
+    """The line n (at the circuit's knots) with each corner's shape moved `apex_shift` m along s.
+
+    The offsets move along the circuit's reference line, n(s − shift·w_c(s)) with w_c a raised
+    cosine over the corner's domain, and clipped to the corridor. Where n changes fast (a hairpin
+    seen from the reference line, where s is compressed on the inside) such a shift bends the
+    line sharply, so a corner whose QSS time grows by more than APEX_SHIFT_COST gets half the shift, up to
+    three times, then none. (Smoothing n over s would bend it there too: at Sochi a 4 m Gaussian
+    on the minimum-curvature offsets raises the peak curvature from 0.041 to 0.072 1/m.)
+    """
+    shift = persona.apex_shift
     if shift == 0.0 or not corners:
         return n
-    s = circuit.s
-    length = circuit.length
+    s, length = circuit.s, circuit.length
     x, y, _ = circuit.to_cartesian(s, n)
     s_line, _ = line.to_frenet(x, y)
-    w = np.zeros_like(s)
+    windows, spans = [], []
     for c in corners:
         d = s_line - c.apex
         d -= line.length * np.round(d / line.length)
         h1, h2 = c.apex - c.start, c.end - c.apex
         inside = (d > -h1) & (d < h2)
         h = np.where(d < 0.0, h1, h2)
-        w = np.where(inside, 0.5 * (1.0 + np.cos(np.pi * d / np.maximum(h, 1e-9))), w)
-    shifted = np.interp(s - shift * w, s, n, period=length)
-    sigma = 4.0 / circuit.ds
-    lo, hi = -circuit.w_right + margin, circuit.w_left - margin
-    out = np.clip(shifted, lo, hi)
-    out = gaussian_filter1d(out, sigma, mode="wrap")
-    return np.clip(out, lo, hi)
+        windows.append(np.where(inside, 0.5 * (1.0 + np.cos(np.pi * d / np.maximum(h, 1e-9))), 0.0))
+        spans.append((int(np.argmin(np.where(d > -h1, d, np.inf))), int(np.argmax(np.where(d < h2, d, -np.inf)))))
+    lo, hi = -circuit.w_right + margin_of(persona), circuit.w_left - margin_of(persona)
+
+    def corner_times(t: FloatArray) -> FloatArray:
+        return np.array([(t[j] - t[i]) % (t[-1] + 1.0) if j >= i else t[j] + t[-1] - t[i] for i, j in spans])
+
+    base = corner_times(_knot_times(circuit, n, envelope, persona))
+    amp = np.full(len(corners), float(shift))
+    out = n
+    for attempt in range(4):
+        w = sum(a * wc for a, wc in zip(amp, windows))
+        out = np.clip(np.interp(s - w, s, n, period=length), lo, hi)
+        slower = corner_times(_knot_times(circuit, out, envelope, persona)) > (1.0 + APEX_SHIFT_COST) * base
+        bad = slower & (amp != 0.0)
+        if not bad.any():
+            break
+        amp[bad] = 0.0 if attempt >= 2 else 0.5 * amp[bad]
+    return out
+
+
+def margin_of(persona: Persona) -> float:
+    return persona.line_margin
 
 
 def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> FloatArray:
@@ -181,7 +221,7 @@ def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> Floa
     if persona.apex_shift != 0.0:
         line = line_as_circuit(circuit, n)
         corners = _find_corners(line, persona_profile(line, envelope, persona), circuit)
-        n = _shift_apexes(circuit, n, line, corners, persona.apex_shift, persona.line_margin)
+        n = _shift_apexes(circuit, n, line, corners, persona, envelope)
     return n
 
 
@@ -238,7 +278,8 @@ class ReferenceDriver:
                 raise ValueError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
         self.line_n: FloatArray = n
         self.line: Circuit = line_as_circuit(circuit, n)
-        self.speed_profile: SpeedProfile = persona_profile(self.line, self.envelope, p)
+        self.target_envelope: Envelope = persona_envelope(self.envelope, p)
+        self.speed_profile: SpeedProfile = lap_time_estimate(self.line, self.target_envelope)
         self.reference_profile: SpeedProfile = lap_time_estimate(self.line, self.envelope)
         self.corners: list[Corner] = _find_corners(self.line, self.speed_profile, circuit)
         top = float(min(self.envelope.top_speed, self.envelope.v[-1]))
@@ -248,7 +289,12 @@ class ReferenceDriver:
         self._gains = self._pack_gains(model)
         self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
         self._v_ref = np.ascontiguousarray(self.speed_profile.v, dtype=float)
+        ce = self.envelope  # the car's own limits bound the throttle at the lateral acceleration it has
+        self._env = np.ascontiguousarray(np.vstack([ce.v, ce.ay_max, ce.ax_max, ce.ax_min]), dtype=float)
         self._geo, self._dom, self._amp = self._corner_tables()
+        vb = np.array([self.speed_profile.speed_at(cn.brake) for cn in self.corners])
+        va = np.array([self.speed_profile.speed_at(cn.apex) for cn in self.corners])
+        self._brake_ratio = va**2 / np.maximum(vb**2 - va**2, 1e-6 * vb**2 + 1e-9)
         self.reset(1, rng=np.random.default_rng(0))
 
     # ------------------------------------------------------------------ set-up
@@ -267,6 +313,8 @@ class ReferenceDriver:
         g[K.G_THR_RATE], g[K.G_BRK_RELEASE] = p.throttle_rate, p.brake_release_rate
         g[K.G_LAT_LIMIT] = 1e9
         g[K.G_T_YAW] = p.yaw_time
+        g[K.G_P_ACCEL] = self.envelope.accel_exponent
+        g[K.G_P_BRAKE] = self.envelope.exponent
         return g
 
     def _corner_tables(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
@@ -305,36 +353,44 @@ class ReferenceDriver:
 
     # ------------------------------------------------------------------ per-lap draws
     def _draw_lap(self, b: int, slot: int) -> None:
-        """This car's next lap: per-corner offsets (and mistakes) into par[b, slot]."""
+        """This car's next lap: per-corner offsets (and mistakes) into par[b, slot].
+
+        Brake points vary about the persona's own but later only within the braking margin
+        (a zone of length L braked at brake_use has room for (1/brake_use − 1)·L/2); corner
+        speeds only give speed away (half-normal), and a corner driven x slower is braked
+        earlier by 2x·L·v_apex²/(v_brake² − v_apex²), so that its deceleration stays the same.
+        """
         p, gen, nc = self.persona, self._gens[b], len(self.corners)
         if nc == 0:
             return
         z = gen.standard_normal((nc, 4))
-        lap_pace = p.lap_pace_std * gen.standard_normal()
+        lap_pace = -p.lap_pace_std * abs(gen.standard_normal())
         mistake = gen.random(nc) < p.mistake_rate
         kind = gen.integers(0, 3, nc)
         size = gen.uniform(0.6, 1.2, nc)
         par = self._par[b, slot]
-        geo = self._geo
+        geo, room = self._geo, 0.5 * (1.0 / p.brake_use - 1.0)
         for c in range(nc):
             g = geo[c]
-            d_b = p.brake_point_std * z[c, 0]
+            brake_zone = g[K.K_APEX] - g[K.K_BRAKE]
+            exit_zone = g[K.K_EXIT] - g[K.K_APEX]
+            late_room = room * brake_zone
+            d_b = max(p.brake_point_std * z[c, 0], -late_room)
             d_t = p.throttle_point_std * z[c, 1]
             outward = p.apex_bias + p.apex_std * z[c, 2]
-            vs = lap_pace + p.corner_speed_std * z[c, 3]
+            vs = lap_pace - p.corner_speed_std * abs(z[c, 3])
             if mistake[c]:
                 if kind[c] == 0:  # early lift: off the throttle and onto the brakes early
                     d_b += p.early_lift * size[c]
-                elif kind[c] == 1:  # late brake, then a slower corner
-                    d_b -= p.late_brake * size[c]
-                    vs -= p.slow_corner * size[c]
+                elif kind[c] == 1:  # late brake, then late on the throttle
+                    d_b = -late_room
+                    d_t -= p.late_throttle * size[c]
                 else:  # missed apex: wide, and a little slower
                     outward += p.missed_apex * size[c]
-                    vs -= 0.25 * p.slow_corner * size[c]
+                    vs -= 0.01 * size[c]
+            d_b += -2.0 * vs * brake_zone * self._brake_ratio[c]  # slower corner: brake earlier
             # keep the warp monotone: shifted points stay well inside their segments
-            brake_zone = g[K.K_APEX] - g[K.K_BRAKE]
             d_b = min(max(d_b, -0.4 * brake_zone), 0.6 * g[K.K_BRAKE])
-            exit_zone = g[K.K_EXIT] - g[K.K_APEX]
             d_t = min(max(d_t, -0.6 * (g[K.K_LEN] - g[K.K_EXIT])), 0.4 * exit_zone)
             n_apex = -self.corners[c].direction * outward  # outward is −n in a left turn
             n_apex = min(max(n_apex, -self._amp[c, 1]), self._amp[c, 0])
@@ -373,7 +429,7 @@ class ReferenceDriver:
         lc, m = self.line, self.maps
         self._args_pre = (self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref,
                           m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
-                          m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._dom, self._geo, self._par,
+                          m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._env, self._dom, self._geo, self._par,
                           self._gains)  # fmt: skip
         self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
                            self._pos, self._out)  # fmt: skip
