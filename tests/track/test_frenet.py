@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
@@ -140,6 +140,7 @@ def generated():
     s=st.floats(-1e4, 1e4, allow_nan=False),
     u=st.floats(-1.0, 1.0, allow_nan=False),
 )
+@example(s=-1e-323, u=0.0)  # s / length underflows to -0.0: the wrap must still land in [0, L)
 def test_round_trip_property(generated, s, u):
     c = generated
     w_left, w_right = c.widths(s)

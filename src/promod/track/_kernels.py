@@ -58,7 +58,7 @@ def project_point(cx, cy, ds, length, px, py, s0):
     g = np.sqrt(dx * dx + dy * dy)
     n = (dx * (py - y) - dy * (px - x)) / g
     s = s - length * np.floor(s / length)
-    if s >= length:  # a tiny negative s rounds to length
+    if s >= length or s < 0.0:  # a tiny negative s rounds to length, or underflows s / length
         s = 0.0
     return s, n
 
