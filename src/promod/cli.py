@@ -116,6 +116,44 @@ def vehicle_envelope(preset: PresetOpt = "av21", as_json: JsonOpt = False) -> No
         _emit(vehicle_summary(load_preset(preset)), as_json, f"envelope of {preset}")
 
 
+@demos_app.command("generate")
+def demos_generate(
+    out: Annotated[Path, typer.Option(help="Dataset directory to write.")],
+    drivers: Annotated[str, typer.Option(help="Comma-separated reference personas.")] = "",
+    tracks: Annotated[str, typer.Option(help="Comma-separated circuits (names or CSVs).")] = "",
+    laps: Annotated[int, typer.Option(min=1, help="Laps per driver and track.")] = 25,
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Record reference drivers' laps as a demonstration dataset (default: all personas, all
+    built-in circuits)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from promod.drivers.personas import persona_names
+    from promod.evaluate.demonstrations import generate_demonstrations
+    from promod.track import builtin_names
+
+    with _user_errors(), Progress(
+        TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
+        transient=True, disable=as_json or not _err.is_terminal,
+    ) as bar:
+        task = bar.add_task("demonstrations", total=1.0)
+        result = generate_demonstrations(
+            out,
+            drivers=_names(drivers) or list(persona_names()),
+            tracks=_names(tracks) or builtin_names(),
+            laps=laps, preset=preset, seed=seed, overwrite=overwrite,
+            progress=lambda label, f: bar.update(task, description=label, completed=f),
+        )
+    _emit(result, as_json, "demonstrations")
+
+
+def _names(csv: str) -> list[str]:
+    return [x.strip() for x in csv.split(",") if x.strip()]
+
+
 @demos_app.command("info")
 def demos_info(
     dataset: Annotated[Path, typer.Argument(help="Dataset directory.")],

@@ -1,0 +1,102 @@
+"""Built-in demonstration data: reference drivers' laps recorded as a Parquet dataset.
+
+Each (driver, track) pair is driven as a few stints of consecutive flying laps, all stints at
+once as one batch, so lap-to-lap variation within a stint is the persona's own. Every pair gets
+its own child seed of the run's seed, recorded in the manifest with everything else needed to
+reproduce the dataset.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from promod import __version__
+from promod.data import lap_records_from_sim, write_dataset
+from promod.drivers.personas import persona_names
+from promod.drivers.reference import ReferenceDriver
+from promod.errors import ConfigError
+from promod.sim import simulate_laps
+from promod.track import load_track
+from promod.vehicle import SingleTrack, load_preset
+
+STINT_LAPS = 5  # consecutive laps per simulated car
+
+
+def generate_demonstrations(
+    out: Path,
+    *,
+    drivers: Sequence[str],
+    tracks: Sequence[str],
+    laps: int,
+    preset: str = "av21",
+    seed: int = 0,
+    overwrite: bool = False,
+    progress: Callable[[str, float], None] | None = None,
+) -> dict:
+    """Drive `laps` laps per driver and track and write them as a dataset at `out`.
+
+    Parameters
+    ----------
+    drivers : persona names (`promod.drivers.personas.persona_names()`).
+    tracks : built-in circuit names or TUMFTM CSV paths.
+    laps : laps per (driver, track), ≥ 1.
+    progress : called with a label and the fraction of pairs done (0..1).
+
+    Returns
+    -------
+    dict
+        {"path", "drivers", "tracks", "laps", "completed", "time_s"}.
+    """
+    unknown = [d for d in drivers if d not in persona_names()]
+    if unknown:
+        raise ConfigError(f"--drivers: unknown persona {unknown[0]!r}; known: "
+                          f"{', '.join(persona_names())}")
+    if laps < 1:
+        raise ConfigError(f"--laps must be ≥ 1, got {laps}")
+    t0 = time.perf_counter()
+    circuits = [load_track(t) for t in tracks]
+    params = load_preset(preset)
+    model = SingleTrack(params)
+    seeds = np.random.SeedSequence(seed).spawn(len(drivers) * len(circuits))
+    cars = math.ceil(laps / STINT_LAPS)
+    records, pairs = [], len(drivers) * len(circuits)
+    for i, (driver, circuit) in enumerate((d, c) for d in drivers for c in circuits):
+        if progress is not None:
+            progress(f"{driver} on {circuit.name}", i / pairs)
+        ref = ReferenceDriver(driver, model, circuit)
+        result = simulate_laps(model, ref, circuit, batch=cars, laps=min(laps, STINT_LAPS),
+                               rng=np.random.default_rng(seeds[i]))
+        pair = lap_records_from_sim(result, session=f"{driver}@{circuit.name}", driver=driver,
+                                    track=circuit, vehicle=preset, setup_id="default")
+        records += _first_laps(pair, laps)
+    if progress is not None:
+        progress("writing dataset", 1.0)
+    manifest = {
+        "generator": f"promod {__version__} reference drivers",
+        "seed": seed,
+        "pair_seeds": "numpy SeedSequence(seed).spawn(pairs), pairs in drivers x tracks order",
+        "vehicle": {"preset": preset, "setup": {}},
+        "drivers": list(drivers),
+        "tracks": [c.name for c in circuits],
+        "laps_per_pair": laps,
+        "stint_laps": STINT_LAPS,
+    }
+    path = write_dataset(out, records, manifest, overwrite=overwrite)
+    return {
+        "path": str(path),
+        "drivers": list(drivers),
+        "tracks": [c.name for c in circuits],
+        "laps": len(records),
+        "completed": sum(bool(r.completed) for r in records),
+        "time_s": time.perf_counter() - t0,
+    }
+
+
+def _first_laps(records: list, laps: int) -> list:
+    """The first `laps` recorded laps in stint order (stints of STINT_LAPS from car 0 on)."""
+    return sorted(records, key=lambda r: (r.session, r.lap))[:laps]
