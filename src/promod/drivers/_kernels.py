@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from promod.track.frenet import eval_line, project_point
+from promod.track.frenet import interp_knots as _interp_periodic
 
 # gains vector entries
 (G_T_PREVIEW, G_L_MIN, G_ZETA, G_T_LEAD, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_K_SPEED,
@@ -26,17 +27,6 @@ from promod.track.frenet import eval_line, project_point
 N_GAINS = 15
 # state columns
 C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
-
-
-@njit(cache=True)
-def _interp_periodic(values, ds, length, s):
-    m = values.shape[0]
-    sw = s - length * np.floor(s / length)
-    u = sw / ds
-    i = int(u)
-    f = u - i
-    i = i % m
-    return values[i] + f * (values[(i + 1) % m] - values[i])
 
 
 @njit(cache=True)

@@ -9,7 +9,7 @@ number of cars still driving returned; no allocation, no raise.
 import numpy as np
 from numba import njit
 
-from promod.track.frenet import eval_line, project_point
+from promod.track.frenet import eval_line, interp_knots, project_point
 
 # rows of the per-car float buffer `fcar` (each row contiguous, shape (B,))
 F_S, F_N, F_PROG, F_LAP_T0, F_STALL, F_FAIL_S = 0, 1, 2, 3, 4, 5
@@ -32,17 +32,6 @@ OFF_TRACK, SPIN, STALL, NUMERICAL, TIMEOUT = 1, 2, 3, 4, 5
 @njit(cache=True)
 def _field(state, b, col):
     return state[b, col] if col >= 0 else np.nan
-
-
-@njit(cache=True)
-def _width(w, ds, s):
-    """Periodic linear interpolation of knot values w at s in [0, length)."""
-    m = w.shape[0]
-    u = s / ds
-    i = int(u)
-    f = u - i
-    i = i % m
-    return w[i] + f * (w[(i + 1) % m] - w[i])
 
 
 @njit(cache=True)
@@ -129,8 +118,8 @@ def update(
                 continue
         # failures, in order of precedence
         fail = 0
-        wl = _width(w_left, ds, s_new)
-        wr = _width(w_right, ds, s_new)
+        wl = interp_knots(w_left, ds, length, s_new)
+        wr = interp_knots(w_right, ds, length, s_new)
         speed = np.sqrt(vx * vx + vy * vy)
         if n_new > wl + crit[C_MARGIN] or n_new < -(wr + crit[C_MARGIN]):
             fail = OFF_TRACK

@@ -10,6 +10,17 @@ from numba import njit
 
 
 @njit(cache=True)
+def interp_knots(values, ds, length, s):
+    """Periodic linear interpolation of per-knot values (M,) at distance s (wrapped)."""
+    m = values.shape[0]
+    u = (s - length * np.floor(s / length)) / ds
+    i = int(u)
+    f = u - i
+    i = i % m
+    return values[i] + f * (values[(i + 1) % m] - values[i])
+
+
+@njit(cache=True)
 def eval_line(cx, cy, ds, length, s):
     """Position, first and second derivative of the line at distance s (wrapped)."""
     m = cx.shape[1]

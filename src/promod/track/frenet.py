@@ -16,9 +16,9 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.track import _kernels
-from promod.track._kernels import eval_line, project_point
+from promod.track._kernels import eval_line, interp_knots, project_point
 
-__all__ = ["eval_line", "project_point", "to_cartesian", "to_frenet"]
+__all__ = ["eval_line", "interp_knots", "project_point", "to_cartesian", "to_frenet"]
 
 if TYPE_CHECKING:
     from promod.track.circuit import Circuit
