@@ -106,5 +106,6 @@ def test_demo_writes_report_and_summary(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["inputs"]["laps"] == 2 and len(summary["laps"]) == 2
     assert all(lap["completed"] for lap in summary["laps"])
+    assert summary["reference_driver"]["laps"]  # a virtual professional's laps are shown too
     html = (out / "report.html").read_text()
-    assert html.count("<img") >= 3 and "track map" in html
+    assert html.count("<img") >= 5 and "track map" in html and "driving lines per corner" in html

@@ -15,14 +15,18 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from promod import __version__
-from promod.evaluate.plots import action_traces, gg_diagram, track_map
+from promod.drivers.reference import ReferenceDriver
+from promod.evaluate.plots import action_traces, driving_line_map, gg_diagram, track_map
 from promod.evaluate.report import Report, write_atomic
 from promod.evaluate.runs import drive_laps, lap_summary, line_estimate
 from promod.lapsim.envelope import vehicle_summary
+from promod.sim import simulate_laps
 from promod.track import builtin, builtin_names, load_track, track_info
-from promod.vehicle import load_preset
+from promod.vehicle import SingleTrack, load_preset
 
 DEFAULT_TRACK_INDEX = 0  # the first built-in circuit
+REFERENCE_PERSONA = "smooth"
+REFERENCE_LAPS = 6
 
 
 def run_demo(
@@ -51,7 +55,11 @@ def run_demo(
             circuit, params, driver="baseline", laps=laps, seed=seed,
             progress=lambda f: bar.update(step, completed=f),
         )
-        bar.update(step, description="writing report", completed=1.0)
+        bar.update(step, description=f"reference driver: {REFERENCE_LAPS} laps", completed=1.0)
+        ref = ReferenceDriver(REFERENCE_PERSONA, SingleTrack(params), circuit)
+        ref_laps = simulate_laps(ref.model, ref, circuit, laps=REFERENCE_LAPS,
+                                 rng=np.random.default_rng(seed))[0]
+        bar.update(step, description="writing report")
         car = result[0]
         summary = {
             "version": __version__,
@@ -63,8 +71,13 @@ def run_demo(
             "qss_lap_time_s": est.profile.lap_time,
             "laps": [lap_summary(lap) for lap in car],
             "lap_times_s": [float(lap.lap_time) for lap in car],
+            "reference_driver": {
+                "persona": REFERENCE_PERSONA,
+                "qss_lap_time_s": ref.reference_profile.lap_time,
+                "laps": [lap_summary(lap) for lap in ref_laps],
+            },
         }
-        _write_report(out / "report.html", circuit, est, driver, car, summary)
+        _write_report(out / "report.html", circuit, est, driver, car, summary, ref, ref_laps)
         summary["elapsed_s"] = time.perf_counter() - t_start
         write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
                                                       default=_none_for_nan) + "\n")
@@ -75,7 +88,7 @@ def _none_for_nan(obj):  # json hook for numpy scalars
     return None if isinstance(obj, float) and not np.isfinite(obj) else float(obj)
 
 
-def _write_report(path, circuit, est, driver, car, summary) -> None:
+def _write_report(path, circuit, est, driver, car, summary, ref, ref_laps) -> None:
     rep = Report(f"promod demo: baseline driver on {circuit.name}")
     info = summary["track"]
     rep.paragraph(
@@ -111,6 +124,7 @@ def _write_report(path, circuit, est, driver, car, summary) -> None:
     rep.heading("Accelerations used")
     rep.figure(gg_diagram([(lap.trace.ax, lap.trace.ay) for lap in driven], est.envelope,
                           speed=float(np.median(speed))), alt="g-g diagram")
+    _reference_section(rep, circuit, ref, ref_laps)
     veh = summary["vehicle"]
     rep.heading("Vehicle envelope")
     rep.table(["figure", "value"], [
@@ -119,3 +133,29 @@ def _write_report(path, circuit, est, driver, car, summary) -> None:
         *[[f"lateral at {v} m/s [g]", g] for v, g in veh["lat_g"].items()],
     ])
     rep.write(path)
+
+
+def _reference_section(rep: Report, circuit, ref: ReferenceDriver, laps) -> None:
+    """Laps of a virtual professional: lap times, lines at the corners, inputs."""
+    rep.heading(f"Reference driver '{ref.persona.name}': {ref.persona.description}")
+    done = [lap for lap in laps if lap.completed]
+    times = np.array([lap.lap_time for lap in done])
+    qss = ref.reference_profile.lap_time
+    rows = [[i + 1, "yes" if lap.completed else "no",
+             lap.lap_time if lap.completed else "–",
+             f"{lap.lap_time / qss:.4f}" if lap.completed else "–"] for i, lap in enumerate(laps)]
+    rep.table(["lap", "completed", "lap time [s]", "/ QSS on its line"], rows)
+    if times.size >= 2:
+        q1, med, q3 = np.percentile(times, [25, 50, 75])
+        rep.paragraph(f"Median {med:.3f} s, inter-quartile range {100 * (q3 - q1) / med:.2f} % of "
+                      f"the median, best lap {100 * (med - times.min()) / med:.2f} % under it; "
+                      f"QSS estimate on the persona's line with the full envelope {qss:.3f} s.")
+    driven = [lap for lap in laps if len(lap.trace)]
+    labels = [f"lap {i + 1}" for i in range(len(driven))]
+    rep.figure(driving_line_map(circuit, [np.column_stack([lap.trace.x, lap.trace.y])
+                                          for lap in driven], labels=labels),
+               alt="driving lines per corner")
+    rep.figure(action_traces([{"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle,
+                               "brake": lap.trace.brake, "steer": lap.trace.steer}
+                              for lap in driven], labels=labels),
+               alt="reference driver action traces")

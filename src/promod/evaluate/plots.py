@@ -110,3 +110,61 @@ def gg_diagram(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     return fig
+
+
+def corner_centres(circuit: Circuit, *, count: int = 6, min_gap: float = 150.0) -> FloatArray:
+    """Distances s [m] of the `count` sharpest corners, at least `min_gap` apart, in lap order."""
+    k = np.abs(np.convolve(np.r_[circuit.curvature[-25:], circuit.curvature, circuit.curvature[:25]],
+                           np.ones(51) / 51, mode="valid"))  # a 50 m running mean, periodic
+    chosen: list[float] = []
+    for i in np.argsort(k)[::-1]:
+        s = float(circuit.s[i])
+        gaps = np.abs((np.array(chosen) - s + 0.5 * circuit.length) % circuit.length
+                      - 0.5 * circuit.length)
+        if not chosen or gaps.min() >= min_gap:
+            chosen.append(s)
+        if len(chosen) == count:
+            break
+    return np.sort(np.array(chosen))
+
+
+def driving_line_map(
+    circuit: Circuit,
+    paths: Sequence[FloatArray],
+    *,
+    labels: Sequence[str] | None = None,
+    corners: FloatArray | None = None,
+    zoom: float = 90.0,
+    title: str | None = None,
+) -> Figure:
+    """Track edges with a set of driven lines: the whole lap, then a zoom on each corner.
+
+    paths : each an (K, 2) array of x, y [m]; corners : s [m] of the corners to zoom on
+    (default: the sharpest six); zoom : half-width of each corner window [m].
+    """
+    corners = corner_centres(circuit) if corners is None else np.asarray(corners, dtype=float)
+    cols = 4
+    rows = int(np.ceil(len(corners) / cols))  # rows of corner zooms under the overview
+    fig = Figure(figsize=(13, 6.5 + 3.2 * rows))
+    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.0] + [1.0] * rows)
+    overview = fig.add_subplot(grid[0, :])
+    zooms = [fig.add_subplot(grid[1 + i // cols, i % cols]) for i in range(len(corners))]
+    cx, cy, _ = circuit.to_cartesian(corners, np.zeros_like(corners))
+    for ax in [overview, *zooms]:
+        for edge in (circuit.left_boundary, circuit.right_boundary):
+            closed = np.vstack([edge, edge[:1]])
+            ax.plot(closed[:, 0], closed[:, 1], color="0.25", lw=0.8)
+        for i, xy in enumerate(paths):
+            ax.plot(xy[:, 0], xy[:, 1], lw=0.7, alpha=0.8,
+                    label=(labels[i] if labels is not None else None) if ax is overview else None)
+        ax.set_aspect("equal")
+    for i, (ax, x, y) in enumerate(zip(zooms, cx, cy)):
+        ax.set_xlim(x - zoom, x + zoom)
+        ax.set_ylim(y - zoom, y + zoom)
+        ax.set_title(f"corner {i + 1} (s ≈ {corners[i]:.0f} m)", fontsize=9)
+        ax.tick_params(labelsize=7)
+        overview.annotate(str(i + 1), (x, y), fontsize=9, color="tab:red", weight="bold")
+    overview.set_title(title or f"driving lines on {circuit.name}")
+    if labels is not None:
+        overview.legend(loc="best", fontsize=7, ncol=2)
+    return fig
