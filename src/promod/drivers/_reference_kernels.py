@@ -34,8 +34,9 @@ from promod.track.frenet import eval_line, project_point
 (G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
  G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
  G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
- G_LAT_LIMIT, G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_BRAKE) = range(28)  # fmt: skip
-N_GAINS = 28
+ G_LAT_LIMIT, G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_BRAKE, G_CLAMP_R0, G_LIFT_E0,
+ G_LIFT_SPAN) = range(31)  # fmt: skip
+N_GAINS = 31
 # per-corner geometry entries (local coordinates from the corner's start, m)
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
 N_GEO = 9
@@ -163,10 +164,12 @@ def _combined_clamp(a_cmd, v, ay, env, gains):
     acc = env[2, i] + w * (env[2, i + 1] - env[2, i])
     dec = env[3, i] + w * (env[3, i + 1] - env[3, i])
     ratio = min(ay / lat, 1.0) if lat > 0.0 else 1.0
+    r0 = gains[G_CLAMP_R0]  # the throttle is free below r0 of the lateral limit
+    ratio_a = max(ratio - r0, 0.0) / (1.0 - r0)
     pa = gains[G_P_ACCEL]
     pb = gains[G_P_BRAKE]
     if acc > 0.0:
-        acc *= (1.0 - ratio**pa) ** (1.0 / pa)
+        acc *= (1.0 - ratio_a**pa) ** (1.0 / pa)
     dec *= (1.0 - ratio**pb) ** (1.0 / pb)
     if a_cmd > acc:
         a_cmd = max(acc, 0.0) if acc > 0.0 else min(a_cmd, acc) if a_cmd < 0.0 else acc
@@ -294,14 +297,21 @@ def act_batch(
         vt = _interp_periodic(v_ref, ds, length, sw) * fac
         a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
         # within the car's combined limit at the lateral acceleration its path asks for now
-        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(_interp_periodic(kappa, ds, length, s)), env, gains)
+        k_here = _interp_periodic(kappa, ds, length, s)
+        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(k_here), env, gains)
+        # running wide: lift, as a driver does when the car will not turn in
+        e_out = -e_p if k_here > 0.0 else e_p
+        lift0 = gains[G_LIFT_E0]
+        if lift0 > 0.0 and e_out > lift0 and a_cmd > -1.0:
+            a_cmd = max(-1.0, a_cmd - (a_cmd + 1.0) * min((e_out - lift0) / gains[G_LIFT_SPAN], 1.0))
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
+        # the rear letting go (sideslip beyond what steady cornering needs): ease both pedals,
+        # a reflex that bypasses the pedal rate limits below
+        f_slip = 1.0
         if gains[G_SLIP_1] > 0.0:
             over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]
             if over > 0.0:
-                f = max(1.0 - over / gains[G_SLIP_1], 0.0)
-                thr *= f
-                brk *= f
+                f_slip = max(1.0 - over / gains[G_SLIP_1], 0.0)
 
         # ---- motor output: rate limits, signal-dependent noise, delay, neuromuscular lag
         sw_cmd = delta * ratio
@@ -320,8 +330,8 @@ def act_batch(
         for k in range(3):
             nz[b, k] = an * nz[b, k] + bn * noise[b, k]
         u0 = cmd[b, 0] + (gains[G_NOISE_STEER_0] * ratio + gains[G_NOISE_STEER] * abs(cmd[b, 0])) * nz[b, 0]
-        u1 = cmd[b, 1] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 1])
-        u2 = cmd[b, 2] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 2])
+        u1 = f_slip * cmd[b, 1] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 1])
+        u2 = f_slip * cmd[b, 2] * (1.0 + gains[G_NOISE_PEDAL] * nz[b, 2])
         u1 = min(max(u1, 0.0), 1.0)
         u2 = min(max(u2, 0.0), 1.0)
         if first:

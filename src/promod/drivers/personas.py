@@ -60,8 +60,8 @@ class Persona(BaseModel):
     yaw_time: float = Field(
         0.1, gt=0, le=1, description="internal model: time constant of the car's yaw response [s]"
     )
-    damping: float = Field(1.0, gt=0, description="damping ratio ζ of the near-point loop [-]")
-    yaw_gain: float = Field(0.2, ge=0, description="yaw-rate (vestibular) damping loop gain [-]")
+    damping: float = Field(1.5, gt=0, description="damping ratio ζ of the near-point loop [-]")
+    yaw_gain: float = Field(0.3, ge=0, description="yaw-rate (vestibular) damping loop gain [-]")
     integral_gain: float = Field(0.3, ge=0, description="weight of the lateral-error integral [-]")
     speed_preview: float = Field(0.3, gt=0, description="speed target read this far ahead [s]")
     # -- human motor system
@@ -110,37 +110,36 @@ PERSONAS: dict[str, Persona] = {
             name="smooth",
             description="minimum-curvature line, early and gentle on the brakes, smooth hands, "
             "rarely errs",
-            shortest_path_blend=0.0, apex_shift=0.0,
             grip_use=0.975, brake_use=0.97, trail_braking=0.8, throttle_exponent=0.85,
             throttle_rate=3.0, brake_release_rate=4.0,
             near_time=0.32, reaction_delay=0.07, neuromuscular_lag=0.07,
             steer_noise=0.006, pedal_noise=0.015,
-            brake_point_std=2.5, throttle_point_std=2.5, apex_std=0.2, apex_bias=0.05,
-            corner_speed_std=0.003, lap_pace_std=0.0015, mistake_rate=0.006,
+            brake_point_std=3.0, throttle_point_std=3.0, apex_std=0.3, apex_bias=0.1,
+            corner_speed_std=0.005, lap_pace_std=0.004, mistake_rate=0.008,
         ),
         Persona(
             name="aggressive",
             description="late apex, brakes late and deep into the corner, quick on the throttle, "
             "busy hands, errs more",
-            shortest_path_blend=0.0, apex_shift=4.0,
-            grip_use=0.985, brake_use=0.98, trail_braking=1.0, throttle_exponent=1.0,
+            apex_shift=4.0,
+            grip_use=0.98, brake_use=0.975, trail_braking=0.9, throttle_exponent=0.95,
             throttle_rate=6.0, brake_release_rate=8.0,
             near_time=0.28, reaction_delay=0.08, neuromuscular_lag=0.05,
             steer_noise=0.012, pedal_noise=0.03,
-            brake_point_std=3.5, throttle_point_std=3.5, apex_std=0.3, apex_bias=0.1,
-            corner_speed_std=0.005, lap_pace_std=0.002, mistake_rate=0.015,
+            brake_point_std=4.0, throttle_point_std=4.0, apex_std=0.35, apex_bias=0.15,
+            corner_speed_std=0.006, lap_pace_std=0.005, mistake_rate=0.02,
         ),
         Persona(
             name="geometric",
-            description="tighter, shorter line (a share of the shortest path), early apex, "
+            description="shorter line (half an elastic band that is mostly contraction), early apex, "
             "consistent and measured",
             shortest_path_blend=0.5, apex_shift=-3.0,
-            grip_use=0.98, brake_use=0.975, trail_braking=0.9, throttle_exponent=0.9,
+            grip_use=0.98, brake_use=0.975, trail_braking=0.85, throttle_exponent=0.9,
             throttle_rate=4.0, brake_release_rate=6.0,
             near_time=0.3, reaction_delay=0.09, neuromuscular_lag=0.06,
             steer_noise=0.009, pedal_noise=0.02,
-            brake_point_std=3.0, throttle_point_std=3.0, apex_std=0.25, apex_bias=0.1,
-            corner_speed_std=0.004, lap_pace_std=0.002, mistake_rate=0.01,
+            brake_point_std=3.0, throttle_point_std=3.0, apex_std=0.3, apex_bias=0.1,
+            corner_speed_std=0.005, lap_pace_std=0.004, mistake_rate=0.012,
         ),
     )
 }

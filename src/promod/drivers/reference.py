@@ -32,7 +32,7 @@ from promod.drivers import _reference_kernels as K
 from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
-from promod.lapsim.qss import SpeedProfile, lap_time_estimate
+from promod.lapsim.qss import SpeedProfile, lap_time_estimate, speed_profile
 from promod.lines import line_as_circuit
 from promod.lines.elastic_band import elastic_band
 from promod.lines.min_curvature import min_curvature_line
@@ -49,6 +49,28 @@ CORNER_PROMINENCE = 1.0  # m/s
 EXIT_SHARE = 0.4
 #: Closest the lateral apex target may come to a track edge (car centre) [m].
 EDGE_CLEARANCE = 0.3
+#: Below this share of the car's lateral limit (at the line's curvature) the throttle is free;
+#: above it the forward acceleration asked for is held within the car's combined limit
+#: (superellipse of the envelope's accelerating exponent over the remaining share): full throttle
+#: in a long fast corner at the limit pushes the car wide (Sochi turn 3).
+THROTTLE_FREE_SHARE = 0.5
+#: A driver whose car runs wide by more than this [m] (predicted, outside of the line) lifts:
+#: the acceleration asked for falls to -1 m/s² over the next metre.
+LIFT_WIDE = 0.5
+#: Up to this speed [m/s] the persona uses the car's whole lateral limit where it is the turning
+#: circle at full lock (ay/v² within 3 % of its largest value there), not grip: a share of it
+#: would make a hairpin that needs nearly full lock undriveable (Shanghai turn 14: κ 0.094 1/m).
+LOCK_SPEED = 15.0
+#: Practice (`ReferenceDriver(practice=...)`): cars per practice run and its fixed seed; a corner
+#: where a car's sideslip exceeds PRACTICE_SLIDE [rad] (steady cornering at the limit needs about
+#: 0.05) or it is PRACTICE_WIDE [m] off its line loses PRACTICE_STEP of its speed, down to
+#: PRACTICE_FLOOR.
+PRACTICE_CARS = 4
+PRACTICE_SEED = 0
+PRACTICE_SLIDE = 0.13
+PRACTICE_WIDE = 1.5
+PRACTICE_STEP = 0.02
+PRACTICE_FLOOR = 0.9
 #: Most a persona's apex shift may cost in a corner's QSS time (share of it); more: less shift.
 APEX_SHIFT_COST = 0.006
 #: Bending weight [m²] of the "shortest path" a persona blends in: an elastic band that is mostly
@@ -79,14 +101,23 @@ class Corner:
 def persona_envelope(envelope: Envelope, persona: Persona) -> Envelope:
     """The share of the car's envelope the persona uses.
 
-    Lateral limit × `grip_use`, braking × `brake_use`; braking combines with cornering on a
+    Lateral limit × `grip_use` (where it is grip, not the steering lock), braking ×
+    `brake_use`; braking combines with cornering on a
     superellipse of exponent 1 + trail_braking·(p_b − 1), accelerating on 1 +
     throttle_exponent·(p_a − 1), p_b and p_a the envelope's own braking and accelerating
     exponents (what the car can do, `envelope_from_vehicle`).
     """
     p_brake = 1.0 + persona.trail_braking * (float(envelope.exponent) - 1.0)
     p_accel = 1.0 + persona.throttle_exponent * (float(envelope.accel_exponent) - 1.0)
-    return replace(envelope, ay_max=envelope.ay_max * persona.grip_use, ax_min=envelope.ax_min * persona.brake_use,
+    v, ay = envelope.v, envelope.ay_max
+    # at low speed the limit is the turning circle at full lock (ay ∝ v²), not grip: a share of
+    # it would make a hairpin that needs full lock undriveable, so that part is kept whole
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(v > 0.0, ay / v**2, np.inf)  # the curvature the limit allows at each speed
+    low = v <= LOCK_SPEED
+    k_lock = float(np.max(k[low & (v > 0.0)])) if np.any(low & (v > 0.0)) else np.inf
+    ay_p = np.where(low & (k >= 0.97 * k_lock), ay, ay * persona.grip_use)
+    return replace(envelope, ay_max=ay_p, ax_min=envelope.ax_min * persona.brake_use,
                    exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
 
 
@@ -260,6 +291,7 @@ class ReferenceDriver:
         *,
         envelope: Envelope | None = None,
         line_n: FloatArray | None = None,
+        practice: int = 3,
     ) -> None:
         self.persona: Persona = get_persona(persona)
         p = self.persona
@@ -288,14 +320,70 @@ class ReferenceDriver:
         self._cols = np.array([fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")], dtype=np.int64)
         self._gains = self._pack_gains(model)
         self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
-        self._v_ref = np.ascontiguousarray(self.speed_profile.v, dtype=float)
         ce = self.envelope  # the car's own limits bound the throttle at the lateral acceleration it has
         self._env = np.ascontiguousarray(np.vstack([ce.v, ce.ay_max, ce.ax_max, ce.ax_min]), dtype=float)
         self._geo, self._dom, self._amp = self._corner_tables()
-        vb = np.array([self.speed_profile.speed_at(cn.brake) for cn in self.corners])
-        va = np.array([self.speed_profile.speed_at(cn.apex) for cn in self.corners])
-        self._brake_ratio = va**2 / np.maximum(vb**2 - va**2, 1e-6 * vb**2 + 1e-9)
+        self.respect: FloatArray = np.ones(len(self.corners))
+        self._set_profile()
+        self.practice_laps = 0
+        if practice > 0 and self.corners:
+            self._practice(practice)
         self.reset(1, rng=np.random.default_rng(0))
+
+    def _set_profile(self) -> None:
+        """The speed profile with each corner c driven as if its curvature were 1/respect[c]²
+        times larger (respect < 1: slower there, braking and exit consistent by the QSS)."""
+        line, ds, length = self.line, self.line.ds, self.line.length
+        kappa = np.asarray(line.curvature, dtype=float)
+        scale = np.ones_like(kappa)
+        for c, r in enumerate(self.respect):
+            if r >= 1.0:
+                continue
+            g = self._geo[c]
+            u = (line.s - g[K.K_START]) % length
+            w = np.zeros_like(u)
+            inside = u < g[K.K_LEN]
+            d = u[inside] - g[K.K_APEX]
+            h = np.where(d < 0.0, g[K.K_APEX] - 0.5 * g[K.K_BRAKE], g[K.K_LEN] - g[K.K_APEX])
+            w[inside] = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / h)), 0.0)
+            scale += (1.0 / r**2 - 1.0) * w
+        prof = speed_profile(kappa * scale, ds, self.target_envelope, closed=True)
+        self.speed_profile = replace(prof, ay=prof.v**2 * kappa)
+        if not hasattr(self, "_v_ref"):
+            self._v_ref = np.ascontiguousarray(prof.v, dtype=float)
+        else:
+            self._v_ref[:] = prof.v  # in place: the kernel's arguments hold this array
+        vb = np.array([prof.speed_at(cn.brake) for cn in self.corners])
+        va = np.array([prof.speed_at(cn.apex) for cn in self.corners])
+        self._brake_ratio = va**2 / np.maximum(vb**2 - va**2, 1e-6 * vb**2 + 1e-9)
+
+    def _practice(self, runs: int) -> None:
+        """Practice laps, as a driver learns a new track: a few cars drive one lap each; a
+        corner where one slides (sideslip > PRACTICE_SLIDE), runs off the line by more than
+        PRACTICE_WIDE or fails is given PRACTICE_STEP more respect (speed), up to `runs` times."""
+        from promod.sim.rollout import simulate_laps
+
+        for _ in range(runs):
+            res = simulate_laps(self.model, self, self.circuit, batch=PRACTICE_CARS, laps=1,
+                                rng=np.random.default_rng(PRACTICE_SEED))  # fmt: skip
+            self.practice_laps += PRACTICE_CARS
+            trouble = np.zeros(len(self.corners), dtype=bool)
+            for car in res.laps:
+                lap = car[0]
+                tr = lap.trace
+                if tr.x.size == 0:
+                    continue
+                s_line, e = self.line.to_frenet(tr.x, tr.y)
+                bad = (np.abs(tr.sideslip) > PRACTICE_SLIDE) | (np.abs(e) > PRACTICE_WIDE)
+                if not lap.completed:
+                    bad[-1] = True
+                idx = (s_line[bad] / self.line.ds).astype(np.int64) % self._dom.size
+                c = self._dom[idx]
+                trouble[c[c >= 0]] = True
+            if not trouble.any():
+                break
+            self.respect[trouble] = np.maximum(self.respect[trouble] - PRACTICE_STEP, PRACTICE_FLOOR)
+            self._set_profile()
 
     # ------------------------------------------------------------------ set-up
     def _pack_gains(self, model: VehicleModel) -> FloatArray:
@@ -313,6 +401,9 @@ class ReferenceDriver:
         g[K.G_THR_RATE], g[K.G_BRK_RELEASE] = p.throttle_rate, p.brake_release_rate
         g[K.G_LAT_LIMIT] = 1e9
         g[K.G_T_YAW] = p.yaw_time
+        g[K.G_CLAMP_R0] = THROTTLE_FREE_SHARE
+        g[K.G_CLAMP_BRAKE] = 1.0
+        g[K.G_LIFT_E0], g[K.G_LIFT_SPAN] = LIFT_WIDE, 1.0
         g[K.G_P_ACCEL] = self.envelope.accel_exponent
         g[K.G_P_BRAKE] = self.envelope.exponent
         return g
@@ -357,14 +448,15 @@ class ReferenceDriver:
 
         Brake points vary about the persona's own but later only within the braking margin
         (a zone of length L braked at brake_use has room for (1/brake_use − 1)·L/2); corner
-        speeds only give speed away (half-normal), and a corner driven x slower is braked
-        earlier by 2x·L·v_apex²/(v_brake² − v_apex²), so that its deceleration stays the same.
+        speeds only give speed away (half-normal) besides a whole-lap pace factor (normal, at
+        most +1σ), and a corner driven x slower is braked earlier by 2x·L·v_apex²/(v_brake² −
+        v_apex²), so that its deceleration stays the same.
         """
         p, gen, nc = self.persona, self._gens[b], len(self.corners)
         if nc == 0:
             return
         z = gen.standard_normal((nc, 4))
-        lap_pace = -p.lap_pace_std * abs(gen.standard_normal())
+        lap_pace = p.lap_pace_std * min(gen.standard_normal(), 1.0)  # a good day: up to +1σ
         mistake = gen.random(nc) < p.mistake_rate
         kind = gen.integers(0, 3, nc)
         size = gen.uniform(0.6, 1.2, nc)
