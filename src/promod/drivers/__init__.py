@@ -1,5 +1,17 @@
-"""Drivers: the baseline line- and speed-profile-tracking driver (reference drivers follow)."""
+"""Drivers: the baseline tracking driver and the reference drivers (virtual professionals)."""
 
 from promod.drivers.baseline import BaselineDriver, CarMaps, identify_car
+from promod.drivers.personas import PERSONAS, Persona, get_persona, load_persona, persona_names
+from promod.drivers.reference import ReferenceDriver
 
-__all__ = ["BaselineDriver", "CarMaps", "identify_car"]
+__all__ = [
+    "PERSONAS",
+    "BaselineDriver",
+    "CarMaps",
+    "Persona",
+    "ReferenceDriver",
+    "get_persona",
+    "identify_car",
+    "load_persona",
+    "persona_names",
+]

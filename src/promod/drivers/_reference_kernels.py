@@ -302,8 +302,8 @@ def act_batch(
         # running wide: lift, as a driver does when the car will not turn in
         e_out = -e_p if k_here > 0.0 else e_p
         lift0 = gains[G_LIFT_E0]
-        if lift0 > 0.0 and e_out > lift0 and a_cmd > -1.0:
-            a_cmd = max(-1.0, a_cmd - (a_cmd + 1.0) * min((e_out - lift0) / gains[G_LIFT_SPAN], 1.0))
+        if lift0 > 0.0 and e_out > lift0 and a_cmd > 0.0:
+            a_cmd *= 1.0 - min((e_out - lift0) / gains[G_LIFT_SPAN], 1.0)
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
         # the rear letting go (sideslip beyond what steady cornering needs): ease both pedals,
         # a reflex that bypasses the pedal rate limits below

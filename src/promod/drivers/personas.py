@@ -86,12 +86,8 @@ class Persona(BaseModel):
     apex_bias: float = Field(
         0.1, ge=-0.5, le=1.0, description="mean apex offset towards the outside of the corner [m]"
     )
-    corner_speed_std: float = Field(
-        0.004, ge=0, le=0.03,
-        description="scale of the corner speed given away (half-normal: never above the persona's "
-        "own target) [-]",
-    )  # fmt: skip
-    lap_pace_std: float = Field(0.002, ge=0, le=0.02, description="as corner_speed_std, for the whole lap [-]")
+    corner_speed_std: float = Field(0.004, ge=0, le=0.03, description="corner speed factor std [-]")
+    lap_pace_std: float = Field(0.002, ge=0, le=0.02, description="whole-lap speed factor std [-]")
     # -- mistakes (per corner and lap)
     mistake_rate: float = Field(0.01, ge=0, le=0.2, description="chance of a mistake per corner [-]")
     early_lift: float = Field(25.0, ge=0, le=80, description="an early lift: brake point earlier by [m]")
@@ -115,19 +111,19 @@ PERSONAS: dict[str, Persona] = {
             near_time=0.32, reaction_delay=0.07, neuromuscular_lag=0.07,
             steer_noise=0.006, pedal_noise=0.015,
             brake_point_std=3.0, throttle_point_std=3.0, apex_std=0.3, apex_bias=0.1,
-            corner_speed_std=0.005, lap_pace_std=0.004, mistake_rate=0.008,
+            corner_speed_std=0.006, lap_pace_std=0.008, mistake_rate=0.008,
         ),
         Persona(
             name="aggressive",
             description="late apex, brakes late and deep into the corner, quick on the throttle, "
             "busy hands, errs more",
             apex_shift=4.0,
-            grip_use=0.98, brake_use=0.975, trail_braking=0.9, throttle_exponent=0.95,
-            throttle_rate=6.0, brake_release_rate=8.0,
+            grip_use=0.98, brake_use=0.975, trail_braking=0.85, throttle_exponent=0.9,
+            throttle_rate=5.0, brake_release_rate=8.0,
             near_time=0.28, reaction_delay=0.08, neuromuscular_lag=0.05,
             steer_noise=0.012, pedal_noise=0.03,
             brake_point_std=4.0, throttle_point_std=4.0, apex_std=0.35, apex_bias=0.15,
-            corner_speed_std=0.006, lap_pace_std=0.005, mistake_rate=0.02,
+            corner_speed_std=0.007, lap_pace_std=0.008, mistake_rate=0.015,
         ),
         Persona(
             name="geometric",
@@ -139,7 +135,7 @@ PERSONAS: dict[str, Persona] = {
             near_time=0.3, reaction_delay=0.09, neuromuscular_lag=0.06,
             steer_noise=0.009, pedal_noise=0.02,
             brake_point_std=3.0, throttle_point_std=3.0, apex_std=0.3, apex_bias=0.1,
-            corner_speed_std=0.005, lap_pace_std=0.004, mistake_rate=0.012,
+            corner_speed_std=0.006, lap_pace_std=0.008, mistake_rate=0.012,
         ),
     )
 }

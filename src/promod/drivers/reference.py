@@ -55,8 +55,8 @@ EDGE_CLEARANCE = 0.3
 #: in a long fast corner at the limit pushes the car wide (Sochi turn 3).
 THROTTLE_FREE_SHARE = 0.5
 #: A driver whose car runs wide by more than this [m] (predicted, outside of the line) lifts:
-#: the acceleration asked for falls to -1 m/s² over the next metre.
-LIFT_WIDE = 0.5
+#: the acceleration asked for falls to zero over the next metre.
+LIFT_WIDE = 1.2
 #: Up to this speed [m/s] the persona uses the car's whole lateral limit where it is the turning
 #: circle at full lock (ay/v² within 3 % of its largest value there), not grip: a share of it
 #: would make a hairpin that needs nearly full lock undriveable (Shanghai turn 14: κ 0.094 1/m).
@@ -77,6 +77,10 @@ APEX_SHIFT_COST = 0.006
 #: contraction (√(1e3) ≈ 30 m of stiffness). The pure contraction band (bending 0) has kinks at
 #: its apexes that no car can follow (Spielberg: max |κ| 0.32 1/m, QSS +26 %).
 SHORT_LINE_BENDING = 1.0e3
+#: A lap's pace factor is normal with the persona's lap_pace_std, but at most this many std fast;
+#: a corner's (corner_speed_std) at most CORNER_PACE_CAP std fast.
+LAP_PACE_CAP = 1.5
+CORNER_PACE_CAP = 1.0
 _NOISE_BLOCK = 256  # control steps of motor noise drawn at a time per car
 
 
@@ -448,15 +452,15 @@ class ReferenceDriver:
 
         Brake points vary about the persona's own but later only within the braking margin
         (a zone of length L braked at brake_use has room for (1/brake_use − 1)·L/2); corner
-        speeds only give speed away (half-normal) besides a whole-lap pace factor (normal, at
-        most +1σ), and a corner driven x slower is braked earlier by 2x·L·v_apex²/(v_brake² −
+        speed factors are normal, a whole lap's (at most LAP_PACE_CAP std fast) and each
+        corner's (at most CORNER_PACE_CAP std fast), and a corner driven x slower is braked earlier by 2x·L·v_apex²/(v_brake² −
         v_apex²), so that its deceleration stays the same.
         """
         p, gen, nc = self.persona, self._gens[b], len(self.corners)
         if nc == 0:
             return
         z = gen.standard_normal((nc, 4))
-        lap_pace = p.lap_pace_std * min(gen.standard_normal(), 1.0)  # a good day: up to +1σ
+        lap_pace = p.lap_pace_std * min(gen.standard_normal(), LAP_PACE_CAP)  # a good day, within reason
         mistake = gen.random(nc) < p.mistake_rate
         kind = gen.integers(0, 3, nc)
         size = gen.uniform(0.6, 1.2, nc)
@@ -470,7 +474,7 @@ class ReferenceDriver:
             d_b = max(p.brake_point_std * z[c, 0], -late_room)
             d_t = p.throttle_point_std * z[c, 1]
             outward = p.apex_bias + p.apex_std * z[c, 2]
-            vs = lap_pace - p.corner_speed_std * abs(z[c, 3])
+            vs = lap_pace + p.corner_speed_std * min(z[c, 3], CORNER_PACE_CAP)
             if mistake[c]:
                 if kind[c] == 0:  # early lift: off the throttle and onto the brakes early
                     d_b += p.early_lift * size[c]
