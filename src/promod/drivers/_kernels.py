@@ -72,20 +72,36 @@ def _steer_map(v, ay, sv, sa, table):
 
 
 @njit(cache=True)
+def read_car(state, b, cols):
+    """(x, y, yaw, vx, vy, r) of car b, and whether all are finite (a failed car is not)."""
+    x = state[b, cols[C_X]]
+    y = state[b, cols[C_Y]]
+    yaw = state[b, cols[C_YAW]]
+    vx = state[b, cols[C_VX]]
+    vy = state[b, cols[C_VY]]
+    r = state[b, cols[C_R]]
+    ok = (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
+          and np.isfinite(vy) and np.isfinite(r))  # fmt: skip
+    return x, y, yaw, vx, vy, r, ok
+
+
+@njit(cache=True)
+def course_error(cx, cy, ds, length, s, yaw, vx, vy):
+    """Angle [rad] of the car's course (heading + sideslip) to the line's tangent at s."""
+    _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
+    dpsi = yaw + np.arctan2(vy, max(vx, 0.5)) - np.arctan2(ty, tx)
+    return (dpsi + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
 def act_batch(
     state, dt, cols, cx, cy, ds, length, kappa, v_ref, a_ref, sv, sa, steer_tab,
     pv, thr_lv, a_thr, brk_lv, a_brk, gains, s_line, e_int, out,
 ):  # fmt: skip
     """Inputs for every car into out (B, 3); s_line (line arc length) and e_int are per-car memory."""
     for b in range(state.shape[0]):
-        x = state[b, cols[C_X]]
-        y = state[b, cols[C_Y]]
-        yaw = state[b, cols[C_YAW]]
-        vx = state[b, cols[C_VX]]
-        vy = state[b, cols[C_VY]]
-        r = state[b, cols[C_R]]
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
-                and np.isfinite(vy) and np.isfinite(r) and np.isfinite(s_line[b])):  # fmt: skip
+        x, y, yaw, vx, vy, r, ok = read_car(state, b, cols)
+        if not (ok and np.isfinite(s_line[b])):
             out[b, 0] = 0.0
             out[b, 1] = 0.0
             out[b, 2] = 1.0
@@ -94,10 +110,7 @@ def act_batch(
         v = max(speed, 1.0)
         s, e = project_point(cx, cy, ds, length, x, y, s_line[b] + vx * dt)
         s_line[b] = s
-        _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
-        course = yaw + np.arctan2(vy, max(vx, 0.5))
-        dpsi = course - np.arctan2(ty, tx)
-        dpsi = (dpsi + np.pi) % (2.0 * np.pi) - np.pi
+        dpsi = course_error(cx, cy, ds, length, s, yaw, vx, vy)
         # lateral: curvature command in the distance domain (e'' = -e/L² - 2ζ e'/L)
         lp = max(gains[G_L_MIN], gains[G_T_PREVIEW] * v)
         lead = s + gains[G_T_LEAD] * v

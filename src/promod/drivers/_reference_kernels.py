@@ -3,21 +3,30 @@
 A two-point preview steering model (Salvucci & Gray 2004) with an internal model of the car, a
 speed controller on the persona's own QSS profile, and the human elements, per car:
 
-- Perception. Each car is tracked on the persona's line. The far point (`G_T_FAR` seconds
-  ahead) gives the anticipatory part: the line's curvature there, turned into a road-wheel
-  angle by the car's steady-state steering map (the driver's internal model of the car). The
-  near point (`L = max(L_min, T_near·v)` ahead) gives the compensatory part: the lateral and
-  heading error to this lap's target line, predicted over the driver's own delay (the course
-  turning at the felt yaw rate), closed in the distance domain e'' = -e/L² - 2ζe'/L, with a
-  clamped integral; yaw-rate damping stands for the vestibular cue.
+- Perception and anticipation. Each car is tracked on the persona's line. The driver's
+  internal model first predicts where the commands already issued but not yet at the wheels
+  (delay line and lag) take the car: the road-wheel angle through the lag, the yaw rate
+  towards the change in steady yaw rate those angles make (the car's measured steering map;
+  incremental, so the model's bias, e.g. the extra yaw of a car braking into a corner,
+  cancels), heading and lateral error integrated along. From that predicted state, the far
+  point (`G_T_FAR` seconds ahead) gives the anticipatory part: the line's curvature there,
+  turned into a road-wheel angle by the steering map. The near point (L = max(L_min, T_near·v)
+  ahead) gives the compensatory part: lateral and heading error to this lap's target line,
+  predicted `G_T_PRED` further (the course turning at the felt yaw rate), closed in the
+  distance domain e'' = -e/L² - 2ζe'/L with a clamped integral; yaw-rate damping stands for
+  the vestibular cue.
+- Speed. The acceleration that reaches this lap's target one preview ahead, held within the
+  car's combined (a_x, a_y) limit at the lateral acceleration the line asks for (throttle free
+  below `G_CLAMP_R0` of the lateral limit), through the car's pedal maps; a sideslip beyond
+  what steady cornering needs eases both pedals at once (a reflex, past the rate limits).
 - This lap's targets. Per corner and lap (arrays `par[b, slot, c, field]`, drawn by the Python
   face): a lateral apex offset (a raised-cosine bump around the apex), a brake-point and a
   throttle-point shift and a corner speed factor. The shifts warp s piecewise linearly within
   the corner's domain (start → brake point → apex → exit → end), so the braking curve keeps the
-  apex speed but starts earlier or later (harder or softer), and the exit curve likewise.
+  apex speed but starts earlier or later (softer or harder), and the exit curve likewise.
 - Motor output. Commands pass a throttle-rise and brake-release rate limit, signal-dependent
   motor noise (std = floor + fraction·|command|, band-limited by an AR(1) filter), a pure delay
-  of `G_DELAY_STEPS` control steps (sensory-motor delay), and a first-order lag (neuromuscular).
+  of `G_DELAY_STEPS` control steps (sensory-motor delay) and a first-order lag (neuromuscular).
 
 Corner c occupies [start_c, start_c + len_c) of the line's arc length; its lap slot at a car's
 unwrapped line progress p is (⌊(p − start_c)/L⌋ + 1) mod 2, so a corner's draw changes on the
@@ -27,24 +36,21 @@ straight before it, never inside it.
 import numpy as np
 from numba import njit
 
-from promod.drivers._kernels import _interp_periodic, _pedals, _steer_map
-from promod.track.frenet import eval_line, project_point
+from promod.drivers._kernels import _interp_periodic, _pedals, _steer_map, course_error, read_car
+from promod.track.frenet import project_point
 
 # gains vector entries
 (G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
  G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
  G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
- G_LAT_LIMIT, G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_BRAKE, G_CLAMP_R0, G_LIFT_E0,
- G_LIFT_SPAN) = range(31)  # fmt: skip
-N_GAINS = 31
+ G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_R0) = range(27)  # fmt: skip
+N_GAINS = 27
 # per-corner geometry entries (local coordinates from the corner's start, m)
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
 N_GEO = 9
 # per-car, per-lap, per-corner draws
 F_APEX, F_BRAKE, F_THROTTLE, F_VSCALE = range(4)
 N_FIELDS = 4
-# state columns
-C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
 N_BUF = 64  # delay buffer length (steps): 0.32 s at 200 Hz
 
 
@@ -136,46 +142,42 @@ def _ay_of_delta(v, delta, sv, sa, steer_tab):
 
 @njit(cache=True)
 def _yaw_of_delta(v, delta, sv, sa, steer_tab):
-    """Steady yaw rate [rad/s] of road-wheel angle delta at speed v (internal model)."""
-    ay = _ay_of_delta(v, abs(delta), sv, sa, steer_tab)
-    return ay / v if delta >= 0.0 else -ay / v
+    """Steady yaw rate [rad/s] of road-wheel angle delta at speed v (internal model).
+
+    Below the map's lowest speed the path curvature the angle holds there is kept (the car
+    turns kinematically at walking pace: curvature, not lateral acceleration, follows δ).
+    """
+    vm = max(v, sv[0])
+    k = _ay_of_delta(vm, abs(delta), sv, sa, steer_tab) / (vm * vm)
+    return v * k if delta >= 0.0 else -v * k
 
 
 @njit(cache=True)
 def _combined_clamp(a_cmd, v, ay, env, gains):
-    """a_cmd limited to the persona's envelope at lateral acceleration ay: superellipse shares
-    of the accelerating and braking limits (env rows: v, ay_max, ax_max, ax_min)."""
+    """a_cmd [m/s²] held within the car's combined limit at lateral acceleration ay.
+
+    env rows: v, ay_max, ax_max, ax_min on the envelope's speed grid. Braking is held within the
+    superellipse share (1 − r^p_b)^(1/p_b) of the braking limit, r = ay/ay_max; the throttle is
+    free below r0 = G_CLAMP_R0 and held within the share of the accelerating limit over the rest,
+    ((r − r0)/(1 − r0) in place of r, exponent p_a).
+    """
     ev = env[0]
     k = ev.shape[0]
-    if v <= ev[0]:
-        i, w = 0, 0.0
-    elif v >= ev[k - 1]:
-        i, w = k - 2, 1.0
-    else:
-        i = int((v - ev[0]) / (ev[1] - ev[0]))
-        if i > k - 2:
-            i = k - 2
-        while i > 0 and ev[i] > v:
-            i -= 1
-        while i < k - 2 and ev[i + 1] < v:
-            i += 1
-        w = (v - ev[i]) / (ev[i + 1] - ev[i])
+    i = 0
+    while i < k - 2 and ev[i + 1] < v:
+        i += 1
+    w = min(max((v - ev[i]) / (ev[i + 1] - ev[i]), 0.0), 1.0)
     lat = env[1, i] + w * (env[1, i + 1] - env[1, i])
     acc = env[2, i] + w * (env[2, i + 1] - env[2, i])
     dec = env[3, i] + w * (env[3, i + 1] - env[3, i])
     ratio = min(ay / lat, 1.0) if lat > 0.0 else 1.0
-    r0 = gains[G_CLAMP_R0]  # the throttle is free below r0 of the lateral limit
+    r0 = gains[G_CLAMP_R0]
     ratio_a = max(ratio - r0, 0.0) / (1.0 - r0)
     pa = gains[G_P_ACCEL]
     pb = gains[G_P_BRAKE]
-    if acc > 0.0:
-        acc *= (1.0 - ratio_a**pa) ** (1.0 / pa)
+    acc = max(acc, 0.0) * (1.0 - ratio_a**pa) ** (1.0 / pa)
     dec *= (1.0 - ratio**pb) ** (1.0 / pb)
-    if a_cmd > acc:
-        a_cmd = max(acc, 0.0) if acc > 0.0 else min(a_cmd, acc) if a_cmd < 0.0 else acc
-    if a_cmd < -dec and gains[G_CLAMP_BRAKE] > 0.0:
-        a_cmd = -dec
-    return a_cmd
+    return min(max(a_cmd, -dec), acc)
 
 
 @njit(cache=True)
@@ -202,14 +204,8 @@ def act_batch(
     mx = gains[G_MAX_STEER]
     ratio = gains[G_RATIO]
     for b in range(state.shape[0]):
-        x = state[b, cols[C_X]]
-        y = state[b, cols[C_Y]]
-        yaw = state[b, cols[C_YAW]]
-        vx = state[b, cols[C_VX]]
-        vy = state[b, cols[C_VY]]
-        r = state[b, cols[C_R]]
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
-                and np.isfinite(vy) and np.isfinite(r) and np.isfinite(s_line[b])):  # fmt: skip
+        x, y, yaw, vx, vy, r, ok = read_car(state, b, cols)
+        if not (ok and np.isfinite(s_line[b])):
             out[b, 0] = 0.0
             out[b, 1] = 0.0
             out[b, 2] = 1.0
@@ -227,10 +223,7 @@ def act_batch(
             prog[b] += dmove
         s_line[b] = s
         pg = prog[b]
-        _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
-        course = yaw + np.arctan2(vy, max(vx, 0.5))
-        dpsi = course - np.arctan2(ty, tx)
-        dpsi = (dpsi + np.pi) % (2.0 * np.pi) - np.pi
+        dpsi = course_error(cx, cy, ds, length, s, yaw, vx, vy)
 
         # ---- steering: far point (anticipation through the internal model) + near point
         tau = gains[G_T_PRED]
@@ -274,18 +267,20 @@ def act_batch(
             ei = -lim
         e_int[b] = ei
         k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
-        ay_cmd = v * v * k_cmd
+        # the curvature command through the steering map; below the map's lowest speed at
+        # that speed (same curvature: the car there turns kinematically)
+        vm = max(v, sv[0])
+        ay_cmd = vm * vm * k_cmd
         a_abs = abs(ay_cmd)
-        if a_abs > gains[G_LAT_LIMIT]:
-            a_abs = gains[G_LAT_LIMIT]
-        delta = _steer_map(v, a_abs, sv, sa, steer_tab)
+        delta = _steer_map(vm, a_abs, sv, sa, steer_tab)
         if ay_cmd < 0.0:
             delta = -delta
         a_lo = max(a_abs - 0.5, 0.0)
-        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, a_lo, sv, sa, steer_tab)
+        slope = _steer_map(vm, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(vm, a_lo, sv, sa, steer_tab)
         slope /= a_abs + 0.5 - a_lo
-        slope = max(slope, gains[G_WB] / (v * v))
-        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r_p)
+        slope = max(slope, gains[G_WB] / (vm * vm))
+        # yaw-rate damping with a dimensionless loop gain (∂δ/∂κ = slope·vm²)
+        delta += gains[G_K_YAW] * slope * vm * vm * (k_cmd - r_p / v)
         if delta > mx:
             delta = mx
         elif delta < -mx:
@@ -297,13 +292,7 @@ def act_batch(
         vt = _interp_periodic(v_ref, ds, length, sw) * fac
         a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
         # within the car's combined limit at the lateral acceleration its path asks for now
-        k_here = _interp_periodic(kappa, ds, length, s)
-        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(k_here), env, gains)
-        # running wide: lift, as a driver does when the car will not turn in
-        e_out = -e_p if k_here > 0.0 else e_p
-        lift0 = gains[G_LIFT_E0]
-        if lift0 > 0.0 and e_out > lift0 and a_cmd > 0.0:
-            a_cmd *= 1.0 - min((e_out - lift0) / gains[G_LIFT_SPAN], 1.0)
+        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(_interp_periodic(kappa, ds, length, s)), env, gains)
         thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
         # the rear letting go (sideslip beyond what steady cornering needs): ease both pedals,
         # a reflex that bypasses the pedal rate limits below

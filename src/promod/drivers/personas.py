@@ -118,7 +118,7 @@ PERSONAS: dict[str, Persona] = {
             description="late apex, brakes late and deep into the corner, quick on the throttle, "
             "busy hands, errs more",
             apex_shift=4.0,
-            grip_use=0.98, brake_use=0.975, trail_braking=0.85, throttle_exponent=0.9,
+            grip_use=0.982, brake_use=0.978, trail_braking=0.88, throttle_exponent=0.92,
             throttle_rate=5.0, brake_release_rate=8.0,
             near_time=0.28, reaction_delay=0.08, neuromuscular_lag=0.05,
             steer_noise=0.012, pedal_noise=0.03,
@@ -169,9 +169,10 @@ def load_persona(path: str | Path, *, base: str | None = None) -> Persona:
         raise ConfigError(f"{path}: cannot read persona file: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    name = data.get("name", path.stem)
     if base is not None:
         data = get_persona(base).model_dump() | data
-    data.setdefault("name", path.stem)
+    data["name"] = name
     try:
         return Persona.model_validate(data)
     except ValidationError as exc:

@@ -3,18 +3,20 @@
 No public professional telemetry exists, so these produce the built-in demonstrations and are
 "the human" ProMoD is compared with. They are a different mechanism from ProMoD (no ProMP, no
 learned policy): a two-point preview steering model (Salvucci & Gray 2004) with an internal
-model of the car (its measured steering and pedal maps, `identify_car`), a sensory-motor delay,
-a neuromuscular lag and signal-dependent motor noise (`drivers/_reference_kernels.py`), on a
-line and a speed profile that are the persona's own:
+model of the car (its measured steering and pedal maps, `identify_car`) that bridges a
+sensory-motor delay and a neuromuscular lag, and signal-dependent motor noise
+(`drivers/_reference_kernels.py`), on a line and a speed profile that are the persona's own:
 
-- line: the minimum-curvature line blended with the shortest path (`elastic_band` without
-  bending) and its corners moved along s (early or late apex), within the track;
-- speed: the quasi-steady-state profile on that line on the envelope of the actual car
+- line: the minimum-curvature line blended with a short line (an elastic band that is mostly
+  contraction) and its corners moved along s (early or late apex) where that costs little;
+- speed: the quasi-steady-state profile on that line within the envelope of the actual car
   (`envelope_from_vehicle(params)`), of which the persona uses a share (lateral, braking) and a
-  combined shape (trail braking, throttle while turning) of its own;
+  combined shape (trail braking, throttle while turning) of its own (`persona_envelope`);
+- practice: before its laps the persona drives a few practice laps and gives a little speed
+  away in corners where a car slid or ran wide (`respect`), as a driver learns a new track;
 - each lap: per-corner brake-point and throttle-point shifts, lateral apex offsets (smooth in s)
-  and corner speed factors, drawn for every car and lap from the run's generator, and now and
-  then a mistake (an early lift, a late brake and a slower corner, a missed apex).
+  and corner and lap speed factors, drawn for every car and lap from the run's generator, and
+  now and then a mistake (an early lift, a late brake and a late throttle, a missed apex).
 Because the targets come from the car's own envelope, a setup change moves lap times the
 physical way without retuning (`Setup(downforce_scale=0.8)` is slower).
 """
@@ -33,9 +35,7 @@ from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lapsim.qss import SpeedProfile, lap_time_estimate, speed_profile
-from promod.lines import line_as_circuit
-from promod.lines.elastic_band import elastic_band
-from promod.lines.min_curvature import min_curvature_line
+from promod.lines import elastic_band, line_as_circuit, min_curvature_line
 from promod.sim.driver import Observation
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleParams
@@ -54,9 +54,6 @@ EDGE_CLEARANCE = 0.3
 #: (superellipse of the envelope's accelerating exponent over the remaining share): full throttle
 #: in a long fast corner at the limit pushes the car wide (Sochi turn 3).
 THROTTLE_FREE_SHARE = 0.5
-#: A driver whose car runs wide by more than this [m] (predicted, outside of the line) lifts:
-#: the acceleration asked for falls to zero over the next metre.
-LIFT_WIDE = 1.2
 #: Up to this speed [m/s] the persona uses the car's whole lateral limit where it is the turning
 #: circle at full lock (ay/v² within 3 % of its largest value there), not grip: a share of it
 #: would make a hairpin that needs nearly full lock undriveable (Shanghai turn 14: κ 0.094 1/m).
@@ -65,7 +62,7 @@ LOCK_SPEED = 15.0
 #: where a car's sideslip exceeds PRACTICE_SLIDE [rad] (steady cornering at the limit needs about
 #: 0.05) or it is PRACTICE_WIDE [m] off its line loses PRACTICE_STEP of its speed, down to
 #: PRACTICE_FLOOR.
-PRACTICE_CARS = 4
+PRACTICE_CARS = 8
 PRACTICE_SEED = 0
 PRACTICE_SLIDE = 0.13
 PRACTICE_WIDE = 1.5
@@ -119,10 +116,17 @@ def persona_envelope(envelope: Envelope, persona: Persona) -> Envelope:
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(v > 0.0, ay / v**2, np.inf)  # the curvature the limit allows at each speed
     low = v <= LOCK_SPEED
-    k_lock = float(np.max(k[low & (v > 0.0)])) if np.any(low & (v > 0.0)) else np.inf
-    ay_p = np.where(low & (k >= 0.97 * k_lock), ay, ay * persona.grip_use)
+    ay_p = np.where(low & (k >= 0.97 * lock_curvature(envelope)), ay, ay * persona.grip_use)
     return replace(envelope, ay_max=ay_p, ax_min=envelope.ax_min * persona.brake_use,
                    exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
+
+
+def lock_curvature(envelope: Envelope) -> float:
+    """The tightest curvature [1/m] the envelope allows: the turning circle at full lock, read
+    off its lowest speeds (up to LOCK_SPEED)."""
+    v, ay = envelope.v, envelope.ay_max
+    low = (v > 0.0) & (v <= LOCK_SPEED)
+    return float(np.max(ay[low] / v[low] ** 2)) if low.any() else np.inf
 
 
 def persona_profile(line: Circuit, envelope: Envelope, persona: Persona) -> SpeedProfile:
@@ -188,14 +192,14 @@ def _find_corners(line: Circuit, profile: SpeedProfile, circuit: Circuit) -> lis
     return corners
 
 
-def _knot_times(circuit: Circuit, n: FloatArray, envelope: Envelope, persona: Persona) -> FloatArray:
-    """Time [s] from the start at which the persona's profile on line n passes each knot."""
+def _knot_times(circuit: Circuit, n: FloatArray, envelope: Envelope, persona: Persona) -> tuple[FloatArray, FloatArray]:
+    """Time [s] at which the persona's profile on line n passes each knot, and |κ| [1/m] there."""
     line = line_as_circuit(circuit, n)
     prof = persona_profile(line, envelope, persona)
     x, y, _ = circuit.to_cartesian(circuit.s, n)
     s_line, _ = line.to_frenet(x, y)
     t = np.interp(s_line, np.append(prof.s, line.length), np.append(prof.t, prof.lap_time))
-    return t
+    return t, np.abs(line.interp(line.curvature, s_line))
 
 
 def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], persona: Persona,
@@ -205,8 +209,9 @@ def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[
     The offsets move along the circuit's reference line, n(s − shift·w_c(s)) with w_c a raised
     cosine over the corner's domain, and clipped to the corridor. Where n changes fast (a hairpin
     seen from the reference line, where s is compressed on the inside) such a shift bends the
-    line sharply, so a corner whose QSS time grows by more than APEX_SHIFT_COST gets half the shift, up to
-    three times, then none. (Smoothing n over s would bend it there too: at Sochi a 4 m Gaussian
+    line sharply, so a corner whose QSS time grows by more than APEX_SHIFT_COST, or whose
+    tightest curvature grows by more than 2 % (a hairpin near full lock), gets half the shift,
+    up to three times, then none. (Smoothing n over s would bend it there too: at Sochi a 4 m Gaussian
     on the minimum-curvature offsets raises the peak curvature from 0.041 to 0.072 1/m.)
     """
     shift = persona.apex_shift
@@ -224,27 +229,29 @@ def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[
         h = np.where(d < 0.0, h1, h2)
         windows.append(np.where(inside, 0.5 * (1.0 + np.cos(np.pi * d / np.maximum(h, 1e-9))), 0.0))
         spans.append((int(np.argmin(np.where(d > -h1, d, np.inf))), int(np.argmax(np.where(d < h2, d, -np.inf)))))
-    lo, hi = -circuit.w_right + margin_of(persona), circuit.w_left - margin_of(persona)
+    lo, hi = -circuit.w_right + persona.line_margin, circuit.w_left - persona.line_margin
 
     def corner_times(t: FloatArray) -> FloatArray:
         return np.array([(t[j] - t[i]) % (t[-1] + 1.0) if j >= i else t[j] + t[-1] - t[i] for i, j in spans])
 
-    base = corner_times(_knot_times(circuit, n, envelope, persona))
+    def corner_peaks(k: FloatArray) -> FloatArray:
+        return np.array([k[wc > 0.0].max() for wc in windows])
+
+    t0, k0 = _knot_times(circuit, n, envelope, persona)
+    base, peak = corner_times(t0), corner_peaks(k0)
     amp = np.full(len(corners), float(shift))
     out = n
     for attempt in range(4):
         w = sum(a * wc for a, wc in zip(amp, windows))
         out = np.clip(np.interp(s - w, s, n, period=length), lo, hi)
-        slower = corner_times(_knot_times(circuit, out, envelope, persona)) > (1.0 + APEX_SHIFT_COST) * base
-        bad = slower & (amp != 0.0)
+        t1, k1 = _knot_times(circuit, out, envelope, persona)
+        # slower by more than the allowance, or tighter anywhere (a hairpin near full lock)
+        worse = (corner_times(t1) > (1.0 + APEX_SHIFT_COST) * base) | (corner_peaks(k1) > 1.02 * peak)
+        bad = worse & (amp != 0.0)
         if not bad.any():
             break
         amp[bad] = 0.0 if attempt >= 2 else 0.5 * amp[bad]
     return out
-
-
-def margin_of(persona: Persona) -> float:
-    return persona.line_margin
 
 
 def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> FloatArray:
@@ -275,6 +282,8 @@ class ReferenceDriver:
         shares of it.
     line_n : ndarray (M,) or None, m
         Use this line instead of the persona's own (offsets at the circuit's knots).
+    practice : int
+        Most practice runs (PRACTICE_CARS cars, one lap each) before driving; 0: none.
 
     Attributes
     ----------
@@ -285,6 +294,8 @@ class ReferenceDriver:
     reference_profile : SpeedProfile
         QSS on the persona's line with the full envelope: the lap-time yardstick.
     corners : list of Corner
+    respect : ndarray (n_corners,)
+        Speed factor per corner that practice left (1: the persona's full pace).
     """
 
     def __init__(
@@ -295,7 +306,7 @@ class ReferenceDriver:
         *,
         envelope: Envelope | None = None,
         line_n: FloatArray | None = None,
-        practice: int = 3,
+        practice: int = 5,
     ) -> None:
         self.persona: Persona = get_persona(persona)
         p = self.persona
@@ -351,7 +362,11 @@ class ReferenceDriver:
             h = np.where(d < 0.0, g[K.K_APEX] - 0.5 * g[K.K_BRAKE], g[K.K_LEN] - g[K.K_APEX])
             w[inside] = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / h)), 0.0)
             scale += (1.0 / r**2 - 1.0) * w
-        prof = speed_profile(kappa * scale, ds, self.target_envelope, closed=True)
+        # respect never asks for more than full lock: where the line is near the turning circle
+        # (a hairpin at walking pace) the corner is already as slow as it can be driven
+        k_max = np.maximum(np.abs(kappa), 0.97 * lock_curvature(self.target_envelope))
+        prof = speed_profile(np.sign(kappa) * np.minimum(np.abs(kappa) * scale, k_max), ds,
+                             self.target_envelope, closed=True)  # fmt: skip
         self.speed_profile = replace(prof, ay=prof.v**2 * kappa)
         if not hasattr(self, "_v_ref"):
             self._v_ref = np.ascontiguousarray(prof.v, dtype=float)
@@ -403,11 +418,8 @@ class ReferenceDriver:
         g[K.G_LAG_STEER] = g[K.G_LAG_PEDAL] = p.neuromuscular_lag
         g[K.G_NOISE_STEER], g[K.G_NOISE_STEER_0], g[K.G_NOISE_PEDAL] = p.steer_noise, p.steer_noise_floor, p.pedal_noise
         g[K.G_THR_RATE], g[K.G_BRK_RELEASE] = p.throttle_rate, p.brake_release_rate
-        g[K.G_LAT_LIMIT] = 1e9
         g[K.G_T_YAW] = p.yaw_time
         g[K.G_CLAMP_R0] = THROTTLE_FREE_SHARE
-        g[K.G_CLAMP_BRAKE] = 1.0
-        g[K.G_LIFT_E0], g[K.G_LIFT_SPAN] = LIFT_WIDE, 1.0
         g[K.G_P_ACCEL] = self.envelope.accel_exponent
         g[K.G_P_BRAKE] = self.envelope.exponent
         return g
@@ -433,7 +445,7 @@ class ReferenceDriver:
             g[K.K_LAT_H1] = min(max(0.5 * (g[K.K_APEX] - g[K.K_BRAKE]), 15.0), 80.0, lo_room)
             g[K.K_LAT_H2] = min(max(0.6 * (g[K.K_EXIT] - a) + 10.0, 15.0), 80.0, hi_room)
             g[K.K_V_H1] = min(max(g[K.K_APEX] - g[K.K_BRAKE], 10.0), lo_room)
-            g[K.K_V_H2] = min(max(1.5 * (g[K.K_EXIT] - a), 10.0), hi_room)
+            g[K.K_V_H2] = min(max(0.5 * (g[K.K_EXIT] - a), 10.0), hi_room)  # the corner, not its straight
             # room for the apex offset: edge clearance over the bump, divided by the bump height
             sel = (u < span)
             d = u[sel] - a
@@ -451,10 +463,10 @@ class ReferenceDriver:
         """This car's next lap: per-corner offsets (and mistakes) into par[b, slot].
 
         Brake points vary about the persona's own but later only within the braking margin
-        (a zone of length L braked at brake_use has room for (1/brake_use − 1)·L/2); corner
-        speed factors are normal, a whole lap's (at most LAP_PACE_CAP std fast) and each
-        corner's (at most CORNER_PACE_CAP std fast), and a corner driven x slower is braked earlier by 2x·L·v_apex²/(v_brake² −
-        v_apex²), so that its deceleration stays the same.
+        (a zone of length L braked at brake_use has room for (1/brake_use − 1)·L/2). Speed
+        factors are normal, a whole lap's (at most LAP_PACE_CAP std fast) plus each corner's
+        (at most CORNER_PACE_CAP std fast); a corner driven x slower is braked earlier by
+        2x·L·v_apex²/(v_brake² − v_apex²), so that its deceleration stays the same.
         """
         p, gen, nc = self.persona, self._gens[b], len(self.corners)
         if nc == 0:
@@ -521,7 +533,7 @@ class ReferenceDriver:
         self._pos = np.zeros(1, dtype=np.int64)
         self._out = np.zeros((batch, 3))
         self._t_prev = None
-        self._set_dt(0.02)
+        self._set_dt(0.01)  # until the second call measures the control period
         lc, m = self.line, self.maps
         self._args_pre = (self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref,
                           m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
