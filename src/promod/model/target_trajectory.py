@@ -1,0 +1,386 @@
+"""The Global Target Trajectory: one driver's distribution of driving lines on one track.
+
+A ProMP over the reference-line distance s with the variables x, y (world position, m) and dt (the
+time the lap takes from grid point k to k+1, s), fitted on the driver's completed demonstration
+laps with a periodic basis (Löckel et al., "Global Target Trajectory", Eq. (1)–(6)). Samples,
+the mean and each lap's own reconstruction are handed on as `TargetLines`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from promod._types import FloatArray
+from promod.data.records import LapData
+from promod.errors import DataError, ModelError
+from promod.model.target_lines import TargetLines
+from promod.promp import Basis, ProMP
+from promod.track import Circuit
+
+__all__ = ["VARIABLES", "TargetTrajectory"]
+
+VARIABLES = ("x", "y", "dt")
+#: Basis-centre spacing [m]. x, y are world coordinates, which bend sharply in a hairpin: at
+#: 30 m a lap's reconstruction misses halvorsund's 17 m hairpin by 1.2 m (12 % in speed), at
+#: 15 m by 0.2 m (2 %), at 10 m by 0.06 m (0.9 %).
+DEFAULT_SPACING = 12.0
+V_MAX = 150.0  # m/s: a sampled dt is clipped at ds / V_MAX, so a target line never outruns this
+V_MIN = 1e-3  # m/s: lower clip of the target speed (TargetLines needs v > 0)
+LENGTH_TOL = 1e-3  # relative: a lap's track_length must match the circuit's length this well
+MIN_COVER = 0.9  # a completed lap must cover at least this share of the lap in s
+FORMAT = "promod.target_trajectory"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class TargetTrajectory:
+    """A driver's Global Target Trajectory on a track: a ProMP over (x, y, dt) on a grid of s.
+
+    Attributes
+    ----------
+    promp : ProMP
+        Weight distribution with variables ("x", "y", "dt") on a periodic basis over [0, length).
+    s : ndarray, shape (M,), m
+        Uniform grid 0, ds, …, length - ds of the circuit's reference-line distance.
+    length : float, m
+        The circuit's length (period of s).
+    driver, track : str
+        Whose lines, on which circuit.
+    """
+
+    promp: ProMP
+    s: FloatArray
+    length: float
+    driver: str
+    track: str
+
+    def __post_init__(self) -> None:
+        s = np.array(self.s, dtype=float)
+        m = s.shape[0] if s.ndim == 1 else 0
+        if m < 8 or not np.allclose(s, np.arange(m) * (self.length / m), atol=1e-9 * self.length):
+            raise ModelError(
+                f"target trajectory: s must be the uniform grid k·length/M (M ≥ 8) over "
+                f"[0, {self.length}), got shape {s.shape}"
+            )
+        missing = [v for v in VARIABLES if v not in self.promp.variables]
+        if missing:
+            raise ModelError(f"target trajectory: the ProMP lacks variables {missing}")
+        if not (self.promp.basis.periodic and np.isclose(self.promp.basis.length, self.length)):
+            raise ModelError(
+                "target trajectory: the ProMP needs a periodic basis over the lap length"
+            )
+        s.setflags(write=False)
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "length", float(self.length))
+        object.__setattr__(self, "driver", str(self.driver))
+        object.__setattr__(self, "track", str(self.track))
+
+    # ----------------------------------------------------------------------------- fitting
+
+    @classmethod
+    def fit(
+        cls,
+        laps: Sequence[LapData],
+        circuit: Circuit,
+        *,
+        spacing: float = DEFAULT_SPACING,
+        ds_grid: float = 2.0,
+        ridge: float = 1e-6,
+        shrinkage: float = 0.1,
+        floor: float | Sequence[float] | None = None,
+        driver: str | None = None,
+        track: str | None = None,
+    ) -> TargetTrajectory:
+        """Fit the target trajectory on a driver's completed laps of `circuit`.
+
+        Each completed lap is put on the grid s_k = k·ds (M = round(length / ds_grid) points):
+        x, y and the time t are linear in s (s unwrapped and made non-decreasing; grid points
+        the lap's samples do not reach, just after or before the start line, are taken from the
+        other end of the lap, shifted by a lap and a lap time), and dt_k = t(s_{k+1}) - t(s_k),
+        the last step closing at t(s_0) + lap_time, so Σ dt = lap_time. Laps that are not
+        completed are left out.
+
+        Parameters
+        ----------
+        laps : sequence of LapData
+            Demonstration laps with s [m] the circuit's reference-line distance, t [s], x, y [m].
+        circuit : Circuit
+            The circuit driven; its length fixes the grid and the basis period.
+        spacing : float, m
+            Basis-centre spacing (rounded to a whole number of basis functions per lap).
+        ds_grid : float, m
+            Grid spacing (rounded so that the grid closes the lap).
+        ridge, shrinkage, floor
+            See `ProMP.fit`.
+        driver, track : str, optional
+            Names to record; default the laps' (single) driver and the circuit's name.
+
+        Returns
+        -------
+        TargetTrajectory
+        """
+        length = float(circuit.length)
+        done = [lap for lap in laps if lap.completed]
+        if not done:
+            raise DataError(
+                f"target trajectory on {circuit.name!r}: no completed laps among {len(laps)}; "
+                "select clean laps (LapData.completed) of this track"
+            )
+        if driver is None:
+            names = sorted({lap.driver for lap in done})
+            if len(names) != 1:
+                raise DataError(
+                    f"target trajectory on {circuit.name!r}: laps of several drivers {names}; "
+                    "fit one driver at a time, or pass driver= to pool them"
+                )
+            driver = names[0]
+        if not (np.isfinite(ds_grid) and 0 < ds_grid <= length / 8):
+            raise ModelError(
+                f"target trajectory: ds_grid must be in (0, {length / 8:.1f}] m, got {ds_grid}"
+            )
+        m = max(8, round(length / ds_grid))
+        s = np.arange(m) * (length / m)
+        demos = np.stack([_lap_on_grid(lap, s, length) for lap in done])
+        basis = Basis.with_spacing(length, spacing, periodic=True)
+        promp = ProMP.fit(
+            basis, demos, s=s, variables=VARIABLES, ridge=ridge, shrinkage=shrinkage, floor=floor
+        )
+        return cls(promp, s, length, driver, circuit.name if track is None else track)
+
+    # ----------------------------------------------------------------------------- lines
+
+    @property
+    def ds(self) -> float:
+        """Grid spacing [m]."""
+        return self.length / self.s.shape[0]
+
+    def sample(self, size: int, *, rng: np.random.Generator) -> TargetLines:
+        """`size` target lines sampled from the distribution (w* ~ N(μ_w, Σ_w), Eq. (6))."""
+        return self._lines(self.promp.sample_trajectories(self.s, size, rng=rng))
+
+    def mean_lines(self) -> TargetLines:
+        """The mean line and its speed profile, a batch of one."""
+        return self._lines(self.promp.mean_trajectory(self.s)[None])
+
+    def reconstruct(self, laps: Sequence[LapData]) -> TargetLines:
+        """Each lap's own ProMP reconstruction Ψ w_i from its ridge weights (Eq. (3)).
+
+        The target a demonstration lap was following, as the features of training data see it.
+        Laps are gridded as in `fit` (all of them must be completed laps of this track).
+
+        Returns
+        -------
+        TargetLines
+            Batch of len(laps), in the order given.
+        """
+        if not laps:
+            raise DataError("target trajectory: reconstruct needs at least one lap")
+        bad = [lap.lap for lap in laps if not lap.completed]
+        if bad:
+            raise DataError(
+                f"target trajectory: laps {bad} are not completed; reconstruct needs clean laps"
+            )
+        demos = np.stack([_lap_on_grid(lap, self.s, self.length) for lap in laps])
+        w = self.promp.weights(demos, self.s)
+        return self._lines(self.promp.trajectories(self.s, w))
+
+    def corridor(
+        self, circuit: Circuit, k: float = 2.0
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Lateral offset of the mean line and of its ±kσ band on the circuit's reference line.
+
+        σ is the standard deviation of the lateral position: the per-point covariance of (x, y)
+        (diagonal blocks of Ψ Σ_w Ψᵀ) projected onto the reference line's left normal at the
+        mean line's s, σ_n² = nᵀ C n.
+
+        Parameters
+        ----------
+        circuit : Circuit
+            The circuit the trajectory was fitted on.
+        k : float
+            Band half-width in standard deviations, ≥ 0.
+
+        Returns
+        -------
+        n_mean, n_lo, n_hi : ndarray, shape (M,), m
+            Offsets (> 0 left) at the grid `s`: n_mean, n_mean - kσ, n_mean + kσ.
+        """
+        if not np.isclose(circuit.length, self.length, rtol=LENGTH_TOL):
+            raise ModelError(
+                f"target trajectory ({self.track!r}, {self.length:.1f} m): corridor on "
+                f"{circuit.name!r} of another length ({circuit.length:.1f} m)"
+            )
+        if not k >= 0:
+            raise ModelError(f"target trajectory: corridor k must be ≥ 0, got {k}")
+        ix, iy = self.promp.var_index(("x", "y"))
+        mean = self.promp.mean_trajectory(self.s)
+        s_p, n_mean = circuit.to_frenet(mean[:, ix], mean[:, iy], s_hint=self.s)
+        normal = circuit.normal_at(s_p)  # (M, 2)
+        c = self.promp.marginal_cov(self.s)[:, [ix, iy]][:, :, [ix, iy]]  # (M, 2, 2)
+        sigma = np.sqrt(np.clip(np.einsum("ia,iab,ib->i", normal, c, normal), 0.0, None))
+        return n_mean, n_mean - k * sigma, n_mean + k * sigma
+
+    def condition(
+        self,
+        s: FloatArray | float,
+        y: FloatArray,
+        cov: FloatArray | float,
+        *,
+        variables: str | Sequence[str] | None = None,
+        taper: FloatArray | None = None,
+    ) -> TargetTrajectory:
+        """A new target trajectory conditioned on an observation; see `ProMP.condition`.
+
+        Parameters
+        ----------
+        s : float or ndarray, shape (m,), m
+            Reference-line distances s' of the observations.
+        y : ndarray, shape (q,) or (m, q)
+            Observed values of `variables` (x, y in m, dt in s per grid step).
+        cov : float or ndarray
+            Confidence Σ*_y (positive definite).
+        variables : str or sequence of str, optional
+            Subset of ("x", "y", "dt"); default all three.
+        taper : ndarray, shape (n_basis, n_basis), optional
+            Factor matrix F_k (`promod.promp.factor_matrix(self.promp.basis, bandwidth)`).
+        """
+        post = self.promp.condition(s, y, cov, variables=variables, taper=taper)
+        return replace(self, promp=post)
+
+    def _lines(self, traj: FloatArray) -> TargetLines:
+        """TargetLines from trajectories (B, M, n_vars) on the grid."""
+        ix, iy, it = self.promp.var_index(VARIABLES)
+        x, y = traj[:, :, ix], traj[:, :, iy]
+        dt = np.clip(traj[:, :, it], self.ds / V_MAX, None)
+        seg = np.hypot(np.roll(x, -1, axis=1) - x, np.roll(y, -1, axis=1) - y)  # k → k+1
+        # speed at grid point k: the two segments around it over their two steps
+        v = (seg + np.roll(seg, 1, axis=1)) / (dt + np.roll(dt, 1, axis=1))
+        return TargetLines(self.s.copy(), self.length, x, y, np.clip(v, V_MIN, None))
+
+    # ----------------------------------------------------------------------------- files
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write to one .npz (arrays plus JSON metadata), atomically (temporary file, rename).
+
+        Returns
+        -------
+        Path
+            The file written (`path` as given; no suffix is added).
+        """
+        path = Path(path)
+        b = self.promp.basis
+        meta = {
+            "format": FORMAT, "version": FORMAT_VERSION, "length": self.length,
+            "driver": self.driver, "track": self.track, "variables": list(self.promp.variables),
+            "ridge": self.promp.ridge,
+            "basis": {"length": b.length, "n_basis": b.n_basis, "width": b.width,
+                      "periodic": b.periodic},
+        }  # fmt: skip
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(
+                    fh, mean=self.promp.mean, cov=self.promp.cov, s=self.s,
+                    meta=np.array(json.dumps(meta)),
+                )  # fmt: skip
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> TargetTrajectory:
+        """Read a file written by `save`; ModelError if it is missing, broken or another format."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                mean, cov, s = z["mean"], z["cov"], z["s"]
+        except FileNotFoundError as exc:
+            raise ModelError(f"{path}: no such target-trajectory file") from exc
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise ModelError(
+                f"{path}: not a readable target-trajectory file ({exc}); save it again"
+            ) from exc
+        fmt = meta.get("format") if isinstance(meta, dict) else None
+        if fmt != FORMAT:
+            raise ModelError(f"{path}: not a target-trajectory file (format {fmt!r})")
+        if meta.get("version") != FORMAT_VERSION:
+            raise ModelError(
+                f"{path}: target-trajectory format version {meta.get('version')}, this promod "
+                f"reads {FORMAT_VERSION}; fit it again"
+            )
+        try:
+            bm = meta["basis"]
+            basis = Basis(
+                float(bm["length"]), int(bm["n_basis"]), float(bm["width"]), bool(bm["periodic"])
+            )
+            promp = ProMP(basis, tuple(meta["variables"]), mean, cov, float(meta["ridge"]))
+            return cls(promp, s, float(meta["length"]), meta["driver"], meta["track"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(
+                f"{path}: target-trajectory metadata is incomplete ({exc!r}); save it again"
+            ) from exc
+
+
+# --------------------------------------------------------------------------- gridding
+
+
+def _lap_on_grid(lap: LapData, grid: FloatArray, length: float) -> FloatArray:
+    """One completed lap's x, y, dt at the grid points, shape (M, 3)."""
+    where = f"lap {lap.lap} of {lap.driver!r}/{lap.track!r}/{lap.session!r}"
+    if np.isfinite(lap.track_length) and not np.isclose(lap.track_length, length, rtol=LENGTH_TOL):
+        raise DataError(
+            f"{where}: track_length {lap.track_length:.1f} m, the circuit is {length:.1f} m long; "
+            "is it a lap of another track?"
+        )
+    if not (np.isfinite(lap.lap_time) and lap.lap_time > 0):
+        raise DataError(f"{where}: a completed lap needs a lap_time > 0, got {lap.lap_time}")
+    s, t, x, y = lap.s, lap.t, lap.x, lap.y
+    ok = np.isfinite(s) & np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 8:
+        raise DataError(f"{where}: fewer than 8 samples with finite s, x and y")
+    s, t, x, y = s[ok], t[ok], x[ok], y[ok]
+    if not np.isfinite(lap.track_length) and (
+        s.min() < -LENGTH_TOL * length or s.max() > (1 + LENGTH_TOL) * length
+    ):
+        raise DataError(
+            f"{where}: s spans [{s.min():.1f}, {s.max():.1f}] m, outside the circuit's "
+            f"[0, {length:.1f}); is it distance travelled or another track?"
+        )
+    d = (np.diff(s) + 0.5 * length) % length - 0.5 * length  # unwrap across s = 0
+    su = s[0] + np.concatenate([[0.0], np.cumsum(d)])
+    su -= length * np.round(su[0] / length)  # the lap starts at the start line: su[0] ≈ 0 (or ≈ 0⁻)
+    su = np.maximum.accumulate(su)
+    keep = np.concatenate([[True], np.diff(su) > 0])
+    su, t, x, y = su[keep], t[keep], x[keep], y[keep]
+    cover = su[-1] - su[0]
+    if not (MIN_COVER * length <= cover <= (2 - MIN_COVER) * length):
+        raise DataError(
+            f"{where}: covers {cover:.1f} m of s on a {length:.1f} m lap; a completed lap runs "
+            "start line to start line once"
+        )
+    lt = lap.lap_time
+    before = su - length < su[0]  # samples of the lap's end, placed before its start
+    after = su + length > su[-1]
+    ss = np.concatenate([su[before] - length, su, su[after] + length])
+    tt = np.concatenate([t[before] - lt, t, t[after] + lt])
+    xx = np.concatenate([x[before], x, x[after]])
+    yy = np.concatenate([y[before], y, y[after]])
+    times = np.interp(grid, ss, tt)
+    dt = np.diff(np.append(times, times[0] + lt))
+    if np.any(dt <= 0) or not np.all(np.isfinite(dt)):
+        raise DataError(
+            f"{where}: time does not increase along s on the grid (lap_time {lt:.3f} s vs. the "
+            f"samples' span {t[-1] - t[0]:.3f} s?)"
+        )
+    return np.column_stack([np.interp(grid, ss, xx), np.interp(grid, ss, yy), dt])
