@@ -22,9 +22,11 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.split
 track_app = typer.Typer(no_args_is_help=True, help="Circuits: the built-in library and CSV files.")
 vehicle_app = typer.Typer(no_args_is_help=True, help="Vehicle presets and their envelope.")
 demos_app = typer.Typer(no_args_is_help=True, help="Demonstration datasets: import and inspect.")
+models_app = typer.Typer(no_args_is_help=True, help="ProMoD model bundles.")
 app.add_typer(track_app, name="track")
 app.add_typer(vehicle_app, name="vehicle")
 app.add_typer(demos_app, name="demos")
+app.add_typer(models_app, name="models")
 
 _out = Console()
 _err = Console(stderr=True)
@@ -241,6 +243,78 @@ def drive(
             _emit(summary, True)
         else:
             _emit(summary["laps"], False, f"{driver} on {track}")
+
+
+@app.command()
+def train(
+    demos: Annotated[Path, typer.Option(help="Demonstration dataset directory.")],
+    driver: Annotated[str, typer.Option(help="Driver whose laps to learn.")],
+    out: Annotated[Path, typer.Option(help="Model bundle directory to write.")],
+    tracks: Annotated[str, typer.Option(help="Comma-separated tracks (default: all).")] = "",
+    holdout: Annotated[str, typer.Option(help="Comma-separated tracks left out.")] = "",
+    track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
+    config: Annotated[Path | None, typer.Option(help="TOML with PolicyConfig fields.")] = None,
+    max_epochs: Annotated[int | None, typer.Option(min=1, help="Epoch limit.")] = None,
+    time_limit: Annotated[float | None, typer.Option(help="Training time limit [s].")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing bundle.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Train a driver's ProMoD policy on demonstrations (resumes an interrupted run)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from promod.model.policy import PolicyConfig
+    from promod.model.training import train_driver
+
+    with _user_errors():
+        cfg = PolicyConfig.from_toml(config) if config is not None else PolicyConfig()
+        limits = {k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit)) if v is not None}
+        if limits:
+            cfg = PolicyConfig.from_dict(cfg.model_dump() | limits)
+        with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
+                      transient=True, disable=as_json or not _err.is_terminal) as bar:  # fmt: skip
+            task = bar.add_task("features", total=cfg.max_epochs)
+
+            def epoch(e: int, tl: float, vl: float) -> None:
+                bar.update(task, completed=e, description=f"epoch {e}: train {tl:.4f} val {vl:.4f}")
+
+            result = train_driver(demos, driver, out, tracks=_names(tracks) or None, holdout=_names(holdout),
+                                  config=cfg, track_files=track_file, overwrite=overwrite, progress=epoch)  # fmt: skip
+    _emit(result, as_json, f"training {driver}")
+
+
+@models_app.command("list")
+def models_list(as_json: JsonOpt = False) -> None:
+    """The model bundles shipped with promod (the first is the default)."""
+    from promod.model.library import shipped_models
+
+    with _user_errors():
+        _emit(shipped_models(), as_json, "models")
+
+
+@app.command()
+def evaluate(
+    demos: Annotated[Path, typer.Option(help="Demonstrations of the reference driver.")],
+    tracks: Annotated[str, typer.Option(help="Comma-separated tracks of the dataset.")],
+    model: Annotated[str, typer.Option(help="Bundle directory or shipped model name.")] = "",
+    laps: Annotated[int, typer.Option(min=1, help="Laps per track.")] = 16,
+    track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
+    report: Annotated[Path | None, typer.Option(help="Directory for report.html.")] = None,
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """ProMoD against the reference driver on each track: completion, lap times, lines, actions."""
+    from promod.evaluate.promod_eval import evaluate_model
+    from promod.model.library import resolve_model
+
+    with _user_errors():
+        result = evaluate_model(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
+                                seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
+    if as_json:
+        _emit(result, True)
+    else:
+        _emit([{"track": k, **{f: v for f, v in r.items() if f != "action_similarity"}} for k, r in result.items()],
+              False, "ProMoD evaluation")  # fmt: skip
 
 
 @app.command()

@@ -21,7 +21,7 @@ from promod.drivers.personas import persona_names
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError
 from promod.sim import simulate_laps
-from promod.track import load_track
+from promod.track import builtin_names, load_track
 from promod.vehicle import SingleTrack, load_preset
 
 STINT_LAPS = 5  # consecutive laps per simulated car
@@ -83,6 +83,9 @@ def generate_demonstrations(
         "vehicle": {"preset": preset, "setup": {}},
         "drivers": list(drivers),
         "tracks": [c.name for c in circuits],
+        # where each track's circuit comes from: a built-in name or the CSV's absolute path
+        "track_specs": {c.name: (t if t in builtin_names() else str(Path(t).resolve()))
+                        for c, t in zip(circuits, tracks, strict=True)},
         "laps_per_pair": laps,
         "stint_laps": STINT_LAPS,
     }

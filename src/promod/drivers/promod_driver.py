@@ -1,0 +1,116 @@
+"""The ProMoD driver: a sampled target line, local-path and perception features, a recurrent policy.
+
+Per lap each car draws its target line (with its speed profile) from the track's global target
+trajectory, a ProMP fitted on the driver's demonstrations (`TargetTrajectory`); every control
+step the features of each car against its line go through the trained network
+(`model.bundle`), which answers steering, throttle and brake. The network's hidden state runs on
+across laps, as a driver's does; only the line is drawn anew at the start line.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from promod._types import FloatArray
+from promod.errors import ModelError
+from promod.lapsim.qss import SpeedProfile
+from promod.model.bundle import Bundle, load_bundle
+from promod.model.demonstrations import input_columns
+from promod.model.features import car_state_from_state, compute_features
+from promod.model.target_lines import TargetLines
+from promod.model.target_trajectory import TargetTrajectory
+from promod.sim.driver import Observation
+from promod.track import Circuit
+
+__all__ = ["ProModDriver"]
+
+
+class ProModDriver:
+    """ProMoD for a batch of cars (a `StartingDriver`: cars start on the mean line).
+
+    Parameters
+    ----------
+    bundle : Bundle or path
+        The trained policy (`promod train`); its `extra` holds the feature settings.
+    target : TargetTrajectory
+        The track's global target trajectory (fitted on demonstrations, generalized, adapted).
+    circuit : Circuit
+        The circuit driven (the target's track).
+    sample_lines : bool
+        Draw a line per car and lap (True, ProMoD); False: every car follows the mean line.
+    """
+
+    def __init__(self, bundle: Bundle | str | os.PathLike[str], target: TargetTrajectory, circuit: Circuit,
+                 *, sample_lines: bool = True) -> None:  # fmt: skip
+        self.bundle = bundle if isinstance(bundle, Bundle) else load_bundle(bundle)
+        self.preview_times = tuple(float(t) for t in self.bundle.extra.get("preview_times", ()))
+        if not self.preview_times:
+            raise ModelError(f"{self.bundle.path}: config.json has no preview_times; retrain the bundle")
+        try:
+            self._columns = input_columns(self.bundle.feature_names, self.preview_times)
+        except ModelError as exc:
+            raise ModelError(f"{self.bundle.path}: {exc}; retrain the bundle") from None
+        self.v_min = float(self.bundle.extra.get("v_min", 5.0))
+        if abs(target.length - circuit.length) > 1e-6 * circuit.length:
+            raise ModelError(f"target trajectory of {target.track!r} ({target.length:.1f} m) does not fit "
+                             f"circuit {circuit.name!r} ({circuit.length:.1f} m)")  # fmt: skip
+        self.target = target
+        self.circuit = circuit
+        self.sample_lines = sample_lines
+        self.policy = self.bundle.policy()
+        mean = target.mean_lines()
+        self.mean_line: TargetLines = mean
+        self.line_n, self.speed_profile = _start_line(mean, circuit)
+        self.reset(1, rng=np.random.default_rng(0))
+
+    def reset(self, batch: int, *, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self.lines = self._draw(batch)
+        self.laps_started = np.zeros(batch, dtype=np.int64)
+        self.policy.reset(batch)
+        self._prev = np.zeros((batch, 3))
+        self._out = np.zeros((batch, 3))
+
+    def _draw(self, size: int) -> TargetLines:
+        if not self.sample_lines:
+            return TargetLines(self.mean_line.s, self.mean_line.length, *(np.repeat(a, size, axis=0) for a in
+                               (self.mean_line.x, self.mean_line.y, self.mean_line.v)))  # fmt: skip
+        return self.target.sample(size, rng=self._rng)
+
+    def _new_laps(self, cars: np.ndarray) -> None:
+        """Fresh target lines for the cars that just crossed the start line."""
+        fresh = self._draw(cars.size)
+        x, y, v = self.lines.x.copy(), self.lines.y.copy(), self.lines.v.copy()
+        x[cars], y[cars], v[cars] = fresh.x, fresh.y, fresh.v
+        self.lines = TargetLines(self.lines.s, self.lines.length, x, y, v)
+
+    def act(self, obs: Observation) -> FloatArray:
+        crossed = np.flatnonzero(obs.lap > self.laps_started)
+        if crossed.size:
+            self.laps_started[crossed] = obs.lap[crossed]
+            self._new_laps(crossed)
+        car = car_state_from_state(obs.state, obs.s, obs.n, self._prev)
+        f = compute_features(car, self.lines, obs.circuit, preview_times=self.preview_times, v_min=self.v_min)
+        a = self.policy.step(f[:, self._columns])
+        out = self._out
+        out[:] = a
+        np.nan_to_num(out, copy=False, nan=0.0)
+        np.clip(out[:, 1:], 0.0, 1.0, out=out[:, 1:])
+        self._prev[:] = out
+        return out
+
+
+def _start_line(mean: TargetLines, circuit: Circuit) -> tuple[FloatArray, SpeedProfile]:
+    """The mean line as offsets at the circuit's knots and its speed profile from the start."""
+    s_line, n_line = circuit.to_frenet(mean.x[0], mean.y[0])
+    order = np.argsort(s_line)
+    n = np.interp(circuit.s, s_line[order], n_line[order], period=circuit.length)
+    v = mean.v[0]
+    seg = np.hypot(np.diff(mean.x[0], append=mean.x[0, :1]), np.diff(mean.y[0], append=mean.y[0, :1]))
+    dt = 2.0 * seg / (v + np.roll(v, -1))
+    t = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    zeros = np.zeros_like(v)
+    return n, SpeedProfile(s=s, v=v, t=t, lap_time=float(dt.sum()), ax=zeros, ay=zeros, closed=True)

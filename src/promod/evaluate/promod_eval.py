@@ -1,0 +1,191 @@
+"""ProMoD against its reference driver, per track: what `promod evaluate` measures and shows.
+
+On each track the reference driver's demonstrations give the track's target trajectory (the
+ProMP ProMoD samples its lines from) and the yardsticks: their median lap time, their mean line
+and lateral spread, and their actions over distance. ProMoD drives `laps` laps (each car one
+flying lap from the start line, so a failure costs one lap); the figures compare the two.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from promod.data import Dataset
+from promod.data.records import LapData
+from promod.drivers.promod_driver import ProModDriver
+from promod.errors import DataError
+from promod.evaluate.plots import action_traces, driving_line_map
+from promod.evaluate.report import Report, write_atomic
+from promod.model.bundle import load_bundle
+from promod.model.demonstrations import dataset_circuits
+from promod.model.target_trajectory import TargetTrajectory
+from promod.sim import simulate_laps
+from promod.sim.results import LapResult
+from promod.track import Circuit
+from promod.vehicle import SingleTrack, load_preset
+
+__all__ = ["evaluate_model", "line_offsets"]
+
+ACTIONS = ("steer", "throttle", "brake")
+
+
+def line_offsets(circuit: Circuit, s: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """A lap's lateral offset n [m] at the circuit's knots (periodic interpolation over s)."""
+    order = np.argsort(s)
+    return np.interp(circuit.s, s[order], n[order], period=circuit.length)
+
+
+def _profile(circuit: Circuit, s: np.ndarray, values: np.ndarray) -> np.ndarray:
+    order = np.argsort(s)
+    return np.interp(circuit.s, s[order], values[order], period=circuit.length)
+
+
+def _stats(circuit: Circuit, laps: Sequence[Any]) -> dict[str, np.ndarray]:
+    """Per-knot lines and actions of completed laps (rows: laps)."""
+    out: dict[str, list[np.ndarray]] = {"n": [], **{a: [] for a in ACTIONS}}
+    for lap in laps:
+        tr = lap.trace if isinstance(lap, LapResult) else lap
+        s, n = np.asarray(tr.s), np.asarray(tr.n)
+        out["n"].append(line_offsets(circuit, s, n))
+        for a in ACTIONS:
+            out[a].append(_profile(circuit, s, np.asarray(getattr(tr, a))))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _similarity(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation of two mean action profiles over distance (1: the same shape)."""
+    if a.std() < 1e-9 or b.std() < 1e-9:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def evaluate_model(
+    model: str | Path,
+    demos: str | Path,
+    *,
+    tracks: Sequence[str],
+    laps: int,
+    seed: int = 0,
+    preset: str = "av21",
+    driver: str | None = None,
+    track_files: Sequence[str] = (),
+    report: str | Path | None = None,
+) -> dict[str, Any]:
+    """ProMoD `model` on each of `tracks`, against the reference driver's demonstrations.
+
+    Returns
+    -------
+    dict
+        Keyed by track: {"completed_pct", "lap_time_median_s", "reference_median_s",
+        "lap_time_ratio", "line_rms_m", "line_std_ratio", "action_similarity": {"steer",
+        "throttle", "brake"}, "laps", "trained_on", "real_time_factor"}.
+    """
+    bundle = load_bundle(model)
+    driver = driver or bundle.extra.get("driver")
+    dataset = Dataset.open(demos)
+    if driver not in dataset.drivers:
+        raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
+    circuits = dataset_circuits(dataset, tracks, track_files)
+    car = SingleTrack(load_preset(preset))
+    seeds = np.random.SeedSequence(seed).spawn(len(tracks))
+    trained = set(bundle.extra.get("tracks", []))
+    results: dict[str, Any] = {}
+    shown: dict[str, tuple] = {}
+    for i, track in enumerate(tracks):
+        circuit = circuits[track]
+        demo_laps: list[LapData] = dataset.laps(driver=driver, track=track, completed=True)
+        if len(demo_laps) < 2:
+            raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {track!r}")
+        target = TargetTrajectory.fit(demo_laps, circuit, driver=driver, track=track)
+        pm = ProModDriver(bundle, target, circuit)
+        t0 = time.perf_counter()
+        res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=np.random.default_rng(seeds[i]))
+        wall = time.perf_counter() - t0
+        done = [carl[0] for carl in res.laps if carl[0].completed]
+        driven_s = sum(float(carl[0].trace.t[-1]) for carl in res.laps if len(carl[0].trace))
+        ref_times = np.array([lap.lap_time for lap in demo_laps])
+        ref_med = float(np.median(ref_times))
+        ref = _stats(circuit, demo_laps)
+        row: dict[str, Any] = {
+            "completed_pct": 100.0 * len(done) / laps,
+            "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
+            "reference_median_s": ref_med,
+            "lap_time_ratio": None, "line_rms_m": None, "line_std_ratio": None,
+            "action_similarity": dict.fromkeys(ACTIONS),
+            "laps": laps,
+            "trained_on": track in trained,
+            "real_time_factor": driven_s / wall if wall > 0 else None,
+        }  # fmt: skip
+        if done:
+            mine = _stats(circuit, done)
+            row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
+            row["line_rms_m"] = float(np.sqrt(np.mean((mine["n"].mean(0) - ref["n"].mean(0)) ** 2)))
+            if len(done) >= 2:
+                row["line_std_ratio"] = float(np.median(mine["n"].std(0)) / np.median(ref["n"].std(0)))
+            row["action_similarity"] = {a: _similarity(mine[a].mean(0), ref[a].mean(0)) for a in ACTIONS}
+        results[track] = row
+        shown[track] = (circuit, demo_laps, res, ref_times)
+    if report is not None:
+        _write_report(Path(report), results, shown, driver, bundle.path)
+    return results
+
+
+def _box_plot(results: dict[str, Any], shown: dict[str, tuple]) -> Figure:
+    """Lap times of ProMoD and the reference, each normalized to the reference's median."""
+    fig = Figure(figsize=(max(6.0, 1.6 * len(results)), 4.5))
+    ax = fig.add_subplot()
+    data, pos, colors = [], [], []
+    for k, (track, (_, _, res, ref_times)) in enumerate(shown.items()):
+        med = results[track]["reference_median_s"]
+        mine = np.array([carl[0].lap_time for carl in res.laps if carl[0].completed])
+        data += [ref_times / med, mine / med if mine.size else np.array([np.nan])]
+        pos += [3 * k, 3 * k + 1]
+        colors += ["tab:gray", "tab:blue"]
+    parts = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True)
+    for patch, c in zip(parts["boxes"], colors, strict=True):
+        patch.set_facecolor(c)
+        patch.set_alpha(0.5)
+    ax.set_xticks([3 * k + 0.5 for k in range(len(shown))], list(shown))
+    ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    ax.set_ylabel("lap time / reference median")
+    ax.set_title("lap times: reference driver (grey) and ProMoD (blue)")
+    return fig
+
+
+def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Path) -> None:
+    rep = Report(f"ProMoD ({model.name}) against reference driver '{driver}'")
+    rep.paragraph("Each track: the reference driver's demonstrations give the target trajectory "
+                  "ProMoD samples its lines from, and the yardsticks below.")
+    header = ["track", "trained on", "completed %", "median [s]", "reference [s]", "ratio",
+              "line RMS [m]", "spread ratio", "steer sim.", "throttle sim.", "brake sim."]  # fmt: skip
+    rows = []
+    for track, r in results.items():
+        sim = r["action_similarity"]
+        rows.append([track, "yes" if r["trained_on"] else "no", r["completed_pct"], r["lap_time_median_s"] or "–",
+                     r["reference_median_s"], r["lap_time_ratio"] or "–", r["line_rms_m"] or "–",
+                     r["line_std_ratio"] or "–", *(sim[a] if sim[a] is not None else "–" for a in ACTIONS)])  # fmt: skip
+    rep.table(header, rows)
+    rep.figure(_box_plot(results, shown), alt="lap-time box plots")
+    for track, (circuit, demo_laps, res, _) in shown.items():
+        rep.heading(track)
+        pm = [carl[0] for carl in res.laps if len(carl[0].trace)][:6]
+        refs = demo_laps[:3]
+        paths = [np.column_stack([lap.x, lap.y]) for lap in refs] + [
+            np.column_stack([lap.trace.x, lap.trace.y]) for lap in pm]
+        labels = [f"reference lap {lap.lap}" for lap in refs] + [f"ProMoD {k + 1}" for k in range(len(pm))]
+        rep.figure(driving_line_map(circuit, paths, labels=labels), alt=f"driving lines on {track}")
+        traces = [{"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake,
+                   "steer": lap.steer} for lap in refs] + [
+            {"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle, "brake": lap.trace.brake,
+             "steer": lap.trace.steer} for lap in pm]  # fmt: skip
+        rep.figure(action_traces(traces, labels=labels), alt=f"action traces on {track}")
+    path.mkdir(parents=True, exist_ok=True)
+    rep.write(path / "report.html")
+    write_atomic(path / "evaluation.json", json.dumps(results, indent=2))

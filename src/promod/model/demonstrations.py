@@ -1,0 +1,124 @@
+"""From demonstration laps to what ProMoD learns: target trajectories and training sequences.
+
+Per track, the driver's completed laps give the track's global target trajectory (a ProMP over
+x, y, dt). Each lap is then described as ProMoD sees it while driving: its features relative to
+*its own* target line (the lap's ProMP reconstruction, the line the driver had in mind on that
+lap) with the driver's actions as labels. In the closed loop a line sampled from the same ProMP
+takes the reconstruction's place, so the network learns to follow a line, not one recording.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from promod.data import Dataset
+from promod.data.records import LapData
+from promod.errors import DataError, ModelError
+from promod.model.features import DEFAULT_PREVIEW_TIMES, car_state_from_lap, compute_features, feature_names
+from promod.model.target_trajectory import TargetTrajectory
+from promod.track import Circuit, builtin_names, load_track
+
+__all__ = ["TrackDemos", "dataset_circuits", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
+
+#: Features the policy does not read by default: the previous actions. With them a network fits
+#: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
+#: never learns to answer the car's state; in the closed loop its first wrong command persists
+#: and the car leaves the track within a second. The recurrent state carries its memory instead.
+NOT_INPUTS = ("prev_steer", "prev_throttle", "prev_brake")
+
+
+def policy_inputs(preview_times: Sequence[float] = DEFAULT_PREVIEW_TIMES) -> tuple[str, ...]:
+    """Names of the features the policy reads by default (all but `NOT_INPUTS`)."""
+    return tuple(n for n in feature_names(tuple(preview_times)) if n not in NOT_INPUTS)
+
+
+def input_columns(inputs: Sequence[str], preview_times: Sequence[float]) -> np.ndarray:
+    """Column indices of `inputs` in `compute_features`' output for these preview times."""
+    names = feature_names(tuple(preview_times))
+    unknown = [n for n in inputs if n not in names]
+    if unknown:
+        raise ModelError(f"unknown policy input {unknown[0]!r}; features: {', '.join(names)}")
+    return np.array([names.index(n) for n in inputs], dtype=np.int64)
+
+
+def dataset_circuits(dataset: Dataset, tracks: Sequence[str], track_files: Sequence[str] = ()) -> dict[str, Circuit]:
+    """The circuit of each track: built in, a CSV the dataset's manifest names (`track_specs`,
+    written by `promod demos generate`), or one of `track_files` whose stem is the track."""
+    specs = dict(dataset.manifest.get("track_specs", {}))
+    for f in track_files:
+        specs[Path(f).stem] = str(f)
+    out = {}
+    for track in tracks:
+        spec = track if track in builtin_names() else specs.get(track)
+        if spec is None or (spec != track and not Path(spec).is_file()):
+            raise DataError(f"{dataset.path}: track {track!r} is not built in and no CSV of it is known; "
+                            "pass its file with --track-file")
+        out[track] = load_track(spec)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class TrackDemos:
+    """One driver's demonstrations on one track, ready for training.
+
+    Attributes
+    ----------
+    track : str
+    target : TargetTrajectory
+        The ProMP fitted on the track's completed laps.
+    sequences : list of (lap_id, features (T, F) float32, actions (T, 3) float32)
+        One entry per completed lap; actions: steering-wheel angle [rad], throttle, brake.
+    """
+
+    track: str
+    target: TargetTrajectory
+    sequences: list[tuple[str, np.ndarray, np.ndarray]]
+
+
+def lap_sequence(lap: LapData, target_line, circuit: Circuit) -> tuple[np.ndarray, np.ndarray]:
+    """Features (T, F) and actions (T, 3) of a recorded lap against a target line (batch 1)."""
+    feats = compute_features(car_state_from_lap(lap), target_line, circuit, dtype=np.float32)
+    actions = np.stack([lap.steer, lap.throttle, lap.brake], axis=1).astype(np.float32)
+    return feats, actions
+
+
+def track_demos(
+    dataset: Dataset, driver: str, circuits: Mapping[str, Circuit], *, tracks: Sequence[str] | None = None,
+    spacing: float | None = None,
+) -> list[TrackDemos]:
+    """Target trajectories and training sequences of `driver` on each of `tracks`.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    driver : str
+    circuits : mapping of track name to Circuit
+        The circuit of every track used (the dataset stores laps, not circuits).
+    tracks : track names, default all of the driver's tracks in the dataset.
+    spacing : float, m, optional
+        ProMP basis spacing (default `target_trajectory.DEFAULT_SPACING`).
+    """
+    if driver not in dataset.drivers:
+        raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
+    names = list(tracks) if tracks is not None else dataset.tracks
+    out = []
+    for track in names:
+        if track not in circuits:
+            raise DataError(f"{dataset.path}: no circuit for track {track!r}")
+        laps = dataset.laps(driver=driver, track=track, completed=True)
+        if not laps:
+            raise DataError(f"{dataset.path}: driver {driver!r} has no completed lap on {track!r}")
+        circuit = circuits[track]
+        kw = {} if spacing is None else {"spacing": spacing}
+        target = TargetTrajectory.fit(laps, circuit, driver=driver, track=track, **kw)
+        lines = target.reconstruct(laps)
+        seqs = []
+        for i, lap in enumerate(laps):
+            f, a = lap_sequence(lap, lines.take(i), circuit)
+            seqs.append((f"{track}/{lap.session}/{lap.lap}", f, a))
+        out.append(TrackDemos(track, target, seqs))
+    return out

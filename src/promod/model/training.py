@@ -1,0 +1,107 @@
+"""Training one driver's ProMoD from a demonstration dataset: what `promod train` runs.
+
+Features of every completed lap of the driver on the chosen tracks (against the lap's own
+target line), the recurrent policy trained on all of them, then a model bundle. The run
+directory beside the bundle (``<out>.partial``) holds the training checkpoint, so an
+interrupted training resumes when the same command is run again; it is removed once the bundle
+is written.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from promod import __version__
+from promod.data import Dataset
+from promod.errors import DataError
+from promod.model.bundle import save_bundle
+from promod.model.demonstrations import dataset_circuits, input_columns, policy_inputs, track_demos
+from promod.model.features import DEFAULT_PREVIEW_TIMES
+from promod.model.local_path import DEFAULT_V_MIN
+from promod.model.policy import PolicyConfig
+from promod.model.train import train_policy
+
+__all__ = ["train_driver"]
+
+
+def train_driver(
+    demos: str | Path,
+    driver: str,
+    out: str | Path,
+    *,
+    tracks: Sequence[str] | None = None,
+    holdout: Sequence[str] = (),
+    config: PolicyConfig | None = None,
+    track_files: Sequence[str] = (),
+    overwrite: bool = False,
+    progress: Callable[[int, float, float], None] | None = None,
+) -> dict[str, Any]:
+    """Train `driver`'s policy on the dataset `demos` and write the bundle `out`.
+
+    Parameters
+    ----------
+    tracks : track names to train on (default: all of the driver's tracks in the dataset).
+    holdout : tracks left out of training (a leave-one-track-out run).
+    config : PolicyConfig, optional
+    track_files : CSV files of tracks that are neither built in nor named in the manifest.
+    progress : called after each epoch with (epoch, train_loss, val_loss).
+
+    Returns
+    -------
+    dict
+        {"epochs", "train_loss", "val_loss", "time_s", "best_epoch", "stop_reason", "laps",
+        "samples", "tracks", "path"}; time_s is the whole run (features and training).
+    """
+    t0 = time.perf_counter()
+    dataset = Dataset.open(demos)
+    names = list(tracks) if tracks is not None else dataset.tracks
+    unknown = [t for t in list(names) + list(holdout) if t not in dataset.tracks]
+    if unknown:
+        raise DataError(f"{dataset.path}: no track {unknown[0]!r}; tracks: {', '.join(dataset.tracks)}")
+    names = [t for t in names if t not in set(holdout)]
+    if not names:
+        raise DataError(f"{dataset.path}: no track left to train on after the holdout")
+    circuits = dataset_circuits(dataset, names, track_files)
+    inputs = policy_inputs()
+    cols = input_columns(inputs, DEFAULT_PREVIEW_TIMES)
+    seqs = [(lap_id, f[:, cols], a) for d in track_demos(dataset, driver, circuits, tracks=names)
+            for lap_id, f, a in d.sequences]  # fmt: skip
+    manifest = {
+        "dataset": str(Path(demos).resolve()),
+        "dataset_manifest": {k: dataset.manifest.get(k) for k in ("generator", "seed", "vehicle")},
+        "driver": driver,
+        "tracks": names,
+        "holdout": list(holdout),
+        "laps": len(seqs),
+        "samples": int(sum(f.shape[0] for _, f, _ in seqs)),
+    }
+    out = Path(out)
+    run_dir = out.with_name(out.name + ".partial")
+    result = train_policy(seqs, run_dir, config, manifest=manifest, progress=progress)
+    extra = {
+        "driver": driver,
+        "preview_times": list(DEFAULT_PREVIEW_TIMES),
+        "v_min": DEFAULT_V_MIN,
+        "tracks": names,
+        "holdout": list(holdout),
+        "promod_version": __version__,
+    }
+    save_bundle(out, result, feature_names=inputs, extra=extra, overwrite=overwrite)
+    shutil.rmtree(run_dir, ignore_errors=True)
+    return {
+        "epochs": result.epochs,
+        "train_loss": result.train_loss,
+        "val_loss": result.val_loss,
+        "time_s": time.perf_counter() - t0,
+        "train_time_s": result.time_s,
+        "best_epoch": result.best_epoch,
+        "stop_reason": result.stop_reason,
+        "laps": manifest["laps"],
+        "samples": manifest["samples"],
+        "tracks": names,
+        "path": str(out),
+    }
