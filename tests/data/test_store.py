@@ -16,7 +16,7 @@ from numpy.testing import assert_array_equal
 
 import promod.data._atomic as _atomic
 import promod.data.store as store
-from promod.data import SAMPLE_FIELDS, Dataset, LapRecord, dataset_info, write_dataset
+from promod.data import FORMAT_VERSION, SAMPLE_FIELDS, Dataset, LapRecord, dataset_info, write_dataset
 from promod.errors import DataError
 
 MANIFEST = {"seeds": [7, 8], "vehicle": "av21", "setup": {"brake_bias": 0.54}}
@@ -102,7 +102,7 @@ def test_manifest(tmp_path):
     records = [make_lap(k, driver=d, completed=k > 0) for d in ("alice", "bob") for k in range(3)]
     path = write_dataset(tmp_path / "ds", records, {**MANIFEST, "drivers": ["wrong"], "note": "x"})
     m = json.loads((path / "manifest.json").read_text())
-    assert m["format_version"] == 1 and m["generator"]["name"] == "promod"
+    assert m["format_version"] == FORMAT_VERSION == 2 and m["generator"]["name"] == "promod"
     assert m["seeds"] == [7, 8] and m["vehicle"] == "av21" and m["setup"] == {"brake_bias": 0.54}
     assert m["note"] == "x" and m["drivers"] == ["alice", "bob"] and m["tracks"] == ["circle"]
     assert m["laps"]["total"] == 6 and m["laps"]["completed"] == 4

@@ -222,7 +222,7 @@ def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path):
         f"args = [d[f'a{{i}}'] for i in range({len(arrays)})]\n"
         "args = [a.item() if a.ndim == 0 else a.copy() for a in args]\n"
         "K.act_batch(d['state'], 0.01, *args)\n"
-        "print(json.dumps(args[-1].tolist()))\n"
+        "print(json.dumps(args[-2].tolist()))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip

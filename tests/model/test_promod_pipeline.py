@@ -1,6 +1,7 @@
 """ProMoD end to end on small inputs: demonstrations → training sequences → bundle → driver → evaluate."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from promod.evaluate.demonstrations import generate_demonstrations
 from promod.model.bundle import load_bundle
 from promod.model.demonstrations import (
     NOT_INPUTS,
+    aim_line,
     dataset_circuits,
     input_columns,
     lap_sequence,
@@ -77,10 +79,18 @@ def test_training_sequences_follow_each_lap_own_line(demos):
     lap_id, f, a = td.sequences[0]
     assert f.shape == (len(laps[0]), len(FEATURE_NAMES)) and f.dtype == np.float32 and np.isfinite(f).all()
     assert_allclose(a[:, 0], laps[0].steer, rtol=1e-6)  # labels: the driver's own commands
-    # against its own reconstruction a lap's target offset is small; against another lap's line larger
-    own = np.abs(f[:, FEATURE_NAMES.index("target_offset")])
-    other, _ = lap_sequence(laps[0], td.target.reconstruct(laps[1:2]), circuits[TRACK])
-    assert np.median(own) < 0.1 < np.median(np.abs(other[:, FEATURE_NAMES.index("target_offset")])) + 0.1
+    # the target of a recorded reference lap is where the driver aimed: the car is a little off
+    # it (delay, lag, motor noise), so the labels hold corrections; against the lap's own
+    # reconstructed path the offset is ~0 and carries nothing to learn from
+    aim = aim_line(laps[0], circuits[TRACK], td.target.s)
+    assert aim is not None
+    off_aim = np.abs(f[:, FEATURE_NAMES.index("target_offset")])
+    own, _ = lap_sequence(laps[0], td.target.reconstruct(laps[:1]), circuits[TRACK])
+    off_own = np.abs(own[:, FEATURE_NAMES.index("target_offset")])
+    assert 0.03 < np.median(off_aim) < 0.5 and np.median(off_own) < 0.5 * np.median(off_aim)
+    # an imported log has no aim columns: its own reconstruction is the target
+    bare = replace(laps[0], samples={k: v for k, v in laps[0].samples.items() if not k.startswith("aim_")})
+    assert aim_line(bare, circuits[TRACK], td.target.s) is None
     with pytest.raises(DataError, match="no laps of driver 'nobody'"):
         track_demos(ds, "nobody", circuits)
 

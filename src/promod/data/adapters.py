@@ -16,7 +16,7 @@ from promod.data.schema import SAMPLE_FIELDS
 
 __all__ = ["lap_records_from_sim"]
 
-_FROM_TRACE = tuple(f for f in SAMPLE_FIELDS if f != "gap")
+_FROM_TRACE = tuple(f for f in SAMPLE_FIELDS if f != "gap" and not f.startswith("aim_"))
 
 
 def lap_records_from_sim(

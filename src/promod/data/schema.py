@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: Version of the on-disk layout (schema + manifest); bump on any incompatible change.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +86,12 @@ COLUMNS: tuple[Column, ...] = (
     Column("throttle", pa.float64(), "0..1", "Throttle pedal position."),
     Column("brake", pa.float64(), "0..1",
            "Brake pedal (or brake pressure / configured maximum pressure)."),
+    Column("aim_x", pa.float64(), "m",
+           "Where the driver aimed at this sample: the position of the lap's target line at the "
+           "car's place (recorded by the reference drivers; NaN in imported logs).",
+           nullable=True),
+    Column("aim_y", pa.float64(), "m", "North coordinate of the aim (see `aim_x`).", nullable=True),
+    Column("aim_v", pa.float64(), "m/s", "Target speed at the aim (see `aim_x`).", nullable=True),
     Column("gear", pa.int16(), "-", "Engaged gear; null when unknown (read back as NaN).",
            nullable=True),
     Column("gap", pa.bool_(), "-",

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from promod.drivers._kernels import _interp_periodic, _pedals, _steer_map, course_error, read_car
-from promod.track.frenet import project_point
+from promod.track.frenet import eval_line, project_point
 
 # gains vector entries
 (G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
@@ -184,6 +184,7 @@ def _combined_clamp(a_cmd, v, ay, env, gains):
 def act_batch(
     state, dt, cols, cx, cy, ds, length, kappa, v_ref, sv, sa, steer_tab, pv, thr_lv, a_thr,
     brk_lv, a_brk, env, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
+    aim,
 ):  # fmt: skip
     """Inputs for every car into out (B, 3).
 
@@ -191,6 +192,8 @@ def act_batch(
     init (0: locate and fill the delay line at this call), cmd (B, 3) the rate-limited command,
     nz (B, 3) the motor-noise filter, buf (B, N_BUF, 3) the delay line, out the lagged output;
     pos (1,) the delay line's write index. noise (B, 3): white normals for this step.
+    aim (B, 3): where the driver aims this step, this lap's target at the car's place on the
+    line (x, y [m], speed [m/s]); NaN for a car that is not driving.
     """
     n_delay = int(gains[G_DELAY_STEPS])
     if n_delay > N_BUF - 1:
@@ -209,6 +212,7 @@ def act_batch(
             out[b, 0] = 0.0
             out[b, 1] = 0.0
             out[b, 2] = 1.0
+            aim[b, 0] = aim[b, 1] = aim[b, 2] = np.nan
             continue
         speed = np.sqrt(vx * vx + vy * vy)
         v = max(speed, 1.0)
@@ -223,6 +227,14 @@ def act_batch(
             prog[b] += dmove
         s_line[b] = s
         pg = prog[b]
+        # the aim: this lap's target line and speed where the car is now
+        e_aim, _ = target_offset(s, pg, dom, ds, length, geo, par, b)
+        xl, yl, tlx, tly, _, _ = eval_line(cx, cy, ds, length, s)
+        tl = np.sqrt(tlx * tlx + tly * tly)
+        aim[b, 0] = xl - e_aim * tly / tl
+        aim[b, 1] = yl + e_aim * tlx / tl
+        sw0, fac0 = warp(s, pg, dom, ds, length, geo, par, b)
+        aim[b, 2] = _interp_periodic(v_ref, ds, length, sw0) * fac0
         dpsi = course_error(cx, cy, ds, length, s, yaw, vx, vy)
 
         # ---- steering: far point (anticipation through the internal model) + near point

@@ -539,8 +539,26 @@ class ReferenceDriver:
                           m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
                           m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._env, self._dom, self._geo, self._par,
                           self._gains)  # fmt: skip
+        self._aim = np.full((batch, 3), np.nan)
+        self._aim_log: list[tuple[float, FloatArray]] = []
         self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
-                           self._pos, self._out)  # fmt: skip
+                           self._pos, self._out, self._aim)  # fmt: skip
+
+    #: Keep where every car aimed at every step (`aims`): the targets a demonstration lap was
+    #: driven to, the features' reference when the policy learns from it.
+    record_aims: bool = False
+
+    def aims(self, car: int, t: FloatArray) -> FloatArray:
+        """Where car `car` aimed at run times t [s] (its act calls), shape (len(t), 3): x, y [m]
+        and speed [m/s] of this lap's target at the car's place; needs `record_aims` set before
+        the run."""
+        if not self._aim_log:
+            raise ValueError("no aims recorded: set record_aims = True before the run")
+        times = np.array([tt for tt, _ in self._aim_log])
+        idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
+        if np.any(np.abs(times[idx] - t) > 1e-6):
+            raise ValueError("aims: a time that is not one of the run's control steps")
+        return np.stack([self._aim_log[i][1][car] for i in idx])
 
     def _set_dt(self, dt: float) -> None:
         self._dt = dt
@@ -562,6 +580,8 @@ class ReferenceDriver:
         noise = self._noise[self._k_noise]
         self._k_noise += 1
         K.act_batch(obs.state, self._dt, *self._args_pre, noise, *self._args_post)
+        if self.record_aims:
+            self._aim_log.append((float(t), self._aim.copy()))
         # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)
         lap = np.floor(self._prog / self.line.length).astype(np.int64)
         due = lap + 1 >= self._next_lap

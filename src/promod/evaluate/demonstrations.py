@@ -9,6 +9,7 @@ reproduce the dataset.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -69,11 +70,12 @@ def generate_demonstrations(
         if progress is not None:
             progress(f"{driver} on {circuit.name}", i / pairs)
         ref = ReferenceDriver(driver, model, circuit)
+        ref.record_aims = True
         result = simulate_laps(model, ref, circuit, batch=cars, laps=min(laps, STINT_LAPS),
                                rng=np.random.default_rng(seeds[i]))
         pair = lap_records_from_sim(result, session=f"{driver}@{circuit.name}", driver=driver,
                                     track=circuit, vehicle=preset, setup_id="default")
-        records += _first_laps(pair, laps)
+        records += _first_laps(_with_aims(pair, result, ref), laps)
     if progress is not None:
         progress("writing dataset", 1.0)
     manifest = {
@@ -98,6 +100,27 @@ def generate_demonstrations(
         "completed": sum(bool(r.completed) for r in records),
         "time_s": time.perf_counter() - t0,
     }
+
+
+def _with_aims(records: list, result, ref: ReferenceDriver) -> list:
+    """The records with where the driver aimed at every sample (aim_x, aim_y, aim_v).
+
+    Records come in car order, each car's laps in order (`lap_records_from_sim`); a lap's t
+    counts from its start, which is the sum of the car's earlier lap times.
+    """
+    out, k = [], 0
+    for b, car in enumerate(result):
+        start = 0.0
+        for lap in car:
+            if len(lap.trace) == 0:
+                continue
+            rec = records[k]
+            k += 1
+            aim = ref.aims(b, np.asarray(rec.samples["t"]) + start)
+            samples = dict(rec.samples) | {"aim_x": aim[:, 0], "aim_y": aim[:, 1], "aim_v": aim[:, 2]}
+            out.append(replace(rec, samples=samples))
+            start += lap.lap_time if lap.completed else 0.0
+    return out
 
 
 def _first_laps(records: list, laps: int) -> list:

@@ -19,10 +19,11 @@ from promod.data import Dataset
 from promod.data.records import LapData
 from promod.errors import DataError, ModelError
 from promod.model.features import DEFAULT_PREVIEW_TIMES, car_state_from_lap, compute_features, feature_names
+from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
-__all__ = ["TrackDemos", "dataset_circuits", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
+__all__ = ["TrackDemos", "dataset_circuits", "input_columns", "lap_sequence", "aim_line", "policy_inputs", "track_demos"]
 
 #: Features the policy does not read by default: the previous actions. With them a network fits
 #: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
@@ -79,6 +80,27 @@ class TrackDemos:
     sequences: list[tuple[str, np.ndarray, np.ndarray]]
 
 
+def aim_line(lap: LapData, circuit: Circuit, s_grid: np.ndarray) -> TargetLines | None:
+    """The line and speed the driver aimed at on this lap (batch 1, on `s_grid`), from the
+    lap's aim columns; None when the lap has none (an imported log).
+
+    A reference driver's car is always a little off its aim (delay, lag, motor noise), and its
+    commands correct that: against the aim the labels hold those corrections, against the lap's
+    own path (its reconstruction) the offsets are ~0 and the network never learns to correct.
+    """
+    ax, ay, av = (np.asarray(getattr(lap, k), dtype=float) for k in ("aim_x", "aim_y", "aim_v"))
+    ok = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(av) & (av > 0.0)
+    if ok.sum() < 0.9 * ax.size or ok.sum() < 8:
+        return None
+    s, n = circuit.to_frenet(ax[ok], ay[ok])
+    order = np.argsort(s)
+    s, n, v = s[order], n[order], av[ok][order]
+    n_g = np.interp(s_grid, s, n, period=circuit.length)
+    v_g = np.interp(s_grid, s, v, period=circuit.length)
+    x, y, _ = circuit.to_cartesian(s_grid, n_g)
+    return TargetLines(np.asarray(s_grid, dtype=float), float(circuit.length), x[None], y[None], v_g[None])
+
+
 def lap_sequence(lap: LapData, target_line, circuit: Circuit) -> tuple[np.ndarray, np.ndarray]:
     """Features (T, F) and actions (T, 3) of a recorded lap against a target line (batch 1)."""
     feats = compute_features(car_state_from_lap(lap), target_line, circuit, dtype=np.float32)
@@ -115,10 +137,11 @@ def track_demos(
         circuit = circuits[track]
         kw = {} if spacing is None else {"spacing": spacing}
         target = TargetTrajectory.fit(laps, circuit, driver=driver, track=track, **kw)
-        lines = target.reconstruct(laps)
+        own = target.reconstruct(laps)
         seqs = []
         for i, lap in enumerate(laps):
-            f, a = lap_sequence(lap, lines.take(i), circuit)
+            line = aim_line(lap, circuit, target.s)
+            f, a = lap_sequence(lap, line if line is not None else own.take(i), circuit)
             seqs.append((f"{track}/{lap.session}/{lap.lap}", f, a))
         out.append(TrackDemos(track, target, seqs))
     return out

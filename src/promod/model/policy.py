@@ -18,11 +18,11 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
-from numba import njit
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from promod._types import FloatArray
 from promod.errors import ConfigError, ModelError
+from promod.model._policy_kernels import gru_layer, head, lstm_layer
 
 __all__ = [
     "ACTIONS",
@@ -213,80 +213,6 @@ class RecurrentPolicy(torch.nn.Module):
         return torch.cat([steer, torch.sigmoid(y[..., 1:])], dim=-1), h
 
 
-_EXP_CAP = 80.0  # exp(80) is finite in float32: σ never overflows (error < 1e-34)
-
-# Kernels of `NumpyPolicy.step`: one call per layer, single-threaded, no allocation. Weights come
-# transposed (inputs × gates), negated, and ×2 where tanh(u) = 2σ(2u) − 1 replaces tanh, so each
-# gate is σ(−a) = 1/(1 + exp(a)); numpy's float64 tanh is scalar code here (no AVX-512) and a
-# multithreaded BLAS stalls on a shared machine, hence plain loops (they vectorize over gates).
-# `_cap` keeps NaN (a non-finite feature gives non-finite actions, a failure for the simulator).
-
-
-@njit(cache=True, inline="always")
-def _cap(a):
-    return _EXP_CAP if a > _EXP_CAP else a
-
-
-@njit(cache=True, fastmath={"contract"})
-def _gru_layer(x, wi, bi, wh, bhn, h, gi, gh):  # pragma: no cover - compiled
-    """One GRU step for B cars: x (B, n_in); wi (n_in, 3H); wh (H, 3H); bi (3H,); bhn (H,);
-    h (B, H) updated in place; gi, gh (3H,) scratch."""
-    n_in, H = x.shape[1], h.shape[1]
-    for b in range(x.shape[0]):
-        gi[:] = bi
-        gh[:] = 0.0
-        for i in range(n_in):
-            xi = x[b, i]
-            for j in range(3 * H):
-                gi[j] += xi * wi[i, j]
-        for i in range(H):
-            hi = h[b, i]
-            for j in range(3 * H):
-                gh[j] += hi * wh[i, j]
-        for j in range(H):
-            r = 1.0 / (1.0 + np.exp(_cap(gi[j] + gh[j])))
-            z = 1.0 / (1.0 + np.exp(_cap(gi[H + j] + gh[H + j])))
-            n = 2.0 / (1.0 + np.exp(_cap(gi[2 * H + j] + r * (gh[2 * H + j] + bhn[j])))) - 1.0
-            h[b, j] = n + z * (h[b, j] - n)  # h' = (1 − z) ⊙ n + z ⊙ h
-
-
-@njit(cache=True, fastmath={"contract"})
-def _lstm_layer(x, wi, bi, wh, h, c, g):  # pragma: no cover - compiled
-    """One LSTM step (gates i, f, o, g) for B cars: wi (n_in, 4H); wh (H, 4H); bi (4H,);
-    h, c (B, H) updated in place; g (4H,) scratch."""
-    n_in, H = x.shape[1], h.shape[1]
-    for b in range(x.shape[0]):
-        g[:] = bi
-        for i in range(n_in):
-            xi = x[b, i]
-            for j in range(4 * H):
-                g[j] += xi * wi[i, j]
-        for i in range(H):
-            hi = h[b, i]
-            for j in range(4 * H):
-                g[j] += hi * wh[i, j]
-        for j in range(H):
-            ig = 1.0 / (1.0 + np.exp(_cap(g[j])))
-            fg = 1.0 / (1.0 + np.exp(_cap(g[H + j])))
-            og = 1.0 / (1.0 + np.exp(_cap(g[2 * H + j])))
-            gg = 2.0 / (1.0 + np.exp(_cap(g[3 * H + j]))) - 1.0
-            cj = fg * c[b, j] + ig * gg  # c' = f ⊙ c + i ⊙ g
-            c[b, j] = cj
-            h[b, j] = og * (2.0 / (1.0 + np.exp(_cap(-2.0 * cj))) - 1.0)  # h' = o ⊙ tanh(c')
-
-
-@njit(cache=True, fastmath={"contract"})
-def _head(h, wo, bo, steer_scale, out):  # pragma: no cover - compiled
-    """Actions from the last layer: wo (H, 3) negated (steer ×2); out (B, 3)."""
-    for b in range(h.shape[0]):
-        for k in range(3):
-            a = bo[k]
-            for i in range(h.shape[1]):
-                a += h[b, i] * wo[i, k]
-            out[b, k] = 1.0 / (1.0 + np.exp(_cap(a)))
-        out[b, 0] = steer_scale * (2.0 * out[b, 0] - 1.0)  # δ = S tanh(y0) = S (2σ(2y0) − 1)
-
-
 class NumpyPolicy:
     """The trained policy stepped in numpy for B cars at once, each with its own hidden state.
 
@@ -330,7 +256,7 @@ class NumpyPolicy:
         std = _get(weights, "feature_std", (F,))
         if np.any(std <= 0):
             raise ModelError("policy weights: 'feature_std' must be > 0")
-        self._wi, self._wh, self._bi, self._bhn = [], [], [], []
+        self._layers: list[tuple[np.ndarray, ...]] = []  # kernel weights of each layer
         for k in range(self.layers):
             n_in = F if k == 0 else H
             wi = _get(weights, f"rnn.weight_ih_l{k}", (G * H, n_in))
@@ -340,22 +266,22 @@ class NumpyPolicy:
             if k == 0:  # W (x − μ)/σ + b = (W/σ) x + (b − W μ/σ)
                 bi = bi - wi @ (mean / std)
                 wi = wi / std
-            if cell == "gru":  # rows r, z: −1 (σ); n: −2 (tanh); b_hn stays inside r ⊙ (…)
-                sign = np.r_[np.full(2 * H, -1.0), np.full(H, -2.0)]
-                bi = np.r_[bi[: 2 * H] + bh[: 2 * H], bi[2 * H :]]
-                self._bhn.append((-2.0 * bh[2 * H :]).astype(self.dtype))
-            else:  # torch's i, f, g, o → i, f, o (σ: −1), g (tanh: −2)
+            if cell == "gru":  # rows r, z: −1 (σ) on [x, h]; n: −2 (tanh), b_hn inside r ⊙ (…)
+                w_rz = -np.concatenate([wi[: 2 * H], wh[: 2 * H]], axis=1)
+                b_rz = -(bi[: 2 * H] + bh[: 2 * H])
+                arrays = (w_rz, b_rz, -2.0 * wi[2 * H :], -2.0 * bi[2 * H :],
+                          -2.0 * wh[2 * H :], -2.0 * bh[2 * H :])  # fmt: skip
+            else:  # torch's i, f, g, o → i, f, o (σ: −1), g (tanh: −2), on [x, h]
                 order = np.r_[0 : 2 * H, 3 * H : 4 * H, 2 * H : 3 * H]
-                wi, wh, bi = wi[order], wh[order], (bi + bh)[order]
                 sign = np.r_[np.full(3 * H, -1.0), np.full(H, -2.0)]
-                self._bhn.append(None)
-            self._wi.append(np.ascontiguousarray((sign[:, None] * wi).T, dtype=self.dtype))
-            self._wh.append(np.ascontiguousarray((sign[:, None] * wh).T, dtype=self.dtype))
-            self._bi.append((sign * bi).astype(self.dtype))
+                w = np.concatenate([wi, wh], axis=1)[order]
+                arrays = (sign[:, None] * w, sign * (bi + bh)[order])
+            self._layers.append(tuple(np.ascontiguousarray(a, dtype=self.dtype) for a in arrays))
         sign = np.array([-2.0, -1.0, -1.0])  # steer = S tanh(y0) = S (2σ(2y0) − 1); σ(y1), σ(y2)
         wo, bo = _get(weights, "head.weight", (3, H)), _get(weights, "head.bias", (3,))
-        self._wo = np.ascontiguousarray((sign[:, None] * wo).T, dtype=self.dtype)
+        self._wo = np.ascontiguousarray(sign[:, None] * wo, dtype=self.dtype)
         self._bo = (sign * bo).astype(self.dtype)
+        self._fast = self.dtype == np.float32  # rational tanh gates; float64: exp (round-off only)
         self.reset(1)
 
     @classmethod
@@ -383,11 +309,11 @@ class NumpyPolicy:
         """Start B new cars, all with a zero hidden state (the state at a lap's first sample)."""
         if batch < 1:
             raise ModelError(f"NumpyPolicy.reset: batch must be ≥ 1, got {batch}")
-        L, H, G, dt = self.layers, self.hidden, self.gates, self.dtype
+        L, H, dt = self.layers, self.hidden, self.dtype
         self._h = np.zeros((L, batch, H), dt)
         self._c = np.zeros((L, batch, H), dt) if self.cell == "lstm" else None
-        self._gi = np.empty(G * H, dt)
-        self._gh = np.empty(G * H, dt)
+        self._xh = [np.empty((batch, (self.n_features if k == 0 else H) + H), dt) for k in range(L)]
+        self._g = np.empty((batch, 4 * H), dt)
 
     def reset_cars(self, mask: np.ndarray) -> None:
         """Zero the hidden state of the cars where `mask` (shape (B,), bool) is true."""
@@ -417,16 +343,14 @@ class NumpyPolicy:
                 f"NumpyPolicy.step: features must have shape {(self.batch, self.n_features)}, "
                 f"got {x.shape}"
             )
-        for k in range(self.layers):
+        for k, w in enumerate(self._layers):
             if self.cell == "gru":
-                _gru_layer(x, self._wi[k], self._bi[k], self._wh[k], self._bhn[k], self._h[k],
-                           self._gi, self._gh)  # fmt: skip
+                gru_layer(x, *w, self._h[k], self._xh[k], self._g, self._fast)
             else:
-                _lstm_layer(x, self._wi[k], self._bi[k], self._wh[k], self._h[k], self._c[k],
-                            self._gi)  # fmt: skip
+                lstm_layer(x, *w, self._h[k], self._c[k], self._xh[k], self._g, self._fast)
             x = self._h[k]
         out = np.empty((x.shape[0], 3), self.dtype)
-        _head(x, self._wo, self._bo, self.steer_scale, out)
+        head(x, self._wo, self._bo, self.steer_scale, out)
         return out
 
     def run(self, features: np.ndarray) -> FloatArray:
