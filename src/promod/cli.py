@@ -127,6 +127,8 @@ def demos_generate(
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
+    disturbance: Annotated[float, typer.Option(
+        min=0.0, help="Steering disturbance [rad] the drivers correct (policy training data).")] = 0.0,
     as_json: JsonOpt = False,
 ) -> None:
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
@@ -146,7 +148,7 @@ def demos_generate(
             out,
             drivers=_names(drivers) or list(persona_names()),
             tracks=_names(tracks) or builtin_names(),
-            laps=laps, preset=preset, seed=seed, overwrite=overwrite,
+            laps=laps, preset=preset, seed=seed, overwrite=overwrite, disturbance=disturbance,
             progress=lambda label, f: bar.update(task, description=label, completed=f),
         )
     _emit(result, as_json, "demonstrations")

@@ -26,6 +26,11 @@ from promod.track import Circuit
 
 __all__ = ["ProModDriver"]
 
+#: Control steps the network runs on the first observation before it acts: a car starts at
+#: speed on its line, so the recurrent state should be that of a driver already driving, not
+#: zero (from zero the first commands are a transient that can unsettle the car).
+WARM_UP_STEPS = 100
+
 
 class ProModDriver:
     """ProMoD for a batch of cars (a `StartingDriver`: cars start on the mean line).
@@ -72,6 +77,7 @@ class ProModDriver:
         self.policy.reset(batch)
         self._prev = np.zeros((batch, 3))
         self._out = np.zeros((batch, 3))
+        self._t_prev: float | None = None
 
     def _draw(self, size: int) -> TargetLines:
         if not self.sample_lines:
@@ -93,7 +99,13 @@ class ProModDriver:
             self._new_laps(crossed)
         car = car_state_from_state(obs.state, obs.s, obs.n, self._prev)
         f = compute_features(car, self.lines, obs.circuit, preview_times=self.preview_times, v_min=self.v_min)
-        a = self.policy.step(f[:, self._columns])
+        x = f[:, self._columns]
+        if self._t_prev is None or obs.t <= self._t_prev:  # a new run: the driver settles in first
+            self.policy.reset(x.shape[0])
+            for _ in range(WARM_UP_STEPS):
+                self.policy.step(x)
+        self._t_prev = obs.t
+        a = self.policy.step(x)
         out = self._out
         out[:] = a
         np.nan_to_num(out, copy=False, nan=0.0)

@@ -540,25 +540,44 @@ class ReferenceDriver:
                           m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._env, self._dom, self._geo, self._par,
                           self._gains)  # fmt: skip
         self._aim = np.full((batch, 3), np.nan)
-        self._aim_log: list[tuple[float, FloatArray]] = []
+        self._aim_log: list[tuple[float, FloatArray, FloatArray]] = []
+        self._kick = np.zeros(batch)
+        self._applied = np.zeros((batch, 3))
+        if self.disturbance > 0.0:  # its own stream: without a disturbance the run is unchanged
+            self._kick_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
         self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
                            self._pos, self._out, self._aim)  # fmt: skip
 
-    #: Keep where every car aimed at every step (`aims`): the targets a demonstration lap was
-    #: driven to, the features' reference when the policy learns from it.
+    #: Keep where every car aimed and what it commanded at every step (`aims`, `commands`): the
+    #: targets a demonstration lap was driven to and the driver's own inputs, what the policy
+    #: learns from.
     record_aims: bool = False
+    #: Steering-wheel disturbance [rad, std] added to every car's steering (a kick through the
+    #: wheel, an Ornstein-Uhlenbeck process of correlation time `disturbance_time` [s]). The
+    #: driver does not command it; it corrects what it does to the car. Recording the
+    #: commands under it gives a policy the corrections that pure imitation lacks (DART,
+    #: Laskey et al. 2017). 0: none.
+    disturbance: float = 0.0
+    disturbance_time: float = 0.3
 
     def aims(self, car: int, t: FloatArray) -> FloatArray:
         """Where car `car` aimed at run times t [s] (its act calls), shape (len(t), 3): x, y [m]
         and speed [m/s] of this lap's target at the car's place; needs `record_aims` set before
         the run."""
+        return self._logged(car, t, 1)
+
+    def commands(self, car: int, t: FloatArray) -> FloatArray:
+        """The driver's own commands (B, 3 inputs without the disturbance) at run times t."""
+        return self._logged(car, t, 2)
+
+    def _logged(self, car: int, t: FloatArray, k: int) -> FloatArray:
         if not self._aim_log:
-            raise ValueError("no aims recorded: set record_aims = True before the run")
-        times = np.array([tt for tt, _ in self._aim_log])
+            raise ValueError("nothing recorded: set record_aims = True before the run")
+        times = np.array([entry[0] for entry in self._aim_log])
         idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
         if np.any(np.abs(times[idx] - t) > 1e-6):
-            raise ValueError("aims: a time that is not one of the run's control steps")
-        return np.stack([self._aim_log[i][1][car] for i in idx])
+            raise ValueError("a time that is not one of the run's control steps")
+        return np.stack([self._aim_log[i][k][car] for i in idx])
 
     def _set_dt(self, dt: float) -> None:
         self._dt = dt
@@ -581,7 +600,7 @@ class ReferenceDriver:
         self._k_noise += 1
         K.act_batch(obs.state, self._dt, *self._args_pre, noise, *self._args_post)
         if self.record_aims:
-            self._aim_log.append((float(t), self._aim.copy()))
+            self._aim_log.append((float(t), self._aim.copy(), self._out.copy()))
         # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)
         lap = np.floor(self._prog / self.line.length).astype(np.int64)
         due = lap + 1 >= self._next_lap
@@ -589,7 +608,13 @@ class ReferenceDriver:
             for b in np.flatnonzero(due):
                 self._draw_lap(int(b), int(self._next_lap[b] % 2))
                 self._next_lap[b] += 1
-        return self._out
+        if self.disturbance <= 0.0:
+            return self._out
+        a = self._dt / self.disturbance_time
+        self._kick += -a * self._kick + self.disturbance * np.sqrt(2.0 * a) * self._kick_rng.standard_normal(self._batch)
+        self._applied[:] = self._out
+        self._applied[:, 0] += self._kick
+        return self._applied
 
 
 def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:

@@ -16,10 +16,13 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from promod import __version__
 from promod.drivers.reference import ReferenceDriver
+from promod.data import lap_records_from_sim, write_dataset
 from promod.evaluate.plots import action_traces, driving_line_map, gg_diagram, track_map
 from promod.evaluate.report import Report, write_atomic
+from promod.evaluate.promod_eval import evaluate_model
 from promod.evaluate.runs import drive_laps, lap_summary, line_estimate
 from promod.lapsim.envelope import vehicle_summary
+from promod.model.library import shipped_models
 from promod.sim import simulate_laps
 from promod.track import builtin, builtin_names, load_track, track_info
 from promod.vehicle import SingleTrack, load_preset
@@ -27,6 +30,7 @@ from promod.vehicle import SingleTrack, load_preset
 DEFAULT_TRACK_INDEX = 0  # the first built-in circuit
 REFERENCE_PERSONA = "smooth"
 REFERENCE_LAPS = 6
+PROMOD_LAPS = 8
 
 
 def run_demo(
@@ -59,6 +63,8 @@ def run_demo(
         ref = ReferenceDriver(REFERENCE_PERSONA, SingleTrack(params), circuit)
         ref_laps = simulate_laps(ref.model, ref, circuit, laps=REFERENCE_LAPS,
                                  rng=np.random.default_rng(seed))[0]
+        bar.update(step, description=f"ProMoD: {PROMOD_LAPS} laps")
+        promod = _promod_run(out, circuit, track, ref, ref_laps, seed=seed)
         bar.update(step, description="writing report")
         car = result[0]
         summary = {
@@ -76,12 +82,31 @@ def run_demo(
                 "qss_lap_time_s": ref.reference_profile.lap_time,
                 "laps": [lap_summary(lap) for lap in ref_laps],
             },
+            "promod": promod,
         }
         _write_report(out / "report.html", circuit, est, driver, car, summary, ref, ref_laps)
         summary["elapsed_s"] = time.perf_counter() - t_start
         write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
                                                       default=_none_for_nan) + "\n")
     return summary
+
+
+def _promod_run(out: Path, circuit, track: str | None, ref: ReferenceDriver, ref_laps, *,
+                seed: int) -> dict | None:
+    """ProMoD (the default shipped bundle) against the reference driver's laps just driven:
+    they become the demonstration dataset out/demos (the track's target trajectory and the
+    yardsticks), `promod evaluate` writes out/promod/report.html. None without a shipped model."""
+    models = shipped_models()
+    if not models:
+        return None
+    records = lap_records_from_sim([ref_laps], session=f"demo@{circuit.name}", driver=ref.persona.name,
+                                   track=circuit, vehicle="av21", setup_id="default")  # fmt: skip
+    demos = write_dataset(out / "demos", records, {"generator": f"promod {__version__} demo", "seed": seed},
+                          overwrite=True)  # fmt: skip
+    files = [track] if track and track not in builtin_names() else []  # a CSV track by its file
+    results = evaluate_model(models[0]["path"], demos, tracks=[circuit.name], laps=PROMOD_LAPS, seed=seed,
+                             driver=ref.persona.name, track_files=files, report=out / "promod")  # fmt: skip
+    return {"model": models[0]["name"], "report": "promod/report.html", **results[circuit.name]}
 
 
 def _none_for_nan(obj):  # json hook for numpy scalars
@@ -125,6 +150,7 @@ def _write_report(path, circuit, est, driver, car, summary, ref, ref_laps) -> No
     rep.figure(gg_diagram([(lap.trace.ax, lap.trace.ay) for lap in driven], est.envelope,
                           speed=float(np.median(speed))), alt="g-g diagram")
     _reference_section(rep, circuit, ref, ref_laps)
+    _promod_section(rep, summary.get("promod"))
     veh = summary["vehicle"]
     rep.heading("Vehicle envelope")
     rep.table(["figure", "value"], [
@@ -159,3 +185,24 @@ def _reference_section(rep: Report, circuit, ref: ReferenceDriver, laps) -> None
                                "brake": lap.trace.brake, "steer": lap.trace.steer}
                               for lap in driven], labels=labels),
                alt="reference driver action traces")
+
+
+def _promod_section(rep: Report, promod: dict | None) -> None:
+    """ProMoD's laps against the reference driver's (the full comparison: promod/report.html)."""
+    rep.heading("ProMoD against the reference driver")
+    if promod is None:
+        rep.paragraph("No model bundle is installed; train one with `promod train`.")
+        return
+    sim = promod["action_similarity"]
+    rep.table(["figure", "value"], [
+        ["model", promod["model"]],
+        ["laps completed [%]", promod["completed_pct"]],
+        ["median lap time [s]", promod["lap_time_median_s"] or "–"],
+        ["reference median [s]", promod["reference_median_s"]],
+        ["lap-time ratio", promod["lap_time_ratio"] or "–"],
+        ["line RMS to the reference mean line [m]", promod["line_rms_m"] or "–"],
+        ["line spread / reference spread", promod["line_std_ratio"] or "–"],
+        *[[f"{a} similarity (correlation over distance)", v if v is not None else "–"] for a, v in sim.items()],
+    ])  # fmt: skip
+    rep.paragraph("Lap-time box plots, driving lines per corner and action traces of ProMoD "
+                  "against the reference driver: promod/report.html.")

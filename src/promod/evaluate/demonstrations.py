@@ -37,6 +37,7 @@ def generate_demonstrations(
     preset: str = "av21",
     seed: int = 0,
     overwrite: bool = False,
+    disturbance: float = 0.0,
     progress: Callable[[str, float], None] | None = None,
 ) -> dict:
     """Drive `laps` laps per driver and track and write them as a dataset at `out`.
@@ -46,6 +47,8 @@ def generate_demonstrations(
     drivers : persona names (`promod.drivers.personas.persona_names()`).
     tracks : built-in circuit names or TUMFTM CSV paths.
     laps : laps per (driver, track), ≥ 1.
+    disturbance : std [rad] of a steering-wheel disturbance the drivers correct while recording
+        (`ReferenceDriver.disturbance`; training data for a policy), 0 for none.
     progress : called with a label and the fraction of pairs done (0..1).
 
     Returns
@@ -71,6 +74,7 @@ def generate_demonstrations(
             progress(f"{driver} on {circuit.name}", i / pairs)
         ref = ReferenceDriver(driver, model, circuit)
         ref.record_aims = True
+        ref.disturbance = disturbance
         result = simulate_laps(model, ref, circuit, batch=cars, laps=min(laps, STINT_LAPS),
                                rng=np.random.default_rng(seeds[i]))
         pair = lap_records_from_sim(result, session=f"{driver}@{circuit.name}", driver=driver,
@@ -89,6 +93,7 @@ def generate_demonstrations(
         "track_specs": {c.name: (t if t in builtin_names() else str(Path(t).resolve()))
                         for c, t in zip(circuits, tracks, strict=True)},
         "laps_per_pair": laps,
+        "disturbance_rad": disturbance,
         "stint_laps": STINT_LAPS,
     }
     path = write_dataset(out, records, manifest, overwrite=overwrite)
@@ -106,7 +111,8 @@ def _with_aims(records: list, result, ref: ReferenceDriver) -> list:
     """The records with where the driver aimed at every sample (aim_x, aim_y, aim_v).
 
     Records come in car order, each car's laps in order (`lap_records_from_sim`); a lap's t
-    counts from its start, which is the sum of the car's earlier lap times.
+    counts from its start, which is the sum of the car's earlier lap times. The inputs are
+    the driver's own commands (without a disturbance, the same as the trace's).
     """
     out, k = [], 0
     for b, car in enumerate(result):
@@ -116,8 +122,10 @@ def _with_aims(records: list, result, ref: ReferenceDriver) -> list:
                 continue
             rec = records[k]
             k += 1
-            aim = ref.aims(b, np.asarray(rec.samples["t"]) + start)
-            samples = dict(rec.samples) | {"aim_x": aim[:, 0], "aim_y": aim[:, 1], "aim_v": aim[:, 2]}
+            t_run = np.asarray(rec.samples["t"]) + start
+            aim, cmd = ref.aims(b, t_run), ref.commands(b, t_run)
+            samples = dict(rec.samples) | {"aim_x": aim[:, 0], "aim_y": aim[:, 1], "aim_v": aim[:, 2],
+                                           "steer": cmd[:, 0], "throttle": cmd[:, 1], "brake": cmd[:, 2]}
             out.append(replace(rec, samples=samples))
             start += lap.lap_time if lap.completed else 0.0
     return out
