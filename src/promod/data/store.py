@@ -187,8 +187,13 @@ class Dataset:
             term = pc.field("completed") == bool(completed)
             expr = term if expr is None else expr & term
         names = list(columns) if columns is not None else SCHEMA.names
-        table = self._arrow.to_table(columns=names, filter=expr)
-        table = table.cast(pa.schema([SCHEMA.field(n) for n in names]))
+        # a dataset of an older format lacks the nullable columns added since (the aims): null
+        have = set(self._arrow.schema.names)
+        absent = [n for n in names if n not in have and SCHEMA.field(n).nullable]
+        table = self._arrow.to_table(columns=[n for n in names if n not in absent], filter=expr)
+        for n in absent:
+            table = table.append_column(SCHEMA.field(n), pa.nulls(table.num_rows, SCHEMA.field(n).type))
+        table = table.select(names).cast(pa.schema([SCHEMA.field(n) for n in names]))
         order = [(k, "ascending") for k in LAP_KEYS + ("t",) if k in names]
         return table.sort_by(order) if order else table
 
