@@ -11,6 +11,7 @@ from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
 from promod.errors import ConfigError, ModelError
+from promod.model._policy_kernels import _project, _tanh_f32
 from promod.model.policy import STEER_SCALE, NumpyPolicy, PolicyConfig, RecurrentPolicy
 
 torch.set_num_threads(1)
@@ -82,7 +83,7 @@ def test_module_outputs_in_range_and_state_carries(cell, rng):
 )
 def test_numpy_policy_equals_torch_step_by_step(cell, layers, dtype, tol, rng):
     m = _module(cell, layers, dtype=torch.float64 if dtype == np.float64 else torch.float32)
-    B, T = 4, 30
+    B, T = 6, 30  # a block of 4 cars and 2 left over
     x = (rng.normal(size=(B, T, 5)) * 3).astype(dtype)
     reset_at = {1: 12, 3: 20}  # car → step at which reset_cars zeroes its state
     ref = np.empty((B, T, 3))
@@ -123,9 +124,28 @@ def test_numpy_policy_reset_and_errors(rng):
         NumpyPolicy(dict(m.state_dict()), cell="gru", hidden=9, layers=1, steer_scale=1.0)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("B, J, n", [(1, 1, 1), (4, 3, 8), (7, 5, 13), (9, 8, 40)])
+def test_blocked_projection_equals_matmul(B, J, n, dtype, rng):
+    x, w, bias = rng.normal(size=(B, n)), rng.normal(size=(J, n)), rng.normal(size=J)
+    out = np.full((B, J + 3), 7.0, dtype)
+    _project(x.astype(dtype), w.astype(dtype), bias.astype(dtype), out, 2)  # rows 2 … J + 1
+    tol = 1e-4 if dtype == np.float32 else 1e-12  # round-off of n-term sums
+    assert_allclose(out[:, 2 : J + 2], x @ w.T + bias, atol=tol)
+    assert np.all(out[:, :2] == 7.0) and np.all(out[:, J + 2 :] == 7.0)  # nothing else written
+
+
+def test_rational_tanh_is_float32_accurate():
+    u = np.r_[np.linspace(-12.0, 12.0, 4801), -np.inf, np.inf].astype(np.float32)
+    t = np.array([_tanh_f32(v) for v in u])
+    assert_allclose(t, np.tanh(u.astype(np.float64)), atol=3e-7)  # ~2 float32 ulp of 1
+    assert np.isnan(_tanh_f32(np.float32(np.nan)))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("cell", ["gru", "lstm"])
-def test_non_finite_features_stay_in_their_car(cell, rng):
-    pol = NumpyPolicy.from_module(_module(cell, 2), dtype=np.float64)
+def test_non_finite_features_stay_in_their_car(cell, dtype, rng):
+    pol = NumpyPolicy.from_module(_module(cell, 2), dtype=dtype)
     pol.reset(3)
     x = rng.normal(size=(3, 5))
     x[1, 2] = np.nan
@@ -144,6 +164,8 @@ def test_numpy_policy_kernels_run_without_jit():
         "    ref = m(torch.from_numpy(x))[0].detach().numpy()\n"
         "    out = NumpyPolicy.from_module(m, dtype=np.float64).run(x)\n"
         "    assert np.abs(out - ref).max() < 1e-10, np.abs(out - ref).max()\n"
+        "    out = NumpyPolicy.from_module(m, dtype=np.float32).run(x)\n"  # the rational tanh
+        "    assert np.abs(out - ref).max() < 1e-5, np.abs(out - ref).max()\n"
     )
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)

@@ -1,8 +1,8 @@
 """Speed benchmarks behind `promod bench`: medians of repeated runs after a JIT warm-up.
 
 Budgets (DESIGN.md, this 2-core machine): vehicle ≤ 1 µs per car-step at batch 256 (a car-step
-is one 1 ms physics sub-step of one car); closed loop ≥ 500× real time single car; QSS ≤ 5 ms
-for 5 km at 1 m; racing line ≤ 2 s per circuit.
+is one 1 ms physics sub-step of one car); closed loop ≥ 500× real time single car; ProMoD closed
+loop ≥ 1000× real time at batch 64; QSS ≤ 5 ms for 5 km at 1 m; racing line ≤ 2 s per circuit.
 """
 
 from __future__ import annotations
@@ -10,14 +10,24 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import torch
 
+from promod.data import LapData, lap_records_from_sim
 from promod.drivers.baseline import BaselineDriver
+from promod.drivers.promod_driver import ProModDriver
 from promod.lapsim import speed_profile
 from promod.lapsim.envelope import envelope_from_vehicle
 from promod.lines import driving_line
-from promod.sim import simulate_laps
+from promod.model.bundle import Bundle
+from promod.model.demonstrations import policy_inputs
+from promod.model.features import DEFAULT_PREVIEW_TIMES, DEFAULT_V_MIN
+from promod.model.policy import PolicyConfig, RecurrentPolicy
+from promod.model.target_trajectory import TargetTrajectory
+from promod.sim import FailureCriteria, simulate_laps
+from promod.sim.rollout import DEFAULT_CONTROL_HZ
 from promod.track import builtin, builtin_names
 from promod.vehicle import BRAKE, STEER, THROTTLE, SingleTrack, load_preset
 
@@ -60,6 +70,98 @@ def closed_loop_rtf(params, circuit, batch: int, laps: int = 1) -> float:
     return sim_time / wall
 
 
+class _Timed:
+    """Wraps `obj`; each call of the named methods adds its wall time to ``seconds[name]``."""
+
+    def __init__(self, obj, *names: str) -> None:
+        self._obj, self.seconds = obj, dict.fromkeys(names, 0.0)
+        for name in names:
+            setattr(self, name, self._timer(name, getattr(obj, name)))
+
+    def _timer(self, name: str, method: Callable) -> Callable:
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = method(*args, **kwargs)
+            self.seconds[name] += time.perf_counter() - t0
+            return out
+
+        return timed
+
+    def __getattr__(self, attr: str):
+        return getattr(self._obj, attr)
+
+
+def synthetic_promod_driver(params, circuit, *, seed: int = 0) -> ProModDriver:
+    """A ProMoD driver without shipped data: for speed, not for driving well.
+
+    The target trajectory is fitted on two laps of the baseline driver; the policy is an
+    untrained `RecurrentPolicy` (default `PolicyConfig`, weights from a seeded torch RNG) with
+    the default inputs and a unit normalization, packed into an in-memory `Bundle`. Every step
+    costs what a trained bundle's does: same features, same network shape.
+    """
+    result = simulate_laps(SingleTrack(params), BaselineDriver(params, circuit), circuit, laps=2,
+                           rng=np.random.default_rng(seed))  # fmt: skip
+    records = lap_records_from_sim(result, session="bench", driver="baseline", track=circuit,
+                                   vehicle="bench", setup_id="base")  # fmt: skip
+    laps = [LapData(**r.meta, samples=r.samples) for r in records]
+    target = TargetTrajectory.fit(laps, circuit)
+    inputs = policy_inputs(DEFAULT_PREVIEW_TIMES)
+    config = PolicyConfig(seed=seed)
+    torch.manual_seed(seed)
+    module = RecurrentPolicy.from_config(len(inputs), config)
+    weights = {k: v.detach().numpy().astype(np.float32) for k, v in module.state_dict().items()}
+    bundle = Bundle(path=Path("<bench: untrained>"), config=config, feature_names=inputs,
+                    extra={"preview_times": list(DEFAULT_PREVIEW_TIMES), "v_min": DEFAULT_V_MIN},
+                    manifest={}, curves={}, weights=weights)  # fmt: skip
+    return ProModDriver(bundle, target, circuit)
+
+
+def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int) -> dict:
+    """Real-time factor and per-step split of the ProMoD closed loop (`simulate_laps`).
+
+    The untrained policy soon leaves the track, so the criteria end a car only at the time limit
+    (no off-track, spin or stall ends): all `batch` cars run `steps` control steps of the work a
+    real ProMoD run does (features against each car's line, policy, vehicle, bookkeeping).
+    Medians over `repeat` runs after a warm-up; the split comes from timing wrappers. The
+    driver's `reset` (drawing each car's target line) is a one-off per run, reported apart as
+    ``reset_s`` and left out of the per-step figures and the real-time factor.
+    """
+    model, driver = SingleTrack(params), synthetic_promod_driver(params, circuit)
+    dt = 1.0 / DEFAULT_CONTROL_HZ  # s, the control period simulate_laps runs at
+    criteria = FailureCriteria(spin_sideslip=1e9, spin_min_speed=1e9, stall_speed=1e-9,
+                               stall_time=1e9, max_lap_time=steps * dt)  # fmt: skip
+    runs = []
+    for k in range(repeat + 1):  # the first is the warm-up (JIT compilation, caches)
+        vehicle, policy = _Timed(model, "advance_into"), _Timed(driver.policy, "step")
+        timed = _Timed(driver, "act", "reset")
+        driver.policy = policy
+        try:
+            t0 = time.perf_counter()
+            result = simulate_laps(vehicle, timed, circuit, batch=batch, off_track_margin=1e9,
+                                   criteria=criteria, rng=np.random.default_rng(k))  # fmt: skip
+            wall = time.perf_counter() - t0 - timed.seconds["reset"]
+        finally:
+            driver.policy = policy._obj
+        lengths = [len(car[0].trace) for car in result]  # control steps driven by each car
+        n = max(lengths)  # steps of the loop
+        act, pol = timed.seconds["act"], policy.seconds["step"]
+        runs.append((wall / n, sum(lengths) * dt / wall, vehicle.seconds["advance_into"] / n,
+                     (act - pol) / n, pol / n, timed.seconds["reset"], n))  # fmt: skip
+    per_step, rtf, veh, feat, pol, reset, n = (statistics.median(r[i] for r in runs[1:])
+                                               for i in range(7))  # fmt: skip
+    return {
+        "batch": batch,
+        "steps": int(n),
+        "real_time_factor": rtf,
+        "us_per_step": 1e6 * per_step,
+        "us_per_step_vehicle": 1e6 * veh,
+        "us_per_step_features": 1e6 * feat,  # the driver's act less the policy
+        "us_per_step_policy": 1e6 * pol,
+        "us_per_step_other": 1e6 * (per_step - veh - feat - pol),  # simulator bookkeeping
+        "reset_s": reset,
+    }
+
+
 def run_benchmarks(*, quick: bool = False) -> dict:
     """All benchmark figures as a JSON-ready dict (medians; seconds unless the key says)."""
     params = load_preset("av21")
@@ -82,6 +184,8 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "vehicle_us_per_car_step_b256": vehicle_us_per_car_step(model, 256, 100, repeat),
         "closed_loop_rtf_b1": closed_loop_rtf(params, circuits[0], 1),
         "closed_loop_rtf_b64": closed_loop_rtf(params, circuits[0], 8 if quick else 64),
+        "closed_loop_promod": closed_loop_promod(params, builtin("halvorsund"), 64,
+                                                 200 if quick else 1000, 2 if quick else 3),
         "qss_ms_5km": 1e3 * qss,
         "line_s_per_circuit": statistics.median(line_times["mincurv"]),
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),

@@ -1,10 +1,11 @@
 """Compiled kernels of `NumpyPolicy.step`: one call per layer, single-threaded, no allocation.
 
-The gate pre-activations are dot products over a per-layer buffer xh = [x, h] (B, n_in + H)
-against weight rows (torch's layout, contiguous over inputs), blocked 4 cars × 3 rows so each
-weight load serves four cars and the reductions vectorize; on a shared 2-core machine this beats
-a single-threaded sgemm and never waits on BLAS threads. Float32 gates use a vectorizable rational
-tanh (error a few ulp); float64 gates use exp, so float64 `step` matches torch to round-off.
+Gate pre-activations are dot products of a per-layer buffer xh = [x, h] (B, n_in + H) with
+weight rows (torch's layout, contiguous over inputs), blocked 4 cars × 3 rows so that each weight
+load serves four cars and the reductions vectorize (fastmath `reassoc`); on this 2-core Zen
+machine that beats single-threaded sgemm and never waits on BLAS threads. Float32 gates use a
+rational tanh that vectorizes (error < 3e-7); float64 gates use exp, as torch does.
+`error_model="numpy"`: a float division may not raise, or loops with one do not vectorize.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def _project(xh, w, bias, out, j0):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 def _load(x, h, xh):  # pragma: no cover - compiled
-    """xh = [x, h] row by row."""
+    """xh = [x, h] row by row (x float32 or float64: cast here, not in a copy beforehand)."""
     n_in = x.shape[1]
     for b in range(x.shape[0]):
         for i in range(n_in):
@@ -143,12 +144,13 @@ def gru_layer(x, w_rz, b_rz, wi_n, bi_n, wh_n, bh_n, h, xh, g, fast):  # pragma:
 
     Rows are negated (r, z) or ×−2 (n) so that σ(u) = 1/(1 + exp(a)) and tanh(u) = 2σ(·) − 1:
     w_rz (2H, n_in + H) on [x, h] with b_rz = −(b_i + b_h); wi_n (H, n_in), wh_n (H, H) with
-    b_hn kept inside r ⊙ (W_hn h + b_hn). xh (B, n_in + H), g (B, 4H) scratch; `fast`: the
-    rational tanh (float32) instead of exp."""
+    b_hn kept inside r ⊙ (W_hn h + b_hn). x (B, n_in) is only read into xh (B, n_in + H), so
+    it may be float64 for float32 weights; g (B, 4H) scratch; `fast`: the rational tanh
+    (float32) instead of exp."""
     H = h.shape[1]
     _load(x, h, xh)
     _project(xh, w_rz, b_rz, g, 0)
-    _project(x, wi_n, bi_n, g, 2 * H)
+    _project(xh, wi_n, bi_n, g, 2 * H)  # the first n_in columns of xh: x
     _project(h, wh_n, bh_n, g, 3 * H)
     if fast:
         for b in range(x.shape[0]):
@@ -169,7 +171,7 @@ def gru_layer(x, w_rz, b_rz, wi_n, bi_n, wh_n, bh_n, h, xh, g, fast):  # pragma:
 @njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 def lstm_layer(x, w, bias, h, c, xh, g, fast):  # pragma: no cover - compiled
     """One LSTM step (gates i, f, o negated, g ×−2) for B cars: w (4H, n_in + H) on [x, h];
-    h, c (B, H) updated in place; xh (B, n_in + H), g (B, 4H) scratch."""
+    h, c (B, H) updated in place; x read only into xh (B, n_in + H); g (B, 4H) scratch."""
     H = h.shape[1]
     _load(x, h, xh)
     _project(xh, w, bias, g, 0)

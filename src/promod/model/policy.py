@@ -90,7 +90,7 @@ class PolicyConfig(BaseModel):
         0.1, ge=0, lt=1, description="share of laps held out for validation (split by lap)"
     )
     seed: int = Field(0, ge=0, description="seeds the split, initial weights and windows")
-    threads: int = Field(2, ge=1, description="torch CPU threads while training")
+    threads: int = Field(1, ge=1, description="torch CPU threads while training (1: a second thread spins on a busy 2-core machine; 90 epochs took 235 s with 1, 4 took 660 s with 2 under load)")
     steer_scale: float = Field(STEER_SCALE, gt=0, description="max |δ| the policy outputs [rad]")
     std_floor: float = Field(
         1e-6, gt=0, description="features with training std below this are only centred"
@@ -218,9 +218,11 @@ class NumpyPolicy:
 
     Equal to `RecurrentPolicy` fed one sample at a time (the equations of torch's GRU/LSTM);
     no torch on the closed-loop path. At load the weights are rearranged for speed
-    (normalization folded into the first layer, gates negated, tanh(u) written as 2σ(2u) − 1),
-    which changes results only by round-off; `step` runs compiled single-threaded kernels, one
-    call per layer, so it is deterministic and never waits on BLAS threads.
+    (normalization folded into the first layer, gates negated, tanh(u) written as 2σ(2u) − 1,
+    [W_ih, W_hh] side by side on [x, h]), which changes results only by round-off; `step` runs
+    compiled single-threaded kernels (`_policy_kernels`), one call per layer, so it is
+    deterministic and never waits on BLAS threads. In float32 the gates use a rational tanh
+    (error < 3e-7, below float32 round-off of the sums); float64 uses exp.
 
     Parameters
     ----------
@@ -337,7 +339,9 @@ class NumpyPolicy:
         ndarray, shape (B, 3), `dtype`
             Steering-wheel angle [rad], throttle and brake in [0, 1].
         """
-        x = np.ascontiguousarray(features, dtype=self.dtype)
+        x = np.ascontiguousarray(features)
+        if x.dtype not in (np.float32, np.float64):  # the kernels cast float32/64 as they read
+            x = x.astype(self.dtype)
         if x.shape != (self.batch, self.n_features):
             raise ModelError(
                 f"NumpyPolicy.step: features must have shape {(self.batch, self.n_features)}, "

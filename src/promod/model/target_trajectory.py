@@ -14,6 +14,7 @@ import tempfile
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -164,7 +165,14 @@ class TargetTrajectory:
 
     def sample(self, size: int, *, rng: np.random.Generator) -> TargetLines:
         """`size` target lines sampled from the distribution (w* ~ N(μ_w, Σ_w), Eq. (6))."""
-        return self._lines(self.promp.sample_trajectories(self.s, size, rng=rng))
+        w = self.promp.sample(size, rng=rng)
+        wv = w.reshape(w.shape[0], self.promp.n_vars, self.promp.basis.n_basis)
+        return self._lines(np.einsum("ij,bvj->biv", self._phi, wv))  # Eq. (6) on the grid
+
+    @cached_property
+    def _phi(self) -> FloatArray:
+        """Φ at the grid, computed once: a closed loop draws a line per car and lap."""
+        return self.promp.basis.at(self.s)
 
     def mean_lines(self) -> TargetLines:
         """The mean line and its speed profile, a batch of one."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -302,9 +303,14 @@ class ProMP:
         """
         if int(size) != size or size < 0:
             raise ModelError(f"ProMP.sample: size must be a non-negative integer, got {size}")
-        root = _sqrt_psd(self.cov, "ProMP.sample")
         z = rng.standard_normal((int(size), self.dim))
-        return self.mean + z @ root.T
+        return self.mean + z @ self._root.T
+
+    @cached_property
+    def _root(self) -> FloatArray:
+        """A square root of Σ_w, computed once (Σ_w never changes): a closed loop that draws a
+        line per car and lap would otherwise factor a ~800×800 matrix at every start line."""
+        return _sqrt_psd(self.cov, "ProMP.sample")
 
     def sample_trajectories(
         self, s: FloatArray, size: int, *, rng: np.random.Generator
