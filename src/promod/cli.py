@@ -258,6 +258,7 @@ def train(
     config: Annotated[Path | None, typer.Option(help="TOML with PolicyConfig fields.")] = None,
     max_epochs: Annotated[int | None, typer.Option(min=1, help="Epoch limit.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Training time limit [s].")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of the split, weights and windows.")] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing bundle.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
@@ -269,7 +270,8 @@ def train(
 
     with _user_errors():
         cfg = PolicyConfig.from_toml(config) if config is not None else PolicyConfig()
-        limits = {k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit)) if v is not None}
+        limits = {k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit), ("seed", seed))
+                  if v is not None}  # fmt: skip
         if limits:
             cfg = PolicyConfig.from_dict(cfg.model_dump() | limits)
         with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,

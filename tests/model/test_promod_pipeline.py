@@ -24,6 +24,7 @@ from promod.model.demonstrations import (
     track_demos,
 )
 from promod.model.features import FEATURE_NAMES, car_state_from_state, compute_features
+from promod.model.ensemble import PolicyEnsemble, is_model, load_model
 from promod.model.library import resolve_model, shipped_models
 from promod.sim import FailureCriteria, check_driver, simulate_laps
 from promod.track import builtin
@@ -163,7 +164,7 @@ def test_shipped_models_are_listed_default_first():
     assert listed == shipped_models()
     for m in listed:
         assert {"name", "driver", "path"} <= set(m)
-        assert load_bundle(m["path"]).extra["driver"] == m["driver"]
+        assert load_model(m["path"])[0].extra["driver"] == m["driver"]
     if listed:
         assert resolve_model(None) == resolve_model(listed[0]["name"])
 
@@ -184,3 +185,26 @@ def test_live_features_equal_compute_features(bundle, demos):
     car = car_state_from_state(state, lap.s[[100, 200]], lap.n[[100, 200]], np.zeros((2, 3)))
     f = compute_features(car, drv.lines, circuit)[:, drv._columns]
     assert f.shape == (2, len(policy_inputs())) and np.isfinite(f).all()
+
+
+def test_an_ensemble_drives_with_its_members_mean_action(bundle, demos, tmp_path):
+    import shutil
+
+    ens = tmp_path / "ens"
+    for name in ("a", "b"):
+        shutil.copytree(bundle, ens / name)
+    (ens / "ensemble.json").write_text('{"kind": "promod.ensemble", "members": ["a", "b"]}', encoding="utf-8")
+    members = load_model(ens)
+    assert len(members) == 2 and is_model(ens) and resolve_model(ens) == ens
+    single, pair = load_bundle(bundle).policy(), PolicyEnsemble([m.policy() for m in members])
+    single.reset(3)
+    pair.reset(3)
+    x = np.random.default_rng(0).normal(size=(3, len(policy_inputs())))
+    for _ in range(5):
+        assert_allclose(pair.step(x), single.step(x), rtol=1e-6, atol=1e-7)  # identical members
+    circuit = builtin(TRACK)
+    (td,) = track_demos(Dataset.open(demos), "smooth", {TRACK: circuit})
+    check_driver(ProModDriver(ens, td.target, circuit), SingleTrack(load_preset("av21")), circuit, batch=2)
+    (ens / "ensemble.json").write_text('{"kind": "promod.ensemble", "members": []}', encoding="utf-8")
+    with pytest.raises(ModelError, match="non-empty 'members'"):
+        load_model(ens)

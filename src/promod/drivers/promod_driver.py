@@ -10,13 +10,15 @@ across laps, as a driver's does; only the line is drawn anew at the start line.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 import numpy as np
 
 from promod._types import FloatArray
 from promod.errors import ModelError
 from promod.lapsim.qss import SpeedProfile
-from promod.model.bundle import Bundle, load_bundle
+from promod.model.bundle import Bundle
+from promod.model.ensemble import PolicyEnsemble, load_model
 from promod.model.demonstrations import input_columns
 from promod.model.features import car_state_from_state, compute_features
 from promod.model.target_lines import TargetLines
@@ -37,8 +39,9 @@ class ProModDriver:
 
     Parameters
     ----------
-    bundle : Bundle or path
-        The trained policy (`promod train`); its `extra` holds the feature settings.
+    bundle : Bundle, sequence of Bundle, or path
+        The trained policy (`promod train`), or an ensemble's members (their mean action); a
+        path may be a bundle or an ensemble directory (`model.ensemble`).
     target : TargetTrajectory
         The track's global target trajectory (fitted on demonstrations, generalized, adapted).
     circuit : Circuit
@@ -47,9 +50,16 @@ class ProModDriver:
         Draw a line per car and lap (True, ProMoD); False: every car follows the mean line.
     """
 
-    def __init__(self, bundle: Bundle | str | os.PathLike[str], target: TargetTrajectory, circuit: Circuit,
-                 *, sample_lines: bool = True) -> None:  # fmt: skip
-        self.bundle = bundle if isinstance(bundle, Bundle) else load_bundle(bundle)
+    def __init__(self, bundle: Bundle | Sequence[Bundle] | str | os.PathLike[str], target: TargetTrajectory,
+                 circuit: Circuit, *, sample_lines: bool = True) -> None:  # fmt: skip
+        if isinstance(bundle, Bundle):
+            members = [bundle]
+        elif isinstance(bundle, (str, os.PathLike)):
+            members = load_model(bundle)
+        else:
+            members = list(bundle)
+        self.members: list[Bundle] = members
+        self.bundle = members[0]
         self.preview_times = tuple(float(t) for t in self.bundle.extra.get("preview_times", ()))
         if not self.preview_times:
             raise ModelError(f"{self.bundle.path}: config.json has no preview_times; retrain the bundle")
@@ -64,7 +74,7 @@ class ProModDriver:
         self.target = target
         self.circuit = circuit
         self.sample_lines = sample_lines
-        self.policy = self.bundle.policy()
+        self.policy = members[0].policy() if len(members) == 1 else PolicyEnsemble([m.policy() for m in members])
         mean = target.mean_lines()
         self.mean_line: TargetLines = mean
         self.line_n, self.speed_profile = _start_line(mean, circuit)

@@ -23,7 +23,7 @@ from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, driving_line_map
 from promod.evaluate.report import Report, write_atomic
-from promod.model.bundle import load_bundle
+from promod.model.ensemble import load_model
 from promod.model.demonstrations import dataset_circuits
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import simulate_laps
@@ -87,7 +87,8 @@ def evaluate_model(
         "lap_time_ratio", "line_rms_m", "line_std_ratio", "action_similarity": {"steer",
         "throttle", "brake"}, "laps", "trained_on", "real_time_factor"}.
     """
-    bundle = load_bundle(model)
+    members = load_model(model)
+    bundle = members[0]
     driver = driver or bundle.extra.get("driver")
     dataset = Dataset.open(demos)
     if driver not in dataset.drivers:
@@ -104,7 +105,7 @@ def evaluate_model(
         if len(demo_laps) < 2:
             raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {track!r}")
         target = TargetTrajectory.fit(demo_laps, circuit, driver=driver, track=track)
-        pm = ProModDriver(bundle, target, circuit)
+        pm = ProModDriver(members, target, circuit)
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=np.random.default_rng(seeds[i]))
         wall = time.perf_counter() - t0

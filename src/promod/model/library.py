@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from promod.errors import ModelError
-from promod.model.bundle import is_bundle, load_bundle
+from promod.model.ensemble import is_model, load_model
 
 __all__ = ["BUNDLE_DIR", "MODEL_ORDER", "resolve_model", "shipped_models"]
 
@@ -22,11 +22,11 @@ MODEL_ORDER = ("smooth",)
 
 def shipped_models() -> list[dict[str, Any]]:
     """[{"name", "driver", "path"}, ...] of the shipped bundles, the default first."""
-    found = sorted(p.name for p in BUNDLE_DIR.iterdir() if is_bundle(p)) if BUNDLE_DIR.is_dir() else []
+    found = sorted(p.name for p in BUNDLE_DIR.iterdir() if is_model(p)) if BUNDLE_DIR.is_dir() else []
     ordered = [n for n in MODEL_ORDER if n in found] + [n for n in found if n not in MODEL_ORDER]
     out = []
     for name in ordered:
-        bundle = load_bundle(BUNDLE_DIR / name)
+        bundle = load_model(BUNDLE_DIR / name)[0]
         out.append({"name": name, "driver": bundle.extra.get("driver"), "path": str(BUNDLE_DIR / name)})
     return out
 
@@ -42,7 +42,8 @@ def resolve_model(spec: str | os.PathLike[str] | None) -> Path:
         if m["name"] == os.fspath(spec):
             return Path(m["path"])
     path = Path(spec)
-    if not is_bundle(path):
+    if not is_model(path):
         names = ", ".join(m["name"] for m in models) or "none"
-        raise ModelError(f"{path}: not a model bundle (no manifest.json of kind promod.policy); shipped: {names}")
+        raise ModelError(f"{path}: not a model bundle (no manifest.json of kind promod.policy, no ensemble.json); "
+                         f"shipped: {names}")
     return path
