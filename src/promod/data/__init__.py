@@ -1,10 +1,11 @@
 """Demonstration data: the schema, the Parquet store, the simulator adapter and log importers.
 
 A dataset is a directory of hive-partitioned Parquet (driver, track) with a manifest, written
-atomically (`write_dataset`) and read by selection (`Dataset.open(path).laps(...)`); the schema
+atomically (`write_dataset`; `fsync_tree` and `replace_dir` publish any artifact directory) and read by selection (`Dataset.open(path).laps(...)`); the schema
 (one row per sample at control rate, SI units) is documented in `SCHEMA.md`.
 """
 
+from promod.data._atomic import fsync_tree, replace_dir
 from promod.data.adapters import lap_records_from_sim
 from promod.data.importers import import_log, load_mapping, read_log
 from promod.data.records import LapData, LapRecord
@@ -33,10 +34,12 @@ __all__ = [
     "LapRecord",
     "conform_table",
     "dataset_info",
+    "fsync_tree",
     "import_log",
     "lap_records_from_sim",
     "load_mapping",
     "read_log",
+    "replace_dir",
     "schema_markdown",
     "write_dataset",
 ]

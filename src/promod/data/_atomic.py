@@ -43,10 +43,10 @@ def _fsync_dir(path: str | Path) -> None:
 
 
 def replace_dir(src: Path, dst: Path) -> None:
-    """Move directory src to dst, replacing a dataset at dst atomically where the OS allows."""
+    """Move directory src to dst, replacing a directory at dst atomically where the OS allows."""
     if not (dst.exists() or dst.is_symlink()):
         os.rename(src, dst)
-    elif exchange(src, dst):  # src now holds the old dataset
+    elif exchange(src, dst):  # src now holds the old directory
         shutil.rmtree(src, ignore_errors=True)
     else:
         old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:12]}")

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from promod import __version__
+from promod.data import fsync_tree, replace_dir
 from promod.errors import ConfigError, ModelError
 from promod.model.policy import NumpyPolicy, PolicyConfig, RecurrentPolicy
 from promod.model.train import TrainResult
@@ -187,8 +188,8 @@ def save_bundle(
             (tmp / name).write_text(texts[name], encoding="utf-8")
         _plot_curves(result.curves, result.best_epoch, tmp / "curves.png")
         (tmp / "manifest.json").write_text(texts["manifest.json"], encoding="utf-8")
-        _fsync_tree(tmp)
-        _replace_dir(tmp, path)
+        fsync_tree(tmp)
+        replace_dir(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -302,26 +303,3 @@ def _plot_curves(curves: Mapping[str, Sequence[float]], best_epoch: int, out: Pa
     ax.legend()
     fig.tight_layout()
     fig.savefig(out, format="png")
-
-
-def _fsync_tree(root: Path) -> None:
-    for dirpath, _, files in os.walk(root):
-        for name in [*files, "."]:
-            fd = os.open(os.path.join(dirpath, name), os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            except OSError:  # pragma: no cover - directories on some file systems
-                pass
-            finally:
-                os.close(fd)
-
-
-def _replace_dir(src: Path, dst: Path) -> None:
-    """Rename src to dst; an existing dst is moved aside first and removed after."""
-    if not (dst.exists() or dst.is_symlink()):
-        os.rename(src, dst)
-        return
-    old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:12]}")
-    os.rename(dst, old)
-    os.rename(src, dst)
-    shutil.rmtree(old, ignore_errors=True)
