@@ -46,6 +46,14 @@ def _user_errors():
         raise typer.Exit(2) from None
 
 
+def _progress(as_json: bool):
+    """A transient progress bar on stderr (none with --json or when stderr is not a terminal)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
+                    transient=True, disable=as_json or not _err.is_terminal)  # fmt: skip
+
+
 def _emit(data: Any, as_json: bool, title: str = "") -> None:
     if as_json:
         sys.stdout.write(json.dumps(data, indent=2) + "\n")
@@ -133,16 +141,11 @@ def demos_generate(
 ) -> None:
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
     built-in circuits)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from promod.drivers.personas import persona_names
     from promod.evaluate.demonstrations import generate_demonstrations
     from promod.track import builtin_names
 
-    with _user_errors(), Progress(
-        TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
-        transient=True, disable=as_json or not _err.is_terminal,
-    ) as bar:
+    with _user_errors(), _progress(as_json) as bar:
         task = bar.add_task("demonstrations", total=1.0)
         result = generate_demonstrations(
             out,
@@ -156,6 +159,38 @@ def demos_generate(
 
 def _names(csv: str) -> list[str]:
     return [x.strip() for x in csv.split(",") if x.strip()]
+
+
+@demos_app.command("dagger")
+def demos_dagger(
+    out: Annotated[Path, typer.Option(help="Dataset directory to write.")],
+    demos: Annotated[Path, typer.Option(help="The reference driver's demonstrations (target trajectories).")],
+    model: Annotated[str, typer.Option(help="Model that drives: a bundle, an ensemble or a shipped name.")] = "",
+    tracks: Annotated[str, typer.Option(help="Comma-separated tracks of the demonstrations.")] = "",
+    laps: Annotated[int, typer.Option(min=1, help="Laps per track.")] = 20,
+    expert_share: Annotated[float, typer.Option(
+        min=0.0, max=1.0, help="Share of the reference driver's inputs blended into the model's.")] = 0.3,
+    track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Record DAgger laps: a trained model drives, its reference driver's commands in the
+    states it reaches are the labels (add them to training with a second --demos)."""
+    from promod.data import Dataset
+    from promod.evaluate.dagger import generate_dagger
+    from promod.model.library import resolve_model
+
+    with _user_errors(), _progress(as_json) as bar:
+        task = bar.add_task("DAgger laps", total=1.0)
+        result = generate_dagger(
+            out, model=resolve_model(model or None), demos=demos,
+            tracks=_names(tracks) or Dataset.open(demos).tracks, laps=laps, expert_share=expert_share,
+            preset=preset, seed=seed, track_files=track_file, overwrite=overwrite,
+            progress=lambda label, f: bar.update(task, description=label, completed=f),
+        )
+    _emit(result, as_json, "DAgger laps")
 
 
 @demos_app.command("info")
@@ -249,7 +284,8 @@ def drive(
 
 @app.command()
 def train(
-    demos: Annotated[Path, typer.Option(help="Demonstration dataset directory.")],
+    demos: Annotated[list[Path], typer.Option(
+        help="Demonstration dataset directory; repeat to add more laps (DAgger rounds).")],
     driver: Annotated[str, typer.Option(help="Driver whose laps to learn.")],
     out: Annotated[Path, typer.Option(help="Model bundle directory to write.")],
     tracks: Annotated[str, typer.Option(help="Comma-separated tracks (default: all).")] = "",
@@ -263,8 +299,6 @@ def train(
     as_json: JsonOpt = False,
 ) -> None:
     """Train a driver's ProMoD policy on demonstrations (resumes an interrupted run)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from promod.model.policy import PolicyConfig
     from promod.model.training import train_driver
 
@@ -274,8 +308,7 @@ def train(
                   if v is not None}  # fmt: skip
         if limits:
             cfg = PolicyConfig.from_dict(cfg.model_dump() | limits)
-        with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
-                      transient=True, disable=as_json or not _err.is_terminal) as bar:  # fmt: skip
+        with _progress(as_json) as bar:
             task = bar.add_task("features", total=cfg.max_epochs)
 
             def epoch(e: int, tl: float, vl: float) -> None:

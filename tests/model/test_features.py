@@ -17,6 +17,7 @@ from promod.model.features import (
     CAR_FIELDS,
     FEATURE_NAMES,
     CarState,
+    LiveFeatures,
     car_state_from_lap,
     car_state_from_state,
     compute_features,
@@ -338,11 +339,13 @@ class RecordingDriver:
     def reset(self, batch, *, rng):
         self.inner.reset(batch, rng=rng)
         self.prev = np.zeros((batch, 3))
-        self.rows = []
+        self.rows, self.fast_rows = [], []
+        self.fast = LiveFeatures(batch, np.arange(len(FEATURE_NAMES)), fields=self.fields)
 
     def act(self, obs):
         car = car_state_from_state(obs.state, obs.s, obs.n, self.prev, fields=self.fields)
         self.rows.append(compute_features(car, self.target, obs.circuit))
+        self.fast_rows.append(self.fast(obs.state, obs.s, obs.n, self.prev, self.target, obs.circuit).copy())
         u = self.inner.act(obs)
         self.prev = np.array(u, dtype=float)
         return u
@@ -366,6 +369,8 @@ def test_live_features_equal_recorded_features(track, tmp_path):
     res = simulate_laps(car_model, driver, track, batch=2, laps=1,
                         criteria=FailureCriteria(max_lap_time=3.0), rng=np.random.default_rng(3))  # fmt: skip
     live = np.stack(driver.rows, axis=1)  # (B, K, F)
+    # the closed loop's buffered path (`LiveFeatures`, what ProModDriver runs) is the same kernel
+    np.testing.assert_array_equal(np.stack(driver.fast_rows, axis=1), live)
     records = lap_records_from_sim(res, session="s", driver="baseline", track=track,
                                    vehicle="av21", setup_id="base")  # fmt: skip
     laps = Dataset.open(write_dataset(tmp_path / "demo", records, {"seeds": [3]})).laps()

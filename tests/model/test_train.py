@@ -110,9 +110,10 @@ class Interrupt(Exception):
     pass
 
 
-def test_resume_equals_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("noise", [0.0, 0.5], ids=["clean", "input-noise"])
+def test_resume_equals_uninterrupted_run(tmp_path, noise):
     laps = memory_laps(2, n=4, T=150)
-    cfg = PolicyConfig(**{**SMALL, "windows_per_epoch": 12, "seq_len": 40}, max_epochs=3)
+    cfg = PolicyConfig(**{**SMALL, "windows_per_epoch": 12, "seq_len": 40}, max_epochs=3, input_noise=noise)
     whole = train_policy(laps, tmp_path / "a", cfg)
 
     def stop_after_two(epoch, *_):
@@ -135,6 +136,18 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     with pytest.raises(ModelError, match="other training data"):
         train_policy(laps[:3], tmp_path / "b", cfg)
     assert not [p for p in (tmp_path / "b").iterdir() if p.name != CHECKPOINT_NAME]
+
+
+def test_input_noise_perturbs_training_inputs_only(tmp_path):
+    """Noise on the training windows raises the training loss of the same weights' path, and
+    leaves validation (whole clean laps) as the judge."""
+    laps = memory_laps(3, n=8, T=150)
+    cfg = PolicyConfig(**{**SMALL, "windows_per_epoch": 24, "seq_len": 40}, max_epochs=4)
+    clean = train_policy(laps, tmp_path / "a", cfg)
+    noisy = train_policy(laps, tmp_path / "b", cfg.model_copy(update={"input_noise": 1.0}))
+    assert clean.val_laps == noisy.val_laps  # the same split
+    assert noisy.curves["train_loss"][0] > clean.curves["train_loss"][0]
+    assert all(np.isfinite(noisy.curves["val_loss"]))
 
 
 def test_time_limit_stops_and_a_larger_one_continues(tmp_path):

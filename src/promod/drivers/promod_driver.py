@@ -15,12 +15,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from promod._types import FloatArray
+from promod.drivers._promod_kernels import commands
 from promod.errors import ModelError
 from promod.lapsim.qss import SpeedProfile
 from promod.model.bundle import Bundle
-from promod.model.ensemble import PolicyEnsemble, load_model
 from promod.model.demonstrations import input_columns
-from promod.model.features import car_state_from_state, compute_features
+from promod.model.ensemble import PolicyEnsemble, load_model
+from promod.model.features import LiveFeatures
 from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim.driver import Observation
@@ -85,6 +86,8 @@ class ProModDriver:
         self.lines = self._draw(batch)
         self.laps_started = np.zeros(batch, dtype=np.int64)
         self.policy.reset(batch)
+        self._features = LiveFeatures(batch, self._columns, preview_times=self.preview_times,
+                                      v_min=self.v_min)  # fmt: skip
         self._prev = np.zeros((batch, 3))
         self._out = np.zeros((batch, 3))
         self._t_prev: float | None = None
@@ -103,25 +106,19 @@ class ProModDriver:
         self.lines = TargetLines(self.lines.s, self.lines.length, x, y, v)
 
     def act(self, obs: Observation) -> FloatArray:
-        crossed = np.flatnonzero(obs.lap > self.laps_started)
-        if crossed.size:
-            self.laps_started[crossed] = obs.lap[crossed]
-            self._new_laps(crossed)
-        car = car_state_from_state(obs.state, obs.s, obs.n, self._prev)
-        f = compute_features(car, self.lines, obs.circuit, preview_times=self.preview_times, v_min=self.v_min)
-        x = f[:, self._columns]
+        crossed = obs.lap > self.laps_started
+        if crossed.any():
+            cars = np.flatnonzero(crossed)
+            self.laps_started[cars] = obs.lap[cars]
+            self._new_laps(cars)
+        x = self._features(obs.state, obs.s, obs.n, self._prev, self.lines, obs.circuit)
         if self._t_prev is None or obs.t <= self._t_prev:  # a new run: the driver settles in first
             self.policy.reset(x.shape[0])
             for _ in range(WARM_UP_STEPS):
                 self.policy.step(x)
         self._t_prev = obs.t
-        a = self.policy.step(x)
-        out = self._out
-        out[:] = a
-        np.nan_to_num(out, copy=False, nan=0.0)
-        np.clip(out[:, 1:], 0.0, 1.0, out=out[:, 1:])
-        self._prev[:] = out
-        return out
+        commands(self.policy.step(x), self._out, self._prev)
+        return self._out
 
 
 def _start_line(mean: TargetLines, circuit: Circuit) -> tuple[FloatArray, SpeedProfile]:

@@ -11,8 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,11 +22,14 @@ from promod.data import lap_records_from_sim, write_dataset
 from promod.drivers.personas import persona_names
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError
-from promod.sim import simulate_laps
-from promod.track import builtin_names, load_track
+from promod.sim import Driver, simulate_laps
+from promod.track import Circuit, builtin_names, load_track
 from promod.vehicle import SingleTrack, load_preset
 
 STINT_LAPS = 5  # consecutive laps per simulated car
+
+#: Who drives while a reference driver's commands are recorded: (reference driver, circuit) → driver.
+Executor = Callable[[ReferenceDriver, Circuit], Driver]
 
 
 def generate_demonstrations(
@@ -38,6 +42,9 @@ def generate_demonstrations(
     seed: int = 0,
     overwrite: bool = False,
     disturbance: float = 0.0,
+    executor: Executor | None = None,
+    stint_laps: int = STINT_LAPS,
+    manifest_extra: Mapping[str, Any] | None = None,
     progress: Callable[[str, float], None] | None = None,
 ) -> dict:
     """Drive `laps` laps per driver and track and write them as a dataset at `out`.
@@ -49,6 +56,11 @@ def generate_demonstrations(
     laps : laps per (driver, track), ≥ 1.
     disturbance : std [rad] of a steering-wheel disturbance the drivers correct while recording
         (`ReferenceDriver.disturbance`; training data for a policy), 0 for none.
+    executor : called with the reference driver and the circuit, returns the driver that
+        drives the cars while the reference driver's commands are recorded as the labels
+        (`drivers.blend.BlendedDriver`: DAgger); None: the reference driver drives.
+    stint_laps : consecutive laps per simulated car.
+    manifest_extra : more entries for the dataset's manifest (how its laps were driven).
     progress : called with a label and the fraction of pairs done (0..1).
 
     Returns
@@ -67,7 +79,7 @@ def generate_demonstrations(
     params = load_preset(preset)
     model = SingleTrack(params)
     seeds = np.random.SeedSequence(seed).spawn(len(drivers) * len(circuits))
-    cars = math.ceil(laps / STINT_LAPS)
+    cars = math.ceil(laps / stint_laps)
     records, pairs = [], len(drivers) * len(circuits)
     for i, (driver, circuit) in enumerate((d, c) for d in drivers for c in circuits):
         if progress is not None:
@@ -75,9 +87,11 @@ def generate_demonstrations(
         ref = ReferenceDriver(driver, model, circuit)
         ref.record_aims = True
         ref.disturbance = disturbance
-        result = simulate_laps(model, ref, circuit, batch=cars, laps=min(laps, STINT_LAPS),
+        at_wheel = ref if executor is None else executor(ref, circuit)
+        result = simulate_laps(model, at_wheel, circuit, batch=cars, laps=min(laps, stint_laps),
                                rng=np.random.default_rng(seeds[i]))
-        pair = lap_records_from_sim(result, session=f"{driver}@{circuit.name}", driver=driver,
+        session = f"{driver}@{circuit.name}" + ("" if executor is None else "-learner")
+        pair = lap_records_from_sim(result, session=session, driver=driver,
                                     track=circuit, vehicle=preset, setup_id="default")
         records += _first_laps(_with_aims(pair, result, ref), laps)
     if progress is not None:
@@ -94,8 +108,8 @@ def generate_demonstrations(
                         for c, t in zip(circuits, tracks, strict=True)},
         "laps_per_pair": laps,
         "disturbance_rad": disturbance,
-        "stint_laps": STINT_LAPS,
-    }
+        "stint_laps": stint_laps,
+    } | dict(manifest_extra or {})
     path = write_dataset(out, records, manifest, overwrite=overwrite)
     return {
         "path": str(path),
@@ -132,5 +146,5 @@ def _with_aims(records: list, result, ref: ReferenceDriver) -> list:
 
 
 def _first_laps(records: list, laps: int) -> list:
-    """The first `laps` recorded laps in stint order (stints of STINT_LAPS from car 0 on)."""
+    """The first `laps` recorded laps in stint order (the stints from car 0 on)."""
     return sorted(records, key=lambda r: (r.session, r.lap))[:laps]

@@ -369,3 +369,29 @@ def features_batch(
                         v_min, out, lp_col)  # fmt: skip
         if p_col >= 0:
             _perception(car, b, c, sn, c_rows, c_ds, c_len, out, p_col)
+
+
+@njit(cache=True)
+def live_batch(
+    state, state_cols, s, n, prev, t_rows, t_ds, t_len, preview, v_min, c_rows, c_ds, c_len,
+    columns, car, f, x,
+):  # fmt: skip
+    """One closed-loop step in one call: pack B cars into car (B, N_CAR), all features into
+    f (B, F) by `features_batch`, and f's `columns` into x (B, len(columns)).
+
+    state_cols : (C_S,) state column of x … gear (-1: absent, NaN); prev : (B, 3) commands.
+    """
+    nb = state.shape[0]
+    for b in range(nb):
+        for k in range(C_S):
+            j = state_cols[k]
+            car[b, k] = state[b, j] if j >= 0 else np.nan
+        car[b, C_S] = s[b]
+        car[b, C_N] = n[b]
+        for k in range(3):
+            car[b, C_PREV_STEER + k] = prev[b, k]
+    n_lp = N_LP_NOW + N_PER_PREVIEW * preview.shape[0]
+    features_batch(car, t_rows, t_ds, t_len, preview, v_min, c_rows, c_ds, c_len, f, 0, n_lp)
+    for b in range(nb):
+        for k in range(columns.shape[0]):
+            x[b, k] = f[b, columns[k]]

@@ -18,18 +18,30 @@ import numpy as np
 from promod.data import Dataset
 from promod.data.records import LapData
 from promod.errors import DataError, ModelError
-from promod.model.features import DEFAULT_PREVIEW_TIMES, car_state_from_lap, compute_features, feature_names
+from promod.model.features import (
+    DEFAULT_PREVIEW_TIMES,
+    car_state_from_lap,
+    compute_features,
+    feature_names,
+)
 from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
-__all__ = ["TrackDemos", "dataset_circuits", "input_columns", "lap_sequence", "aim_line", "policy_inputs", "track_demos"]
+__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
 
 #: Features the policy does not read by default: the previous actions. With them a network fits
 #: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
 #: never learns to answer the car's state; in the closed loop its first wrong command persists
 #: and the car leaves the track within a second. The recurrent state carries its memory instead.
 NOT_INPUTS = ("prev_steer", "prev_throttle", "prev_brake")
+
+
+#: Seconds cut from the end of a failed lap: there the car is already lost (sliding off, spinning)
+#: and what the driver commands cannot save it.
+FAILED_TAIL_S = 1.0
+#: Shortest sequence [samples] worth keeping from a failed lap (a couple of seconds).
+MIN_SEQUENCE = 200
 
 
 def policy_inputs(preview_times: Sequence[float] = DEFAULT_PREVIEW_TIMES) -> tuple[str, ...]:
@@ -46,9 +58,10 @@ def input_columns(inputs: Sequence[str], preview_times: Sequence[float]) -> np.n
     return np.array([names.index(n) for n in inputs], dtype=np.int64)
 
 
-def dataset_circuits(dataset: Dataset, tracks: Sequence[str], track_files: Sequence[str] = ()) -> dict[str, Circuit]:
-    """The circuit of each track: built in, a CSV the dataset's manifest names (`track_specs`,
-    written by `promod demos generate`), or one of `track_files` whose stem is the track."""
+def dataset_track_specs(dataset: Dataset, tracks: Sequence[str], track_files: Sequence[str] = ()) -> dict[str, str]:
+    """Where each track's circuit comes from: its built-in name, a CSV the dataset's manifest
+    names (`track_specs`, written by `promod demos generate`), or one of `track_files` whose
+    stem is the track."""
     specs = dict(dataset.manifest.get("track_specs", {}))
     for f in track_files:
         specs[Path(f).stem] = str(f)
@@ -58,8 +71,13 @@ def dataset_circuits(dataset: Dataset, tracks: Sequence[str], track_files: Seque
         if spec is None or (spec != track and not Path(spec).is_file()):
             raise DataError(f"{dataset.path}: track {track!r} is not built in and no CSV of it is known; "
                             "pass its file with --track-file")
-        out[track] = load_track(spec)
+        out[track] = spec
     return out
+
+
+def dataset_circuits(dataset: Dataset, tracks: Sequence[str], track_files: Sequence[str] = ()) -> dict[str, Circuit]:
+    """The circuit of each track (`dataset_track_specs`)."""
+    return {t: load_track(spec) for t, spec in dataset_track_specs(dataset, tracks, track_files).items()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,13 +98,15 @@ class TrackDemos:
     sequences: list[tuple[str, np.ndarray, np.ndarray]]
 
 
-def aim_line(lap: LapData, circuit: Circuit, s_grid: np.ndarray) -> TargetLines | None:
+def aim_line(lap: LapData, circuit: Circuit, s_grid: np.ndarray, fill: TargetLines | None = None) -> TargetLines | None:
     """The line and speed the driver aimed at on this lap (batch 1, on `s_grid`), from the
     lap's aim columns; None when the lap has none (an imported log).
 
     A reference driver's car is always a little off its aim (delay, lag, motor noise), and its
     commands correct that: against the aim the labels hold those corrections, against the lap's
     own path (its reconstruction) the offsets are ~0 and the network never learns to correct.
+    A failed lap aimed only as far as it got: past that, the line is `fill` (batch 1 on
+    `s_grid`, e.g. the track's mean line), so that previews near the end look at a real line.
     """
     ax, ay, av = (np.asarray(getattr(lap, k), dtype=float) for k in ("aim_x", "aim_y", "aim_v"))
     ok = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(av) & (av > 0.0)
@@ -98,6 +118,11 @@ def aim_line(lap: LapData, circuit: Circuit, s_grid: np.ndarray) -> TargetLines 
     n_g = np.interp(s_grid, s, n, period=circuit.length)
     v_g = np.interp(s_grid, s, v, period=circuit.length)
     x, y, _ = circuit.to_cartesian(s_grid, n_g)
+    if fill is not None and not lap.completed:
+        lap_s = np.asarray(lap.s, dtype=float)
+        reached = (lap_s[ok][-1] - lap_s[0]) % circuit.length  # the car got no further than its last sample
+        rest = np.mod(np.asarray(s_grid) - lap_s[0], circuit.length) > reached
+        x, y, v_g = np.where(rest, fill.x[0], x), np.where(rest, fill.y[0], y), np.where(rest, fill.v[0], v_g)
     return TargetLines(np.asarray(s_grid, dtype=float), float(circuit.length), x[None], y[None], v_g[None])
 
 
@@ -110,9 +135,12 @@ def lap_sequence(lap: LapData, target_line, circuit: Circuit) -> tuple[np.ndarra
 
 def track_demos(
     dataset: Dataset, driver: str, circuits: Mapping[str, Circuit], *, tracks: Sequence[str] | None = None,
-    spacing: float | None = None,
+    spacing: float | None = None, targets: Mapping[str, TargetTrajectory] | None = None,
 ) -> list[TrackDemos]:
     """Target trajectories and training sequences of `driver` on each of `tracks`.
+
+    Completed laps, and failed laps that recorded where the driver aimed (DAgger data, see
+    `evaluate.dagger`) up to FAILED_TAIL_S before the failure.
 
     Parameters
     ----------
@@ -123,6 +151,9 @@ def track_demos(
     tracks : track names, default all of the driver's tracks in the dataset.
     spacing : float, m, optional
         ProMP basis spacing (default `target_trajectory.DEFAULT_SPACING`).
+    targets : mapping of track name to TargetTrajectory, optional
+        Target trajectories to use instead of fitting them on this dataset's laps (those of the
+        demonstrations, when this dataset holds DAgger laps).
     """
     if driver not in dataset.drivers:
         raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
@@ -131,17 +162,33 @@ def track_demos(
     for track in names:
         if track not in circuits:
             raise DataError(f"{dataset.path}: no circuit for track {track!r}")
-        laps = dataset.laps(driver=driver, track=track, completed=True)
-        if not laps:
-            raise DataError(f"{dataset.path}: driver {driver!r} has no completed lap on {track!r}")
+        laps = dataset.laps(driver=driver, track=track)
+        done = [lap for lap in laps if lap.completed]
         circuit = circuits[track]
-        kw = {} if spacing is None else {"spacing": spacing}
-        target = TargetTrajectory.fit(laps, circuit, driver=driver, track=track, **kw)
-        own = target.reconstruct(laps)
-        seqs = []
-        for i, lap in enumerate(laps):
-            line = aim_line(lap, circuit, target.s)
-            f, a = lap_sequence(lap, line if line is not None else own.take(i), circuit)
+        if targets is not None and track in targets:
+            target = targets[track]
+        elif done:
+            kw = {} if spacing is None else {"spacing": spacing}
+            target = TargetTrajectory.fit(done, circuit, driver=driver, track=track, **kw)
+        else:
+            raise DataError(f"{dataset.path}: driver {driver!r} has no completed lap on {track!r}")
+        own = target.reconstruct(done) if done else None
+        mean = target.mean_lines()
+        seqs, k_done = [], -1
+        for lap in laps:
+            k_done += lap.completed
+            line = aim_line(lap, circuit, target.s, fill=mean)
+            if line is None and not lap.completed:
+                continue  # a failed lap without aims: no line to learn against
+            if line is None:
+                line = own.take(k_done)
+            f, a = lap_sequence(lap, line, circuit)
+            if not lap.completed:
+                t = np.asarray(lap.t, dtype=float)
+                keep = t <= t[-1] - FAILED_TAIL_S
+                if keep.sum() < MIN_SEQUENCE:
+                    continue
+                f, a = f[keep], a[keep]
             seqs.append((f"{track}/{lap.session}/{lap.lap}", f, a))
         out.append(TrackDemos(track, target, seqs))
     return out

@@ -35,6 +35,7 @@ __all__ = [
     "CAR_FIELDS",
     "FEATURE_NAMES",
     "CarState",
+    "LiveFeatures",
     "car_state_from_lap",
     "car_state_from_observation_arrays",
     "car_state_from_state",
@@ -286,3 +287,66 @@ def compute_features(
     if np.dtype(dtype) != np.float32:
         raise ModelError(f"dtype must be float64 or float32, got {dtype}")
     return out.astype(np.float32)
+
+
+class LiveFeatures:
+    """`compute_features` of B cars every control step, with the Python work done once.
+
+    At batch 64 the features kernel takes ~50 µs, while building a `CarState`, checking target
+    and circuit and selecting the policy's columns took as long again in numpy calls. This keeps
+    the buffers and the checked kernel inputs, re-checks only when the lines or the circuit
+    change, and runs one compiled call (`live_batch`: the same kernel as `compute_features`,
+    so the same values) per step.
+
+    Parameters
+    ----------
+    batch : int
+        B, the number of cars.
+    columns : ndarray of int, shape (K,)
+        The columns of `compute_features` wanted (e.g. the policy's inputs).
+    preview_times, v_min, fields
+        As in `compute_features` and `car_state_from_state`.
+    """
+
+    def __init__(self, batch: int, columns: np.ndarray, *,
+                 preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES,
+                 v_min: float = DEFAULT_V_MIN, fields: tuple[str, ...] = STATE_FIELDS) -> None:  # fmt: skip
+        missing = [f for f in _REQUIRED_STATE if f not in fields]
+        if missing:
+            raise ModelError(f"state fields {fields} lack {missing}")
+        self._preview = _preview_array(tuple(preview_times))
+        self._v_min = check_v_min(v_min)
+        n_features = K.N_LP_NOW + K.N_PER_PREVIEW * self._preview.size + K.N_P
+        self._columns = np.ascontiguousarray(columns, dtype=np.int64)
+        if self._columns.ndim != 1 or np.any((self._columns < 0) | (self._columns >= n_features)):
+            raise ModelError(f"columns must be indices below {n_features}, got {columns}")
+        self._state_cols = np.array([fields.index(f) if f in fields else -1 for f in _FROM_STATE])
+        self._n_state = len(fields)
+        self._car = np.empty((batch, K.N_CAR))
+        self._f = np.empty((batch, n_features))
+        self._x = np.empty((batch, self._columns.size))
+        self._target: TargetLines | None = None
+        self._circuit: Circuit | None = None
+
+    def __call__(self, state: FloatArray, s: FloatArray, n: FloatArray, prev_actions: FloatArray,
+                 target: TargetLines, circuit: Circuit) -> FloatArray:  # fmt: skip
+        """Features `columns` of B cars, shape (B, K), from the arguments of
+        `car_state_from_state` and `compute_features`. The array is a buffer that the next
+        call overwrites."""
+        if target is not self._target or circuit is not self._circuit:
+            self._bind(target, circuit)
+        nb = self._car.shape[0]
+        if (state.shape != (nb, self._n_state) or s.shape != (nb,) or n.shape != (nb,)
+                or prev_actions.shape != (nb, 3)):  # fmt: skip
+            raise ModelError(f"LiveFeatures of {nb} cars: state {state.shape}, s {s.shape}, "
+                             f"n {n.shape}, prev_actions {prev_actions.shape}")  # fmt: skip
+        geo, crows = self._geo, self._crows
+        K.live_batch(state, self._state_cols, s, n, prev_actions, geo.rows, geo.ds, geo.length,
+                     self._preview, self._v_min, crows.rows, crows.ds, crows.length,
+                     self._columns, self._car, self._f, self._x)  # fmt: skip
+        return self._x
+
+    def _bind(self, target: TargetLines, circuit: Circuit) -> None:
+        probe = CarState._from_packed(np.empty((self._car.shape[0], K.N_CAR)))
+        self._geo, self._crows = check_target(probe, target, circuit)
+        self._target, self._circuit = target, circuit

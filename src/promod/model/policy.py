@@ -96,6 +96,10 @@ class PolicyConfig(BaseModel):
         1e-6, gt=0, description="features with training std below this are only centred"
     )
     loss_weights: LossWeights = Field(default_factory=LossWeights)
+    input_noise: float = Field(
+        0.0, ge=0, description="std of white noise added to training inputs, in feature stds: a network "
+        "that cannot lean on sample-to-sample detail answers the car's fast motions with less gain",
+    )
 
     @model_validator(mode="after")
     def _burn_in_below_seq_len(self) -> PolicyConfig:

@@ -34,7 +34,7 @@ _CHECKPOINT_FORMAT = 1
 # fields that may change between an interrupted run and its resumption (they do not alter the
 # optimisation path up to the epoch reached)
 _RESUMABLE = frozenset({"max_epochs", "time_limit_s", "patience", "min_delta", "threads"})
-_SPLIT, _INIT, _WINDOWS = 0, 1, 2  # independent random streams under the seed
+_SPLIT, _INIT, _WINDOWS, _NOISE = 0, 1, 2, 3  # independent random streams under the seed
 _VAL_CHUNK = 64  # laps per validation forward pass: per-step overhead dominates small batches
 
 Sequences = Sequence[tuple[str, np.ndarray, np.ndarray]]
@@ -390,11 +390,14 @@ def _train_epoch(
 ) -> float:  # fmt: skip
     module.train()
     laps, starts = windows.draw(epoch)
+    noise = torch.Generator().manual_seed(int(np.random.default_rng([config.seed, _NOISE, epoch]).integers(2**62)))
     total, count = 0.0, 0.0
     for a in range(0, laps.size, config.batch_size):
         x, y, mask = windows.batch(
             laps[a : a + config.batch_size], starts[a : a + config.batch_size]
         )
+        if config.input_noise > 0.0:
+            x = x + config.input_noise * module.feature_std.to(x.dtype) * torch.randn(x.shape, generator=noise)
         pred, _ = module(x)
         loss, n = policy_loss(pred, y, mask, config)
         opt.zero_grad(set_to_none=True)

@@ -19,7 +19,12 @@ from promod import __version__
 from promod.data import Dataset
 from promod.errors import DataError
 from promod.model.bundle import save_bundle
-from promod.model.demonstrations import dataset_circuits, input_columns, policy_inputs, track_demos
+from promod.model.demonstrations import (
+    dataset_circuits,
+    input_columns,
+    policy_inputs,
+    track_demos,
+)
 from promod.model.features import DEFAULT_PREVIEW_TIMES
 from promod.model.local_path import DEFAULT_V_MIN
 from promod.model.policy import PolicyConfig
@@ -29,7 +34,7 @@ __all__ = ["train_driver"]
 
 
 def train_driver(
-    demos: str | Path,
+    demos: str | Path | Sequence[str | Path],
     driver: str,
     out: str | Path,
     *,
@@ -44,8 +49,11 @@ def train_driver(
 
     Parameters
     ----------
-    tracks : track names to train on (default: all of the driver's tracks in the dataset).
-    holdout : tracks left out of training (a leave-one-track-out run).
+    demos : dataset directory, or several: the first holds the demonstrations (they give each
+        track's target trajectory), the others more laps of the driver, e.g. DAgger rounds
+        (`evaluate.dagger`) on some of its tracks.
+    tracks : track names to train on (default: all of the driver's tracks in the first dataset).
+    holdout : tracks left out of training (a leave-one-track-out run), in every dataset.
     config : PolicyConfig, optional
     track_files : CSV files of tracks that are neither built in nor named in the manifest.
     progress : called after each epoch with (epoch, train_loss, val_loss).
@@ -57,7 +65,11 @@ def train_driver(
         "samples", "tracks", "path"}; time_s is the whole run (features and training).
     """
     t0 = time.perf_counter()
-    dataset = Dataset.open(demos)
+    paths = [Path(demos)] if isinstance(demos, (str, Path)) else [Path(d) for d in demos]
+    if not paths:
+        raise DataError("no demonstration dataset given")
+    datasets = [Dataset.open(p) for p in paths]
+    dataset = datasets[0]
     names = list(tracks) if tracks is not None else dataset.tracks
     unknown = [t for t in list(names) + list(holdout) if t not in dataset.tracks]
     if unknown:
@@ -68,11 +80,18 @@ def train_driver(
     circuits = dataset_circuits(dataset, names, track_files)
     inputs = policy_inputs()
     cols = input_columns(inputs, DEFAULT_PREVIEW_TIMES)
-    seqs = [(lap_id, f[:, cols], a) for d in track_demos(dataset, driver, circuits, tracks=names)
-            for lap_id, f, a in d.sequences]  # fmt: skip
+    demos_ = track_demos(dataset, driver, circuits, tracks=names)
+    targets = {d.track: d.target for d in demos_}
+    seqs = [(lap_id, f[:, cols], a) for d in demos_ for lap_id, f, a in d.sequences]
+    for k, more in enumerate(datasets[1:], start=1):
+        own = [t for t in names if t in more.tracks and driver in more.drivers]
+        for d in track_demos(more, driver, circuits, tracks=own, targets=targets):
+            seqs += [(f"{k}:{lap_id}", f[:, cols], a) for lap_id, f, a in d.sequences]
     manifest = {
-        "dataset": str(Path(demos).resolve()),
+        "dataset": str(paths[0].resolve()),
         "dataset_manifest": {k: dataset.manifest.get(k) for k in ("generator", "seed", "vehicle")},
+        "more_datasets": [{"path": str(p.resolve()), "dagger": d.manifest.get("dagger")}
+                          for p, d in zip(paths[1:], datasets[1:], strict=True)],
         "driver": driver,
         "tracks": names,
         "holdout": list(holdout),

@@ -1,0 +1,77 @@
+"""DAgger data: ProMoD drives, its reference driver labels the states it reaches.
+
+A ProMoD policy trained on its teacher's laps drifts, in the closed loop, into states the teacher
+never visited (a steering oscillation, a hairpin entered metres off the line) and fails there.
+Here the trained model drives each track with a share of the reference driver's inputs blended
+in (`drivers.blend.BlendedDriver`), and the reference driver's own commands in those states are
+recorded as the labels: a dataset in the demonstrations' format, which a next training adds to
+the demonstrations (`promod train --demos DEMOS --demos DAGGER`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from promod.data import Dataset
+from promod.drivers.blend import BlendedDriver
+from promod.drivers.promod_driver import ProModDriver
+from promod.drivers.reference import ReferenceDriver
+from promod.errors import ConfigError, DataError
+from promod.evaluate.demonstrations import generate_demonstrations
+from promod.model.demonstrations import dataset_track_specs
+from promod.model.ensemble import load_model
+from promod.model.target_trajectory import TargetTrajectory
+from promod.track import Circuit
+
+__all__ = ["DAGGER_STINT_LAPS", "generate_dagger"]
+
+#: Laps per car: a learner's failure ends its car's run, so short stints lose fewer laps.
+DAGGER_STINT_LAPS = 2
+
+
+def generate_dagger(
+    out: Path,
+    *,
+    model: str | Path,
+    demos: str | Path,
+    tracks: Sequence[str],
+    laps: int,
+    expert_share: float = 0.3,
+    driver: str | None = None,
+    preset: str = "av21",
+    seed: int = 0,
+    track_files: Sequence[str] = (),
+    overwrite: bool = False,
+    progress: Callable[[str, float], None] | None = None,
+) -> dict[str, Any]:
+    """Record `laps` laps per track driven by `model` with `expert_share` of the reference
+    driver's inputs, labelled with the reference driver's commands, as a dataset at `out`.
+
+    `demos` holds the reference driver's demonstrations: they give each track's target
+    trajectory, the lines ProMoD samples, as in `promod evaluate`. Returns what
+    `generate_demonstrations` returns.
+    """
+    if not 0.0 <= expert_share <= 1.0:
+        raise ConfigError(f"--expert-share must lie in [0, 1], got {expert_share}")
+    members = load_model(model)
+    driver = driver or members[0].extra.get("driver")
+    dataset = Dataset.open(demos)
+    if driver not in dataset.drivers:
+        raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
+    specs = dataset_track_specs(dataset, tracks, track_files)
+
+    def learner_at_wheel(ref: ReferenceDriver, circuit: Circuit) -> BlendedDriver:
+        demo_laps = dataset.laps(driver=driver, track=circuit.name, completed=True)
+        if len(demo_laps) < 2:
+            raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {circuit.name!r}")
+        target = TargetTrajectory.fit(demo_laps, circuit, driver=driver, track=circuit.name)
+        return BlendedDriver(ref, ProModDriver(members, target, circuit), expert_share)
+
+    dagger = {"model": str(Path(model).resolve()), "demos": str(Path(demos).resolve()), "expert_share": expert_share}
+    return generate_demonstrations(
+        out, drivers=[driver], tracks=[specs[t] for t in tracks], laps=laps, preset=preset, seed=seed,
+        overwrite=overwrite, executor=learner_at_wheel, stint_laps=DAGGER_STINT_LAPS,
+        manifest_extra={"dagger": dagger}, progress=progress,
+    )
