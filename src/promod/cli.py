@@ -137,6 +137,8 @@ def demos_generate(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
     disturbance: Annotated[float, typer.Option(
         min=0.0, help="Steering disturbance [rad] the drivers correct (policy training data).")] = 0.0,
+    pedal_disturbance: Annotated[float, typer.Option(
+        min=0.0, max=0.5, help="Relative pedal-gain disturbance the drivers correct (speed errors).")] = 0.0,
     as_json: JsonOpt = False,
 ) -> None:
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
@@ -152,6 +154,7 @@ def demos_generate(
             drivers=_names(drivers) or list(persona_names()),
             tracks=_names(tracks) or builtin_names(),
             laps=laps, preset=preset, seed=seed, overwrite=overwrite, disturbance=disturbance,
+            pedal_disturbance=pedal_disturbance,
             progress=lambda label, f: bar.update(task, description=label, completed=f),
         )
     _emit(result, as_json, "demonstrations")

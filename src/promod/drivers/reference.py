@@ -542,9 +542,12 @@ class ReferenceDriver:
         self._aim = np.full((batch, 3), np.nan)
         self._aim_log: list[tuple[float, FloatArray, FloatArray]] = []
         self._kick = np.zeros(batch)
+        self._pedal_kick = np.zeros(batch)
         self._applied = np.zeros((batch, 3))
         if self.disturbance > 0.0:  # its own stream: without a disturbance the run is unchanged
             self._kick_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
+        if self.pedal_disturbance > 0.0:
+            self._pedal_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
         self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
                            self._pos, self._out, self._aim)  # fmt: skip
 
@@ -559,6 +562,10 @@ class ReferenceDriver:
     #: Laskey et al. 2017). 0: none.
     disturbance: float = 0.0
     disturbance_time: float = 0.3
+    #: Pedal disturbance [std of a relative gain]: the car gets throttle·(1 + k) and brake·(1 − k)
+    #: (k of the same correlation time), so it arrives a little too fast or too slow and the
+    #: driver's speed corrections become labels too. 0: none.
+    pedal_disturbance: float = 0.0
 
     def aims(self, car: int, t: FloatArray) -> FloatArray:
         """Where car `car` aimed at run times t [s] (its act calls), shape (len(t), 3): x, y [m]
@@ -608,13 +615,20 @@ class ReferenceDriver:
             for b in np.flatnonzero(due):
                 self._draw_lap(int(b), int(self._next_lap[b] % 2))
                 self._next_lap[b] += 1
-        if self.disturbance <= 0.0:
+        if self.disturbance <= 0.0 and self.pedal_disturbance <= 0.0:
             return self._out
         a = self._dt / self.disturbance_time
-        self._kick += -a * self._kick + self.disturbance * np.sqrt(2.0 * a) * self._kick_rng.standard_normal(self._batch)
-        self._applied[:] = self._out
-        self._applied[:, 0] += self._kick
-        return self._applied
+        out = self._applied
+        out[:] = self._out
+        if self.disturbance > 0.0:
+            self._kick += -a * self._kick + self.disturbance * np.sqrt(2.0 * a) * self._kick_rng.standard_normal(self._batch)
+            out[:, 0] += self._kick
+        if self.pedal_disturbance > 0.0:
+            k = self._pedal_kick
+            k += -a * k + self.pedal_disturbance * np.sqrt(2.0 * a) * self._pedal_rng.standard_normal(self._batch)
+            out[:, 1] = np.clip(out[:, 1] * (1.0 + k), 0.0, 1.0)
+            out[:, 2] = np.clip(out[:, 2] * (1.0 - k), 0.0, 1.0)
+        return out
 
 
 def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:

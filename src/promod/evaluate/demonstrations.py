@@ -9,9 +9,9 @@ reproduce the dataset.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ def generate_demonstrations(
     seed: int = 0,
     overwrite: bool = False,
     disturbance: float = 0.0,
+    pedal_disturbance: float = 0.0,
     executor: Executor | None = None,
     stint_laps: int = STINT_LAPS,
     manifest_extra: Mapping[str, Any] | None = None,
@@ -56,6 +57,8 @@ def generate_demonstrations(
     laps : laps per (driver, track), ≥ 1.
     disturbance : std [rad] of a steering-wheel disturbance the drivers correct while recording
         (`ReferenceDriver.disturbance`; training data for a policy), 0 for none.
+    pedal_disturbance : std of a relative pedal gain the drivers correct while recording
+        (`ReferenceDriver.pedal_disturbance`), 0 for none.
     executor : called with the reference driver and the circuit, returns the driver that
         drives the cars while the reference driver's commands are recorded as the labels
         (`drivers.blend.BlendedDriver`: DAgger); None: the reference driver drives.
@@ -87,6 +90,7 @@ def generate_demonstrations(
         ref = ReferenceDriver(driver, model, circuit)
         ref.record_aims = True
         ref.disturbance = disturbance
+        ref.pedal_disturbance = pedal_disturbance
         at_wheel = ref if executor is None else executor(ref, circuit)
         result = simulate_laps(model, at_wheel, circuit, batch=cars, laps=min(laps, stint_laps),
                                rng=np.random.default_rng(seeds[i]))
@@ -108,6 +112,7 @@ def generate_demonstrations(
                         for c, t in zip(circuits, tracks, strict=True)},
         "laps_per_pair": laps,
         "disturbance_rad": disturbance,
+        "pedal_disturbance": pedal_disturbance,
         "stint_laps": stint_laps,
     } | dict(manifest_extra or {})
     path = write_dataset(out, records, manifest, overwrite=overwrite)
