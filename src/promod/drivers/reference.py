@@ -621,14 +621,19 @@ class ReferenceDriver:
         out = self._applied
         out[:] = self._out
         if self.disturbance > 0.0:
-            self._kick += -a * self._kick + self.disturbance * np.sqrt(2.0 * a) * self._kick_rng.standard_normal(self._batch)
+            _ou_step(self._kick, a, self.disturbance, self._kick_rng)
             out[:, 0] += self._kick
         if self.pedal_disturbance > 0.0:
-            k = self._pedal_kick
-            k += -a * k + self.pedal_disturbance * np.sqrt(2.0 * a) * self._pedal_rng.standard_normal(self._batch)
+            k = _ou_step(self._pedal_kick, a, self.pedal_disturbance, self._pedal_rng)
             out[:, 1] = np.clip(out[:, 1] * (1.0 + k), 0.0, 1.0)
             out[:, 2] = np.clip(out[:, 2] * (1.0 - k), 0.0, 1.0)
         return out
+
+
+def _ou_step(x: FloatArray, a: float, std: float, gen: np.random.Generator) -> FloatArray:
+    """One step of an Ornstein-Uhlenbeck process of stationary std `std`, in place: a = dt/τ."""
+    x += -a * x + std * np.sqrt(2.0 * a) * gen.standard_normal(x.size)
+    return x
 
 
 def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:

@@ -20,9 +20,8 @@ from promod.drivers.promod_driver import ProModDriver
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError, DataError
 from promod.evaluate.demonstrations import generate_demonstrations
-from promod.model.demonstrations import dataset_track_specs
+from promod.model.demonstrations import dataset_track_specs, demonstrated_target
 from promod.model.ensemble import load_model
-from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit
 
 __all__ = ["DAGGER_STINT_LAPS", "generate_dagger"]
@@ -63,10 +62,7 @@ def generate_dagger(
     specs = dataset_track_specs(dataset, tracks, track_files)
 
     def learner_at_wheel(ref: ReferenceDriver, circuit: Circuit) -> BlendedDriver:
-        demo_laps = dataset.laps(driver=driver, track=circuit.name, completed=True)
-        if len(demo_laps) < 2:
-            raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {circuit.name!r}")
-        target = TargetTrajectory.fit(demo_laps, circuit, driver=driver, track=circuit.name)
+        _, target = demonstrated_target(dataset, driver, circuit)
         return BlendedDriver(ref, ProModDriver(members, target, circuit), expert_share)
 
     dagger = {"model": str(Path(model).resolve()), "demos": str(Path(demos).resolve()), "expert_share": expert_share}

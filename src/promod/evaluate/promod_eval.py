@@ -18,14 +18,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from promod.data import Dataset
-from promod.data.records import LapData
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, driving_line_map
 from promod.evaluate.report import Report, write_atomic
+from promod.model.demonstrations import dataset_circuits, demonstrated_target
 from promod.model.ensemble import load_model
-from promod.model.demonstrations import dataset_circuits
-from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import simulate_laps
 from promod.sim.results import LapResult
 from promod.track import Circuit
@@ -101,10 +99,7 @@ def evaluate_model(
     shown: dict[str, tuple] = {}
     for i, track in enumerate(tracks):
         circuit = circuits[track]
-        demo_laps: list[LapData] = dataset.laps(driver=driver, track=track, completed=True)
-        if len(demo_laps) < 2:
-            raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {track!r}")
-        target = TargetTrajectory.fit(demo_laps, circuit, driver=driver, track=track)
+        demo_laps, target = demonstrated_target(dataset, driver, circuit)
         pm = ProModDriver(members, target, circuit)
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=np.random.default_rng(seeds[i]))

@@ -28,7 +28,7 @@ from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
-__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
+__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "demonstrated_target", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
 
 #: Features the policy does not read by default: the previous actions. With them a network fits
 #: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
@@ -78,6 +78,15 @@ def dataset_track_specs(dataset: Dataset, tracks: Sequence[str], track_files: Se
 def dataset_circuits(dataset: Dataset, tracks: Sequence[str], track_files: Sequence[str] = ()) -> dict[str, Circuit]:
     """The circuit of each track (`dataset_track_specs`)."""
     return {t: load_track(spec) for t, spec in dataset_track_specs(dataset, tracks, track_files).items()}
+
+
+def demonstrated_target(dataset: Dataset, driver: str, circuit: Circuit) -> tuple[list[LapData], TargetTrajectory]:
+    """The driver's completed laps on `circuit` (its name is the track's) and the target
+    trajectory fitted on them: the lines ProMoD samples there (`promod evaluate`, DAgger)."""
+    laps = dataset.laps(driver=driver, track=circuit.name, completed=True)
+    if len(laps) < 2:
+        raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {circuit.name!r}")
+    return laps, TargetTrajectory.fit(laps, circuit, driver=driver, track=circuit.name)
 
 
 @dataclass(frozen=True, eq=False)
