@@ -18,6 +18,7 @@ from promod.model.demonstrations import (
     NOT_INPUTS,
     aim_line,
     dataset_circuits,
+    fit_target,
     input_columns,
     lap_sequence,
     policy_inputs,
@@ -26,6 +27,7 @@ from promod.model.demonstrations import (
 from promod.model.features import FEATURE_NAMES, car_state_from_state, compute_features
 from promod.model.ensemble import PolicyEnsemble, is_model, load_model
 from promod.model.library import resolve_model, shipped_models
+from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import FailureCriteria, check_driver, simulate_laps
 from promod.track import builtin
 from promod.vehicle import SingleTrack, load_preset
@@ -94,6 +96,30 @@ def test_training_sequences_follow_each_lap_own_line(demos):
     assert aim_line(bare, circuits[TRACK], td.target.s) is None
     with pytest.raises(DataError, match="no laps of driver 'nobody'"):
         track_demos(ds, "nobody", circuits)
+
+
+def test_target_is_fitted_on_the_lines_the_driver_aimed_at(demos):
+    """A reference lap records its aim: the target is fitted on it, not on the path driven (which
+    runs inside the aim at the hairpin's apex); a log without aims falls back to its paths."""
+    ds = Dataset.open(demos)
+    circuit = dataset_circuits(ds, ds.tracks)[TRACK]
+    laps = ds.laps(driver="smooth", track=TRACK, completed=True)
+    target = fit_target(laps, circuit, driver="smooth", track=TRACK)
+    driven = TargetTrajectory.fit(laps, circuit, driver="smooth", track=TRACK)
+    aims = [aim_line(lap, circuit, target.s) for lap in laps]
+    n_aim = np.mean([circuit.to_frenet(a.x[0], a.y[0])[1] for a in aims], axis=0)
+
+    def offsets(t):
+        m = t.mean_lines()
+        return circuit.to_frenet(m.x[0], m.y[0])[1]
+
+    apex = (target.s > 215.0) & (target.s < 240.0)  # halvorsund's left hairpin
+    assert np.max(np.abs(offsets(target) - n_aim)[apex]) < 0.2  # basis resolution in a 17 m hairpin
+    assert np.min(offsets(driven)[apex] - n_aim[apex]) > 0.3  # the car runs inside its aim there
+    v_aim = np.mean([a.v[0] for a in aims], axis=0)
+    assert_allclose(target.mean_lines().v[0], v_aim, rtol=0.03)
+    bare = [replace(lap, samples={k: v for k, v in lap.samples.items() if not k.startswith("aim_")}) for lap in laps]
+    assert_allclose(fit_target(bare, circuit, driver="smooth", track=TRACK).promp.mean, driven.promp.mean)
 
 
 def test_bundle_records_what_the_driver_needs(bundle):

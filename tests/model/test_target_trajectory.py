@@ -228,3 +228,28 @@ def test_lap_without_track_length_is_accepted(circle):
     tt = TargetTrajectory.fit([lap], circle)  # one lap: only the variance floor
     assert np.all(tt.promp.std(tt.s) < 0.05)
     assert tt.mean_lines().v[0] == pytest.approx(speed(tt.s, circle.length), rel=0.01)
+
+
+def test_fit_lines_gives_back_the_lines_and_their_speeds(tt, circle, spread):
+    """Lines with speeds (what a driver aimed at) fit the same distribution as laps driven on them."""
+    a, b, gain = spread
+    s = TargetTrajectory.grid(circle.length)
+    n = np.stack([offset(s, circle.length, a[i], b[i]) for i in range(a.size)])
+    x, y, _ = circle.to_cartesian(np.broadcast_to(s, n.shape), n)
+    v = gain[:, None] * speed(s, circle.length)[None]
+    fitted = TargetTrajectory.fit_lines(TargetLines(s, circle.length, x, y, v), circle, driver="ann")
+    assert fitted.track == circle.name and _same_line(fitted.mean_lines(), tt.mean_lines())
+    assert_allclose(fitted.mean_lines().v[0], gain.mean() * speed(s, circle.length), rtol=0.01)
+    # the spread of the lines is the spread of the laps driven on them
+    assert_allclose(fitted.promp.std(s), tt.promp.std(s), rtol=0.05, atol=2e-3)
+    with pytest.raises(DataError, match="at least 2 lines"):
+        TargetTrajectory.fit_lines(TargetLines(s, circle.length, x[:1], y[:1], v[:1]), circle, driver="ann")
+    with pytest.raises(ModelError, match="lines of a"):
+        from promod.track import builtin
+
+        TargetTrajectory.fit_lines(TargetLines(s, circle.length, x, y, v), builtin("halvorsund"), driver="ann")
+
+
+def _same_line(got: TargetLines, want: TargetLines) -> bool:
+    """Within 2 cm everywhere."""
+    return bool(np.max(np.hypot(got.x - want.x, got.y - want.y)) < 0.02)

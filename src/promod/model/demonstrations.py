@@ -1,10 +1,11 @@
 """From demonstration laps to what ProMoD learns: target trajectories and training sequences.
 
 Per track, the driver's completed laps give the track's global target trajectory (a ProMP over
-x, y, dt). Each lap is then described as ProMoD sees it while driving: its features relative to
-*its own* target line (the lap's ProMP reconstruction, the line the driver had in mind on that
-lap) with the driver's actions as labels. In the closed loop a line sampled from the same ProMP
-takes the reconstruction's place, so the network learns to follow a line, not one recording.
+x, y, dt, `fit_target`). Each lap is then described as ProMoD sees it while driving: its
+features relative to the line the driver had in mind on that lap (the aim a reference driver
+records, else the lap's own ProMP reconstruction) with the driver's actions as labels. In the
+closed loop a line sampled from the same ProMP takes its place, so the network learns to follow
+a line, not one recording.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
-__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "demonstrated_target", "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
+__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "demonstrated_target", "fit_target",
+           "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
 
 #: Features the policy does not read by default: the previous actions. With them a network fits
 #: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
@@ -86,7 +88,27 @@ def demonstrated_target(dataset: Dataset, driver: str, circuit: Circuit) -> tupl
     laps = dataset.laps(driver=driver, track=circuit.name, completed=True)
     if len(laps) < 2:
         raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {circuit.name!r}")
-    return laps, TargetTrajectory.fit(laps, circuit, driver=driver, track=circuit.name)
+    return laps, fit_target(laps, circuit, driver=driver, track=circuit.name)
+
+
+def fit_target(laps: Sequence[LapData], circuit: Circuit, *, driver: str, track: str, spacing: float | None = None) -> TargetTrajectory:
+    """The target trajectory of a driver's completed `laps`: fitted on the lines they aimed at
+    when every lap recorded its aim (a reference driver), else on the paths driven (a log).
+
+    The policy learns against the aim, and a car runs a little off its aim in the same way every
+    lap (1 m inside it at halvorsund's hairpin apex, 0.5 m/s slower on average). A target fitted
+    on the driven paths would carry that offset, and the policy would add it once more: 1 m past
+    the apex is off the track.
+    """
+    done = [lap for lap in laps if lap.completed]
+    kw = {} if spacing is None else {"spacing": spacing}
+    if len(done) >= 2:
+        s = TargetTrajectory.grid(float(circuit.length))
+        aims = [aim_line(lap, circuit, s) for lap in done]
+        if all(a is not None for a in aims):
+            lines = TargetLines(s, float(circuit.length), *(np.concatenate([getattr(a, k) for a in aims]) for k in "xyv"))
+            return TargetTrajectory.fit_lines(lines, circuit, driver=driver, track=track, **kw)
+    return TargetTrajectory.fit(done, circuit, driver=driver, track=track, **kw)
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,8 +199,7 @@ def track_demos(
         if targets is not None and track in targets:
             target = targets[track]
         elif done:
-            kw = {} if spacing is None else {"spacing": spacing}
-            target = TargetTrajectory.fit(done, circuit, driver=driver, track=track, **kw)
+            target = fit_target(done, circuit, driver=driver, track=track, spacing=spacing)
         else:
             raise DataError(f"{dataset.path}: driver {driver!r} has no completed lap on {track!r}")
         own = target.reconstruct(done) if done else None

@@ -147,14 +147,59 @@ class TargetTrajectory:
             raise ModelError(
                 f"target trajectory: ds_grid must be in (0, {length / 8:.1f}] m, got {ds_grid}"
             )
-        m = max(8, round(length / ds_grid))
-        s = np.arange(m) * (length / m)
+        s = cls.grid(length, ds_grid)
         demos = np.stack([_lap_on_grid(lap, s, length) for lap in done])
+        return cls._fit_grid(demos, s, length, spacing, ridge, shrinkage, floor, driver,
+                             circuit.name if track is None else track)  # fmt: skip
+
+    @classmethod
+    def fit_lines(
+        cls,
+        lines: TargetLines,
+        circuit: Circuit,
+        *,
+        driver: str,
+        track: str | None = None,
+        spacing: float = DEFAULT_SPACING,
+        ridge: float = 1e-6,
+        shrinkage: float = 0.1,
+        floor: float | Sequence[float] | None = None,
+    ) -> TargetTrajectory:
+        """Fit the target trajectory on lines with their speed profiles (e.g. the lines a
+        driver aimed at, `model.demonstrations.aim_line`), on their own grid `lines.s`.
+
+        dt_k is segment k's length over the mean of its two end speeds, so the lines' speeds
+        come back from the fitted distribution (`_lines` inverts this).
+        """
+        length = float(circuit.length)
+        if lines.batch < 2:
+            raise DataError(f"target trajectory on {circuit.name!r}: needs at least 2 lines, got {lines.batch}")
+        if not np.isclose(lines.length, length, rtol=LENGTH_TOL):
+            raise ModelError(
+                f"target trajectory: lines of a {lines.length:.1f} m lap on {circuit.name!r} "
+                f"({length:.1f} m)"
+            )
+        x, y, v = lines.x, lines.y, lines.v
+        seg = np.hypot(np.roll(x, -1, axis=1) - x, np.roll(y, -1, axis=1) - y)
+        dt = seg / (0.5 * (v + np.roll(v, -1, axis=1)))
+        demos = np.stack([x, y, dt], axis=2)
+        return cls._fit_grid(demos, lines.s.copy(), length, spacing, ridge, shrinkage, floor, driver,
+                             circuit.name if track is None else track)  # fmt: skip
+
+    @staticmethod
+    def grid(length: float, ds_grid: float = 2.0) -> FloatArray:
+        """The grid of s a fit uses: M = max(8, round(length / ds_grid)) points over [0, length)."""
+        m = max(8, round(length / ds_grid))
+        return np.arange(m) * (length / m)
+
+    @classmethod
+    def _fit_grid(cls, demos: FloatArray, s: FloatArray, length: float, spacing: float, ridge: float,
+                  shrinkage: float, floor, driver: str, track: str) -> TargetTrajectory:  # fmt: skip
         basis = Basis.with_spacing(length, spacing, periodic=True)
         promp = ProMP.fit(
             basis, demos, s=s, variables=VARIABLES, ridge=ridge, shrinkage=shrinkage, floor=floor
         )
-        return cls(promp, s, length, driver, circuit.name if track is None else track)
+        return cls(promp, s, length, driver, track)
 
     # ----------------------------------------------------------------------------- lines
 
