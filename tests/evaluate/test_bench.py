@@ -42,3 +42,5 @@ def test_bench_quick_json_has_the_promod_closed_loop():
     assert loop["batch"] == 64 and loop["real_time_factor"] > 0
     split = {f"us_per_step_{k}" for k in ("vehicle", "features", "policy", "other")}
     assert {"us_per_step", "steps", *split} <= set(loop)
+    shipped = info["closed_loop_promod_shipped"]  # the default model: an ensemble steps each member
+    assert shipped["model"] == "smooth" and shipped["members"] >= 1 and shipped["real_time_factor"] > 0

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,9 @@ from promod.lapsim.envelope import envelope_from_vehicle
 from promod.lines import driving_line
 from promod.model.bundle import Bundle
 from promod.model.demonstrations import policy_inputs
+from promod.model.ensemble import load_model
 from promod.model.features import DEFAULT_PREVIEW_TIMES, DEFAULT_V_MIN
+from promod.model.library import shipped_models
 from promod.model.policy import PolicyConfig, RecurrentPolicy
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import FailureCriteria, simulate_laps
@@ -91,13 +93,14 @@ class _Timed:
         return getattr(self._obj, attr)
 
 
-def synthetic_promod_driver(params, circuit, *, seed: int = 0) -> ProModDriver:
+def synthetic_promod_driver(params, circuit, *, seed: int = 0, members: Sequence[Bundle] | None = None) -> ProModDriver:
     """A ProMoD driver without shipped data: for speed, not for driving well.
 
     The target trajectory is fitted on two laps of the baseline driver; the policy is an
     untrained `RecurrentPolicy` (default `PolicyConfig`, weights from a seeded torch RNG) with
     the default inputs and a unit normalization, packed into an in-memory `Bundle`. Every step
-    costs what a trained bundle's does: same features, same network shape.
+    costs what a trained bundle's does: same features, same network shape. `members`: a trained
+    model's bundles (an ensemble costs one policy step per member) instead of the untrained one.
     """
     result = simulate_laps(SingleTrack(params), BaselineDriver(params, circuit), circuit, laps=2,
                            rng=np.random.default_rng(seed))  # fmt: skip
@@ -105,6 +108,8 @@ def synthetic_promod_driver(params, circuit, *, seed: int = 0) -> ProModDriver:
                                    vehicle="bench", setup_id="base")  # fmt: skip
     laps = [LapData(**r.meta, samples=r.samples) for r in records]
     target = TargetTrajectory.fit(laps, circuit)
+    if members is not None:
+        return ProModDriver(list(members), target, circuit)
     inputs = policy_inputs(DEFAULT_PREVIEW_TIMES)
     config = PolicyConfig(seed=seed)
     torch.manual_seed(seed)
@@ -116,7 +121,8 @@ def synthetic_promod_driver(params, circuit, *, seed: int = 0) -> ProModDriver:
     return ProModDriver(bundle, target, circuit)
 
 
-def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int) -> dict:
+def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int,
+                       members: Sequence[Bundle] | None = None) -> dict:  # fmt: skip
     """Real-time factor and per-step split of the ProMoD closed loop (`simulate_laps`).
 
     The untrained policy soon leaves the track, so the criteria end a car only at the time limit
@@ -126,7 +132,7 @@ def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int) -> 
     driver's `reset` (drawing each car's target line) is a one-off per run, reported apart as
     ``reset_s`` and left out of the per-step figures and the real-time factor.
     """
-    model, driver = SingleTrack(params), synthetic_promod_driver(params, circuit)
+    model, driver = SingleTrack(params), synthetic_promod_driver(params, circuit, members=members)
     dt = 1.0 / DEFAULT_CONTROL_HZ  # s, the control period simulate_laps runs at
     criteria = FailureCriteria(spin_sideslip=1e9, spin_min_speed=1e9, stall_speed=1e-9,
                                stall_time=1e9, max_lap_time=steps * dt)  # fmt: skip
@@ -186,8 +192,20 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "closed_loop_rtf_b64": closed_loop_rtf(params, circuits[0], 8 if quick else 64),
         "closed_loop_promod": closed_loop_promod(params, builtin("halvorsund"), 64,
                                                  200 if quick else 1000, 2 if quick else 3),
+        "closed_loop_promod_shipped": _shipped_promod(params, 200 if quick else 1000, 2 if quick else 3),
         "qss_ms_5km": 1e3 * qss,
         "line_s_per_circuit": statistics.median(line_times["mincurv"]),
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),
         "line_circuits": names,
     }
+
+
+def _shipped_promod(params, steps: int, repeat: int) -> dict | None:
+    """`closed_loop_promod` with the default shipped model (its members: an ensemble's cost), or
+    None when none is shipped."""
+    models = shipped_models()
+    if not models:
+        return None
+    members = load_model(models[0]["path"])
+    out = closed_loop_promod(params, builtin("halvorsund"), 64, steps, repeat, members=members)
+    return {"model": models[0]["name"], "members": len(members)} | out

@@ -17,6 +17,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from promod import __version__
 from promod.drivers.reference import ReferenceDriver
 from promod.data import lap_records_from_sim, write_dataset
+from promod.evaluate.demonstrations import with_aims
 from promod.evaluate.plots import action_traces, driving_line_map, gg_diagram, track_map
 from promod.evaluate.report import Report, write_atomic
 from promod.evaluate.promod_eval import evaluate_model
@@ -61,6 +62,7 @@ def run_demo(
         )
         bar.update(step, description=f"reference driver: {REFERENCE_LAPS} laps", completed=1.0)
         ref = ReferenceDriver(REFERENCE_PERSONA, SingleTrack(params), circuit)
+        ref.record_aims = True  # ProMoD's target trajectory is fitted on where it aimed
         ref_laps = simulate_laps(ref.model, ref, circuit, laps=REFERENCE_LAPS,
                                  rng=np.random.default_rng(seed))[0]
         bar.update(step, description=f"ProMoD: {PROMOD_LAPS} laps")
@@ -101,7 +103,7 @@ def _promod_run(out: Path, circuit, track: str | None, ref: ReferenceDriver, ref
         return None
     records = lap_records_from_sim([ref_laps], session=f"demo@{circuit.name}", driver=ref.persona.name,
                                    track=circuit, vehicle="av21", setup_id="default")  # fmt: skip
-    demos = write_dataset(out / "demos", records, {"generator": f"promod {__version__} demo", "seed": seed},
+    demos = write_dataset(out / "demos", with_aims(records, [ref_laps], ref), {"generator": f"promod {__version__} demo", "seed": seed},
                           overwrite=True)  # fmt: skip
     files = [track] if track and track not in builtin_names() else []  # a CSV track by its file
     results = evaluate_model(models[0]["path"], demos, tracks=[circuit.name], laps=PROMOD_LAPS, seed=seed,

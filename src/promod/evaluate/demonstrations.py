@@ -97,7 +97,7 @@ def generate_demonstrations(
         session = f"{driver}@{circuit.name}" + ("" if executor is None else "-learner")
         pair = lap_records_from_sim(result, session=session, driver=driver,
                                     track=circuit, vehicle=preset, setup_id="default")
-        records += _first_laps(_with_aims(pair, result, ref), laps)
+        records += _first_laps(with_aims(pair, result, ref), laps)
     if progress is not None:
         progress("writing dataset", 1.0)
     manifest = {
@@ -126,7 +126,7 @@ def generate_demonstrations(
     }
 
 
-def _with_aims(records: list, result, ref: ReferenceDriver) -> list:
+def with_aims(records: list, result, ref: ReferenceDriver) -> list:
     """The records with where the driver aimed at every sample (aim_x, aim_y, aim_v).
 
     Records come in car order, each car's laps in order (`lap_records_from_sim`); a lap's t
