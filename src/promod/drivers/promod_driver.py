@@ -127,8 +127,7 @@ def _start_line(mean: TargetLines, circuit: Circuit) -> tuple[FloatArray, SpeedP
     order = np.argsort(s_line)
     n = np.interp(circuit.s, s_line[order], n_line[order], period=circuit.length)
     v = mean.v[0]
-    seg = np.hypot(np.diff(mean.x[0], append=mean.x[0, :1]), np.diff(mean.y[0], append=mean.y[0, :1]))
-    dt = 2.0 * seg / (v + np.roll(v, -1))
+    seg, dt = (a[0] for a in mean.steps())
     t = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
     s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
     zeros = np.zeros_like(v)

@@ -61,6 +61,12 @@ class TargetLines:
     def ds(self) -> float:
         return self.length / self.s.shape[0]
 
+    def steps(self) -> tuple[FloatArray, FloatArray]:
+        """Chord length [m] from grid point k to k+1 of each line (periodic, the last closing to
+        the first) and the time [s] it takes at the mean of its two end speeds, each (B, M)."""
+        seg = np.hypot(np.roll(self.x, -1, axis=1) - self.x, np.roll(self.y, -1, axis=1) - self.y)
+        return seg, seg / (0.5 * (self.v + np.roll(self.v, -1, axis=1)))
+
     def take(self, index: np.ndarray | list[int] | int) -> TargetLines:
         """The lines of the given cars (an int keeps a batch of one)."""
         idx = np.atleast_1d(np.asarray(index))

@@ -179,10 +179,8 @@ class TargetTrajectory:
                 f"target trajectory: lines of a {lines.length:.1f} m lap on {circuit.name!r} "
                 f"({length:.1f} m)"
             )
-        x, y, v = lines.x, lines.y, lines.v
-        seg = np.hypot(np.roll(x, -1, axis=1) - x, np.roll(y, -1, axis=1) - y)
-        dt = seg / (0.5 * (v + np.roll(v, -1, axis=1)))
-        demos = np.stack([x, y, dt], axis=2)
+        _, dt = lines.steps()
+        demos = np.stack([lines.x, lines.y, dt], axis=2)
         return cls._fit_grid(demos, lines.s.copy(), length, spacing, ridge, shrinkage, floor, driver,
                              circuit.name if track is None else track)  # fmt: skip
 
