@@ -144,7 +144,7 @@ def demos_generate(
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
     built-in circuits)."""
     from promod.drivers.personas import persona_names
-    from promod.evaluate.demonstrations import generate_demonstrations
+    from promod.workflows.record_demos import generate_demonstrations
     from promod.track import builtin_names
 
     with _user_errors(), _progress(as_json) as bar:
@@ -182,7 +182,7 @@ def demos_dagger(
     """Record DAgger laps: a trained model drives, its reference driver's commands in the
     states it reaches are the labels (add them to training with a second --demos)."""
     from promod.data import Dataset
-    from promod.evaluate.dagger import generate_dagger
+    from promod.workflows.dagger import generate_dagger
     from promod.model.library import resolve_model
 
     with _user_errors(), _progress(as_json) as bar:
@@ -235,7 +235,7 @@ def laptime(
     as_json: JsonOpt = False,
 ) -> None:
     """Quasi-steady-state lap-time estimate on the racing line with the full envelope."""
-    from promod.evaluate.runs import lap_time_estimate
+    from promod.workflows.runs import lap_time_estimate
     from promod.track import load_track
     from promod.vehicle import load_preset
 
@@ -251,7 +251,7 @@ def line(
     as_json: JsonOpt = False,
 ) -> None:
     """Compute a driving line and write it as x_m,y_m rows."""
-    from promod.evaluate.runs import write_line
+    from promod.workflows.runs import write_line
     from promod.track import load_track
 
     with _user_errors():
@@ -269,7 +269,7 @@ def drive(
     as_json: JsonOpt = False,
 ) -> None:
     """Drive laps in closed loop and report lap times and failures."""
-    from promod.evaluate.runs import drive_laps, lap_summary
+    from promod.workflows.runs import drive_laps, lap_summary
     from promod.track import load_track
     from promod.vehicle import load_preset
 
@@ -303,7 +303,7 @@ def train(
 ) -> None:
     """Train a driver's ProMoD policy on demonstrations (resumes an interrupted run)."""
     from promod.model.policy import PolicyConfig
-    from promod.model.training import train_driver
+    from promod.workflows.training import train_driver
 
     with _user_errors():
         cfg = PolicyConfig.from_toml(config) if config is not None else PolicyConfig()
@@ -363,7 +363,7 @@ def bench(
     quick: Annotated[bool, typer.Option(help="Fewer repetitions and circuits.")] = False,
 ) -> None:
     """Speed benchmarks: vehicle kernel, closed loop, QSS, racing lines."""
-    from promod.evaluate.bench import run_benchmarks
+    from promod.workflows.bench import run_benchmarks
 
     with _user_errors():
         _emit(run_benchmarks(quick=quick), as_json, "benchmarks")
@@ -380,7 +380,7 @@ def demo(
     seed: SeedOpt = 0,
 ) -> None:
     """The main job: racing line, lap-time estimate and laps driven, as an HTML report."""
-    from promod.evaluate.demo import run_demo
+    from promod.workflows.demo import run_demo
 
     with _user_errors():
         summary = run_demo(out, track=track or None, preset=preset, laps=laps, seed=seed,

@@ -12,7 +12,7 @@ from promod.cli import app
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError, ModelError
-from promod.evaluate.demonstrations import generate_demonstrations
+from promod.workflows.record_demos import generate_demonstrations
 from promod.model.bundle import load_bundle
 from promod.model.demonstrations import (
     NOT_INPUTS,

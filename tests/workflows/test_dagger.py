@@ -12,7 +12,7 @@ from promod.cli import app
 from promod.data import Dataset
 from promod.drivers.blend import BlendedDriver
 from promod.drivers.reference import ReferenceDriver
-from promod.evaluate.demonstrations import generate_demonstrations
+from promod.workflows.record_demos import generate_demonstrations
 from promod.model.demonstrations import (
     FAILED_TAIL_S,
     aim_line,

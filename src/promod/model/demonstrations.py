@@ -171,7 +171,7 @@ def track_demos(
     """Target trajectories and training sequences of `driver` on each of `tracks`.
 
     Completed laps, and failed laps that recorded where the driver aimed (DAgger data, see
-    `evaluate.dagger`) up to FAILED_TAIL_S before the failure.
+    `workflows.dagger`) up to FAILED_TAIL_S before the failure.
 
     Parameters
     ----------

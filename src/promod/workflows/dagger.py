@@ -19,7 +19,7 @@ from promod.drivers.blend import BlendedDriver
 from promod.drivers.promod_driver import ProModDriver
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError, DataError
-from promod.evaluate.demonstrations import generate_demonstrations
+from promod.workflows.record_demos import generate_demonstrations
 from promod.model.demonstrations import dataset_track_specs, demonstrated_target
 from promod.model.ensemble import load_model
 from promod.track import Circuit

@@ -17,11 +17,11 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from promod import __version__
 from promod.drivers.reference import ReferenceDriver
 from promod.data import lap_records_from_sim, write_dataset
-from promod.evaluate.demonstrations import with_aims
+from promod.workflows.record_demos import with_aims
 from promod.evaluate.plots import action_traces, driving_line_map, gg_diagram, track_map
 from promod.evaluate.report import Report, write_atomic
 from promod.evaluate.promod_eval import evaluate_model
-from promod.evaluate.runs import drive_laps, lap_summary, line_estimate
+from promod.workflows.runs import drive_laps, lap_summary, line_estimate
 from promod.lapsim.envelope import vehicle_summary
 from promod.model.library import shipped_models
 from promod.sim import simulate_laps

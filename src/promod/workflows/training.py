@@ -51,7 +51,7 @@ def train_driver(
     ----------
     demos : dataset directory, or several: the first holds the demonstrations (they give each
         track's target trajectory), the others more laps of the driver, e.g. DAgger rounds
-        (`evaluate.dagger`) on some of its tracks.
+        (`workflows.dagger`) on some of its tracks.
     tracks : track names to train on (default: all of the driver's tracks in the first dataset).
     holdout : tracks left out of training (a leave-one-track-out run), in every dataset.
     config : PolicyConfig, optional
