@@ -301,4 +301,33 @@ def load_preset(name: str, setup: Setup | dict | None = None) -> VehicleParams:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: invalid TOML: {exc}") from None
+    data = _inherit(data, where, seen=(name,))
     return _validate(VehicleParams, data, where).with_setup(setup)
+
+
+def _inherit(data: dict[str, Any], where: str, *, seen: tuple[str, ...]) -> dict[str, Any]:
+    """A preset with `base = "<preset>"`: the base preset's tables, overridden field by field.
+
+    A changed car (less grip, less downforce, more power) is a few figures away from its base;
+    a full copy would drift from the base whenever a base figure is corrected. Only the figures
+    that differ are written (`[tire] lambda_mu_lat = ...`); every table of the base is kept,
+    and the result is validated as a whole. Bases may chain, but not in a circle.
+    """
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{where}: base must be a preset name, got {base!r}")
+    if base in seen:
+        raise ConfigError(f"{where}: base presets form a circle: {' -> '.join((*seen, base))}")
+    res = _PRESETS / f"{base}.toml"
+    if not res.is_file():
+        raise ConfigError(f"{where}: unknown base preset '{base}'; known: {', '.join(preset_names())}")
+    parent = _inherit(tomllib.loads(res.read_text(encoding="utf-8")), f"preset '{base}'", seen=(*seen, base))
+    merged = dict(parent)
+    for key, value in data.items():
+        if isinstance(value, dict) and isinstance(parent.get(key), dict):
+            merged[key] = {**parent[key], **value}
+        else:
+            merged[key] = value
+    return merged
