@@ -235,12 +235,12 @@ def laptime(
     as_json: JsonOpt = False,
 ) -> None:
     """Quasi-steady-state lap-time estimate on the racing line with the full envelope."""
-    from promod.workflows.runs import lap_time_estimate
+    from promod.workflows.runs import lap_time_summary
     from promod.track import load_track
     from promod.vehicle import load_preset
 
     with _user_errors():
-        _emit(lap_time_estimate(load_track(track), load_preset(preset), method=method), as_json)
+        _emit(lap_time_summary(load_track(track), load_preset(preset), method=method), as_json)
 
 
 @app.command()

@@ -44,8 +44,11 @@ def line_estimate(circuit: Circuit, params: VehicleParams, *, method: str = "min
     return LineEstimate(line, line_circuit, envelope, qss_lap(line_circuit, envelope))
 
 
-def lap_time_estimate(circuit: Circuit, params: VehicleParams, *, method: str = "mincurv") -> dict:
-    """Figures of `promod laptime`: QSS lap time and speed range on the `method` line."""
+def lap_time_summary(circuit: Circuit, params: VehicleParams, *, method: str = "mincurv") -> dict:
+    """Figures of `promod laptime`: QSS lap time and speed range on the `method` line.
+
+    A summary for printing; `promod.lapsim.lap_time_estimate` is the speed profile itself.
+    """
     est = line_estimate(circuit, params, method=method)
     return {
         "track": circuit.name,
