@@ -8,7 +8,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "promod"
 # rank of each package; a module may import packages of its own rank or lower
 LAYERS = {
-    "errors": 0, "_types": 0,
+    "errors": 0, "_types": 0, "_io": 0,
     "track": 1, "vehicle": 1,
     "lines": 2, "lapsim": 2,
     "data": 3, "promp": 4, "model": 5, "sim": 6, "drivers": 7,

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
-import promod.data._atomic as _atomic
+import promod._io as _atomic
 import promod.data.store as store
 from promod.data import FORMAT_VERSION, SAMPLE_FIELDS, Dataset, LapRecord, dataset_info, write_dataset
 from promod.errors import DataError
@@ -151,13 +151,14 @@ def _entries(parent: Path) -> list[str]:
 
 @pytest.mark.parametrize("stage", ["_write_parquet", "_write_manifest", "fsync_tree"])
 def test_failed_write_leaves_the_old_dataset(old, monkeypatch, stage):
-    real = getattr(store, stage)
+    module = _atomic if stage == "fsync_tree" else store
+    real = getattr(module, stage)
 
     def fail(*args, **kwargs):
         real(*args, **kwargs)  # do the work, then die, as a kill mid-write would
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(store, stage, fail)
+    monkeypatch.setattr(module, stage, fail)
     before = Dataset.open(old).table()
     with pytest.raises(KeyboardInterrupt):
         write_dataset(old, [make_lap(5)], MANIFEST, overwrite=True)

@@ -5,7 +5,7 @@ atomically (`write_dataset`; `fsync_tree` and `replace_dir` publish any artifact
 (one row per sample at control rate, SI units) is documented in `SCHEMA.md`.
 """
 
-from promod.data._atomic import fsync_tree, replace_dir
+from promod._io import fsync_tree, replace_dir
 from promod.data.adapters import lap_records_from_sim
 from promod.data.importers import import_log, load_mapping, read_log
 from promod.data.records import LapData, LapRecord

@@ -12,21 +12,20 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import uuid
 from collections.abc import Iterable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
+from urllib.parse import quote, unquote
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.dataset as pads
+import pyarrow.parquet as pq
 
 from promod import __version__
-from promod.data._atomic import fsync_tree, replace_dir
+from promod._io import atomic_dir, check_target as _check_target, dumps_json
 from promod.data.records import LapData, LapRecord
 from promod.data.schema import (
     FORMAT_VERSION,
@@ -53,15 +52,13 @@ def check_target(path: str | os.PathLike[str], overwrite: bool) -> Path:
 
     Raises `DataError` if `path` exists and `overwrite` is false, or if it exists and is not a
     promod dataset (a directory with a manifest, or an empty directory): nothing else is replaced.
+    Writers call it before any work, so a refusal costs nothing.
     """
-    path = Path(path)
-    if path.exists() or path.is_symlink():
-        if not overwrite:
-            raise DataError(f"{path}: already exists; pass overwrite=True to replace it")
-        is_dataset = path.is_dir() and (path / MANIFEST_NAME).is_file()
-        if not (is_dataset or (path.is_dir() and not any(path.iterdir()))):
-            raise DataError(f"{path}: exists and is not a promod dataset; refusing to replace it")
-    return path
+    return _check_target(path, overwrite, kind="promod dataset", is_kind=_is_dataset, error=DataError)
+
+
+def _is_dataset(path: Path) -> bool:
+    return path.is_dir() and (path / MANIFEST_NAME).is_file()
 
 
 def write_dataset(
@@ -102,17 +99,9 @@ def write_dataset(
     path = check_target(path, overwrite)
     table = _collect(laps)
     full = _full_manifest(table, manifest, path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:12]}"
-    try:
-        tmp.mkdir()
+    with atomic_dir(path) as tmp:
         _write_parquet(table, tmp)
         _write_manifest(tmp, full)
-        fsync_tree(tmp)
-        replace_dir(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 
@@ -142,18 +131,28 @@ class Dataset:
             manifest = json.loads(mpath.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise DataError(f"{mpath}: unreadable manifest: {exc}") from None
-        version = manifest.get("format_version") if isinstance(manifest, dict) else None
+        if not isinstance(manifest, dict):
+            raise DataError(f"{mpath}: expected a JSON object, got {type(manifest).__name__}")
+        version = manifest.get("format_version")
         if not isinstance(version, int) or version > FORMAT_VERSION:
             raise DataError(
                 f"{mpath}: format_version {version!r} is not supported (this promod reads "
                 f"≤ {FORMAT_VERSION}); upgrade promod"
             )
-        arrow = pads.dataset(
-            path, format="parquet", partitioning=_PARTITIONING,
-            ignore_prefixes=[".", "_", MANIFEST_NAME],
-        )  # fmt: skip
+        for key in ("drivers", "tracks"):
+            names = manifest.get(key)
+            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+                raise DataError(f"{mpath}: '{key}' must be a list of names, got {names!r}; "
+                                "the manifest is damaged: regenerate the dataset")  # fmt: skip
+        try:
+            arrow = pads.dataset(
+                path, format="parquet", partitioning=_PARTITIONING,
+                ignore_prefixes=[".", "_", MANIFEST_NAME],
+            )  # fmt: skip
+        except (pa.ArrowException, OSError) as exc:
+            raise DataError(f"{path}: unreadable dataset: {_first_line(exc)}") from None
+        _check_parts(path, mpath, manifest, arrow.files)
         return cls(path, manifest, arrow)
-
     def __repr__(self) -> str:
         return f"Dataset({str(self.path)!r}, drivers={self.drivers}, tracks={self.tracks})"
 
@@ -190,10 +189,13 @@ class Dataset:
         # a dataset of an older format lacks the nullable columns added since (the aims): null
         have = set(self._arrow.schema.names)
         absent = [n for n in names if n not in have and SCHEMA.field(n).nullable]
-        table = self._arrow.to_table(columns=[n for n in names if n not in absent], filter=expr)
-        for n in absent:
-            table = table.append_column(SCHEMA.field(n), pa.nulls(table.num_rows, SCHEMA.field(n).type))
-        table = table.select(names).cast(pa.schema([SCHEMA.field(n) for n in names]))
+        try:
+            table = self._arrow.to_table(columns=[n for n in names if n not in absent], filter=expr)
+            for n in absent:
+                table = table.append_column(SCHEMA.field(n), pa.nulls(table.num_rows, SCHEMA.field(n).type))
+            table = table.select(names).cast(pa.schema([SCHEMA.field(n) for n in names]))
+        except (pa.ArrowException, OSError, ValueError) as exc:  # a part changed since open
+            raise DataError(f"{self.path}: unreadable dataset: {_first_line(exc)}") from None
         order = [(k, "ascending") for k in LAP_KEYS + ("t",) if k in names]
         return table.sort_by(order) if order else table
 
@@ -214,6 +216,42 @@ class Dataset:
             meta = {n: _scalar(cols[n][a]) for n in LAP_FIELDS}
             out.append(LapData(**meta, samples={n: cols[n][a:b] for n in SAMPLE_FIELDS}))
         return out
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _check_parts(path: Path, mpath: Path, manifest: dict[str, Any], files: Sequence[str]) -> None:
+    """Every Parquet part readable and in SCHEMA's columns, every (driver, track) of the manifest
+    with its part: `DataError` naming the file and the problem otherwise."""
+    required = [f.name for f in SCHEMA if not f.nullable]
+    found: set[tuple[str, str]] = set()
+    for name in files:
+        file = Path(name)
+        try:
+            schema = pq.read_schema(file)
+        except (pa.ArrowException, OSError) as exc:
+            why = _first_line(exc).rsplit("': ", 1)[-1].split(". ")[0]  # arrow names the file
+            raise DataError(f"{file}: not a readable Parquet part ({why}); the dataset is damaged: "
+                            "regenerate it") from None  # fmt: skip
+        # partition columns live in the directory names, not in the file
+        missing = [n for n in required if n not in schema.names and n not in ("driver", "track")]
+        if missing:
+            raise DataError(f"{file}: not a promod dataset part (no column {', '.join(missing[:3])}"
+                            f"{', ...' if len(missing) > 3 else ''}); regenerate the dataset")  # fmt: skip
+        keys = dict(seg.split("=", 1) for seg in file.parent.relative_to(path).parts if "=" in seg)
+        found.add((unquote(keys.get("driver", "")), unquote(keys.get("track", ""))))
+    laps = manifest.get("laps")
+    by = laps.get("by_driver_track") if isinstance(laps, dict) else None
+    by = by if isinstance(by, dict) else {}
+    expected = [(d, t) for d, row in by.items() if isinstance(row, dict) for t in row]
+    for drv, trk in expected:
+        if (drv, trk) not in found:
+            part = path / quote(f"driver={drv}", safe="=") / quote(f"track={trk}", safe="=")
+            raise DataError(f"{part}: missing; {mpath.name} lists laps of driver {drv!r} on {trk!r} "
+                            "but no Parquet part holds them: regenerate the dataset")  # fmt: skip
 
 
 def dataset_info(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -361,7 +399,7 @@ def _full_manifest(table: pa.Table, manifest: dict[str, Any], path: Path) -> dic
         laps={"total": int(bounds.size), "completed": int(done.sum()), "by_driver_track": by},
     )
     try:
-        json.dumps(full, allow_nan=False)
+        dumps_json(full)
     except (TypeError, ValueError) as exc:
         raise DataError(f"{path}: manifest is not JSON-serialisable: {exc}") from None
     return full
@@ -376,5 +414,5 @@ def _write_parquet(table: pa.Table, directory: Path) -> None:
 
 
 def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
-    text = json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False)
+    text = dumps_json(manifest, indent=2, sort_keys=True)
     (directory / MANIFEST_NAME).write_text(text + "\n", encoding="utf-8")
