@@ -422,3 +422,22 @@ def test_features_run_without_jit(track, rng, tmp_path):
                          env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=120)  # fmt: skip
     assert_allclose(np.array(json.loads(out.stdout)), want, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(want))
+
+
+def test_local_path_and_perception_do_not_import_their_caller():
+    # CarState lives below the feature modules (model/car_state.py); features.py re-exports it
+    import ast
+    from pathlib import Path
+
+    import promod.model.car_state as car_state
+    import promod.model.features as features
+
+    root = Path(car_state.__file__).parent
+    for name in ("local_path.py", "perception.py", "car_state.py"):
+        tree = ast.parse((root / name).read_text(encoding="utf-8"))
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert "promod.model.features" not in imported, name
+    for public in car_state.__all__:
+        assert getattr(features, public) is getattr(car_state, public)
+        assert public in features.__all__

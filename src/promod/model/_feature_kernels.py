@@ -13,7 +13,7 @@ given columns, allocate nothing, never raise: a non-finite car state gives NaN f
 import numpy as np
 from numba import njit
 
-#: Columns of the packed car array (see `promod.model.features.CarState`).
+#: Columns of the packed car array (see `promod.model.car_state.CarState`).
 CAR_FIELDS: tuple[str, ...] = (
     "x", "y", "psi", "vx", "vy", "r", "ax", "ay", "gear", "s", "n",
     "prev_steer", "prev_throttle", "prev_brake",

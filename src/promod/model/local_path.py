@@ -18,11 +18,11 @@ import numpy as np
 from promod._types import FloatArray
 from promod.errors import ModelError
 from promod.model import _feature_kernels as K
+from promod.model.car_state import CarState
 from promod.model.perception import CircuitRows, circuit_rows
 from promod.model.target_lines import TargetLines
 
 if TYPE_CHECKING:
-    from promod.model.features import CarState
     from promod.track import Circuit
 
 __all__ = [

@@ -8,16 +8,14 @@ the track, how the track bends here) (Löckel et al., "ProMoD: Perception").
 from __future__ import annotations
 
 import weakref
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from promod._types import FloatArray
 from promod.model import _feature_kernels as K
+from promod.model.car_state import CarState
 from promod.track import Circuit
-
-if TYPE_CHECKING:
-    from promod.model.features import CarState
 
 __all__ = ["PERCEPTION_NAMES", "CircuitRows", "circuit_rows", "perception_features"]
 
