@@ -13,6 +13,8 @@ given columns, allocate nothing, never raise: a non-finite car state gives NaN f
 import numpy as np
 from numba import njit
 
+from promod.track.frenet import PROJECT_WINDOW
+
 #: Columns of the packed car array (see `promod.model.car_state.CarState`).
 CAR_FIELDS: tuple[str, ...] = (
     "x", "y", "psi", "vx", "vy", "r", "ax", "ay", "gear", "s", "n",
@@ -176,19 +178,16 @@ def _eval(rows, i, t):
 
 
 @njit(cache=True)
-def _foot(rows, ds, length, px, py, s0):
-    """Foot point of (px, py) on a line of rows: Newton's method from s0.
-
-    The same iteration as `promod.track.frenet.project_point` (steps clamped to 4 knots, so a
-    start on the right leg of a hairpin stays there), on the row layout. Returns the segment i
-    and offset t of the last point evaluated (within the last step, < 1e-10 m once converged),
-    the signed offset n there (> 0: the point is left of the line) and the tangent dx, dy.
-    """
+def _foot_newton(rows, ds, length, px, py, s0, lo, hi):
+    """Newton's method on the foot-point condition from s0, s kept in [lo, hi]; returns the
+    segment i, offset t and derivatives of the last point evaluated and whether it converged
+    inside (not pinned at a bound)."""
     m = rows.shape[0]
     s = s0
     max_step = 4.0 * ds
     i, t = _locate(ds, length, m, s)
     x, y, dx, dy, ddx, ddy = _eval(rows, i, t)
+    ok = False
     for _ in range(50):
         ex = px - x
         ey = py - y
@@ -200,14 +199,49 @@ def _foot(rows, ds, length, px, py, s0):
         else:
             step = f / g2
         if abs(step) < 1e-10:
+            ok = True
             break
         if step > max_step:
             step = max_step
         elif step < -max_step:
             step = -max_step
-        s += step
+        s_new = min(max(s + step, lo), hi)
+        if s_new == s:  # pinned at a bound: the foot point lies beyond it
+            break
+        s = s_new
         i, t = _locate(ds, length, m, s)
         x, y, dx, dy, ddx, ddy = _eval(rows, i, t)
+    return i, t, x, y, dx, dy, ok
+
+
+@njit(cache=True)
+def _foot(rows, ds, length, px, py, s0):
+    """Foot point of (px, py) on a line of rows: Newton's method from s0, within
+    PROJECT_WINDOW of it.
+
+    The same projection as `promod.track.frenet.project_point` (steps clamped to 4 knots, so a
+    start on the right leg of a hairpin stays there; s kept within PROJECT_WINDOW of s0, and
+    where the foot point lies beyond, the nearest segment start in that window starts it
+    again), on the row layout: the car's target follows the car's s, never another part of
+    the lap (a crossover). Returns the segment i and offset t of the last point evaluated
+    (within the last step, < 1e-10 m once converged), the signed offset n there (> 0: the point
+    is left of the line) and the tangent dx, dy.
+    """
+    lo = s0 - PROJECT_WINDOW
+    hi = s0 + PROJECT_WINDOW
+    i, t, x, y, dx, dy, ok = _foot_newton(rows, ds, length, px, py, s0, lo, hi)
+    if not ok:  # scan the window's segment starts for the nearest, then Newton from there
+        m = rows.shape[0]
+        best = np.inf
+        s_best = s0
+        for j in range(int(np.floor(lo / ds)), int(np.ceil(hi / ds)) + 1):
+            k = j % m
+            d2 = (px - rows[k, R_CX + 3]) ** 2 + (py - rows[k, R_CY + 3]) ** 2
+            if d2 < best:
+                best = d2
+                s_best = j * ds
+        s_best = min(max(s_best, lo), hi)
+        i, t, x, y, dx, dy, ok = _foot_newton(rows, ds, length, px, py, s_best, lo, hi)
     n = (dx * (py - y) - dy * (px - x)) / np.sqrt(dx * dx + dy * dy)
     return i, t, n, dx, dy
 

@@ -38,12 +38,17 @@ def eval_line(cx, cy, ds, length, s):
     return x, y, dx, dy, ddx, ddy
 
 
-@njit(cache=True)
-def project_point(cx, cy, ds, length, px, py, s0):
-    """(s, n) of the point (px, py) by Newton's method on the foot-point condition from s0.
+#: m, how far from its start value a projection may move s: a car's s follows the car, never
+#: the other level of a crossover (Suzuka's bridge is 2378 m of lap away from its other level)
+PROJECT_WINDOW = 30.0
 
-    Steps are clamped to a few knots so a start on the correct branch of a hairpin stays there.
-    Returns s wrapped to [0, length) and n > 0 left of the driving direction.
+
+@njit(cache=True)
+def _newton(cx, cy, ds, length, px, py, s0, lo, hi):
+    """Foot point of (px, py) by Newton's method from s0, kept in [lo, hi] (unwrapped s).
+
+    Steps are clamped to 4 knots, so a start on the correct branch of a hairpin stays there.
+    Returns s (unwrapped) and whether the iteration converged inside (lo, hi).
     """
     s = s0
     max_step = 4.0 * ds
@@ -62,9 +67,18 @@ def project_point(cx, cy, ds, length, px, py, s0):
             step = max_step
         elif step < -max_step:
             step = -max_step
-        s += step
+        s_new = min(max(s + step, lo), hi)
         if abs(step) < 1e-10:
-            break
+            return s_new, True
+        if s_new == s:  # pinned at a bound: the foot point lies beyond it
+            return s, False
+        s = s_new
+    return s, False
+
+
+@njit(cache=True)
+def _finish(cx, cy, ds, length, px, py, s):
+    """(s wrapped to [0, length), n > 0 left) of the point (px, py) against the line at s."""
     x, y, dx, dy, ddx, ddy = eval_line(cx, cy, ds, length, s)
     g = np.sqrt(dx * dx + dy * dy)
     n = (dx * (py - y) - dy * (px - x)) / g
@@ -75,10 +89,101 @@ def project_point(cx, cy, ds, length, px, py, s0):
 
 
 @njit(cache=True)
+def nearest_in_window(cx, cy, ds, length, px, py, s0, window):
+    """Nearest point of the line to (px, py) among s in [s0 - window, s0 + window].
+
+    A scan of the knots in the window (the constant coefficients cx[3], cy[3] are the knot
+    positions) gives the start of a Newton iteration kept inside the window. Returns (s, n) as
+    `project_point`, s within `window` of s0 (modulo length), and whether s is inside the
+    window (a foot point) rather than at its edge.
+    """
+    m = cx.shape[1]
+    lo = s0 - window
+    hi = s0 + window
+    j0 = int(np.floor(lo / ds))
+    j1 = int(np.ceil(hi / ds))
+    if j1 - j0 >= m:  # the window covers the lap
+        j1 = j0 + m - 1
+    best = np.inf
+    s_best = s0
+    for j in range(j0, j1 + 1):
+        i = j % m
+        d2 = (px - cx[3, i]) ** 2 + (py - cy[3, i]) ** 2
+        if d2 < best:
+            best = d2
+            s_best = j * ds
+    s_best = min(max(s_best, lo), hi)
+    s, _ = _newton(cx, cy, ds, length, px, py, s_best, lo, hi)
+    s_out, n = _finish(cx, cy, ds, length, px, py, s)
+    return s_out, n, lo < s < hi
+
+
+@njit(cache=True)
+def _nearest_in_window(cx, cy, ds, length, px, py, s0, window):
+    s, n, _ = nearest_in_window(cx, cy, ds, length, px, py, s0, window)
+    return s, n
+
+
+@njit(cache=True)
+def project_point(cx, cy, ds, length, px, py, s0):
+    """(s, n) of the point (px, py): the foot point nearest s0, within PROJECT_WINDOW of it.
+
+    Newton's method from s0 (a car's previous s, advanced), kept within PROJECT_WINDOW metres of
+    s0; where the foot point lies beyond (a poor start), the nearest point in that window. So s
+    follows its start continuously and never jumps to another part of the lap, e.g. the other
+    level of a crossover. Returns s wrapped to [0, length) and n > 0 left of the driving direction.
+    """
+    s, ok = _newton(cx, cy, ds, length, px, py, s0, s0 - PROJECT_WINDOW, s0 + PROJECT_WINDOW)
+    if not ok:
+        return _nearest_in_window(cx, cy, ds, length, px, py, s0, PROJECT_WINDOW)
+    return _finish(cx, cy, ds, length, px, py, s)
+
+
+@njit(cache=True)
 def project_batch(cx, cy, ds, length, px, py, s0, out_s, out_n):
     """project_point over arrays px, py, s0 of equal shape (P,)."""
     for k in range(px.shape[0]):
         out_s[k], out_n[k] = project_point(cx, cy, ds, length, px[k], py[k], s0[k])
+
+
+@njit(cache=True)
+def _on_track(w_left, w_right, margin, ds, length, s, n):
+    return -(interp_knots(w_right, ds, length, s) + margin) <= n <= (
+        interp_knots(w_left, ds, length, s) + margin
+    )
+
+
+@njit(cache=True)
+def project_path(
+    cx, cy, ds, length, w_left, w_right, margin, px, py, s0, start, base_window, out_s, out_n
+):  # fmt: skip
+    """Project an ordered path of points (P,), each near its predecessor's s.
+
+    A point with `start[k]` begins a new stretch: Newton from s0[k] (its nearest knot, say),
+    within PROJECT_WINDOW. Any other point is the nearest point of the line within
+    base_window + 2·(its distance from the previous point) of the previous point's s, so the
+    path's s moves continuously with it through hairpins and crossovers; unless that point is
+    no foot point (the window's edge) or is off the track (beyond an edge by more than
+    `margin` [m]) while the one from s0[k] is on it: then the points were not one path there
+    (two places of the lap side by side), and the point's own projection from s0[k] stands.
+    """
+    s_prev = 0.0
+    for k in range(px.shape[0]):
+        s, n = project_point(cx, cy, ds, length, px[k], py[k], s0[k])
+        if not (start[k] or k == 0):
+            step = np.sqrt((px[k] - px[k - 1]) ** 2 + (py[k] - py[k - 1]) ** 2)
+            window = base_window + 2.0 * step
+            s_w, n_w, inside = nearest_in_window(
+                cx, cy, ds, length, px[k], py[k], s_prev, window
+            )
+            if inside and (
+                _on_track(w_left, w_right, margin, ds, length, s_w, n_w)
+                or not _on_track(w_left, w_right, margin, ds, length, s, n)
+            ):
+                s, n = s_w, n_w
+        out_s[k] = s
+        out_n[k] = n
+        s_prev = s
 
 
 @njit(cache=True)
