@@ -10,11 +10,11 @@ persona drives any setup without retuning.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
+from promod._io import read_toml, validate_model
 from promod.errors import ConfigError
 
 __all__ = ["PERSONAS", "Persona", "get_persona", "load_persona", "persona_names"]
@@ -163,19 +163,9 @@ def load_persona(path: str | Path, *, base: str | None = None) -> Persona:
     Raises `ConfigError` naming the file and the field for a syntax error or an invalid value.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read persona file: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    data = read_toml(path, what="persona file")
     name = data.get("name", path.stem)
     if base is not None:
         data = get_persona(base).model_dump() | data
     data["name"] = name
-    try:
-        return Persona.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"]) or "persona"
-        raise ConfigError(f"{path}: {where}: {err['msg']}") from None
+    return validate_model(Persona, data, str(path))

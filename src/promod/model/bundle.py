@@ -13,8 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import uuid
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,12 +24,12 @@ import numpy as np
 import torch
 
 from promod import __version__
-from promod.data import fsync_tree, replace_dir
+from promod._io import atomic_dir, check_target, dumps_json
 from promod.errors import ConfigError, ModelError
 from promod.model.policy import NumpyPolicy, PolicyConfig, RecurrentPolicy
 from promod.model.train import TrainResult
 
-__all__ = ["BUNDLE_FORMAT", "BUNDLE_KIND", "Bundle", "is_bundle", "load_bundle", "save_bundle"]
+__all__ = ["BUNDLE_FORMAT", "BUNDLE_KIND", "Bundle", "check_bundle_target", "is_bundle", "load_bundle", "save_bundle"]
 
 BUNDLE_FORMAT = 1
 BUNDLE_KIND = "promod.policy"
@@ -134,7 +132,7 @@ def save_bundle(
         The target exists (without overwrite) or is not a bundle; feature names do not match
         the policy; `extra` or the manifest is not JSON-serialisable. Nothing is written.
     """
-    path = _check_target(Path(path), overwrite)
+    path = check_bundle_target(path, overwrite)
     module = result.module
     names = tuple(feature_names)
     if len(names) != module.n_features or len(set(names)) != len(names):
@@ -175,24 +173,16 @@ def save_bundle(
     for name, doc in (("config.json", config_doc), ("curves.json", curves),
                       ("manifest.json", manifest)):  # fmt: skip
         try:
-            texts[name] = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False) + "\n"
+            texts[name] = dumps_json(doc, indent=2, sort_keys=True) + "\n"
         except (TypeError, ValueError) as exc:
             raise ModelError(f"{path}: {name} is not JSON-serialisable: {exc}") from None
     weights = {k: v.detach().cpu().float().numpy() for k, v in module.state_dict().items()}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex[:12]}"
-    try:
-        tmp.mkdir()
+    with atomic_dir(path) as tmp:
         np.savez(tmp / "weights.npz", **weights)
         for name in ("config.json", "curves.json"):
             (tmp / name).write_text(texts[name], encoding="utf-8")
         _plot_curves(result.curves, result.best_epoch, tmp / "curves.png")
         (tmp / "manifest.json").write_text(texts["manifest.json"], encoding="utf-8")
-        fsync_tree(tmp)
-        replace_dir(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 
@@ -266,15 +256,10 @@ def _read_weights(path: Path) -> dict[str, np.ndarray]:
         raise ModelError(f"{path}: corrupt weights file: {exc}") from None
 
 
-def _check_target(path: Path, overwrite: bool) -> Path:
-    if path.exists() or path.is_symlink():
-        if not overwrite:
-            raise ModelError(f"{path}: already exists; pass overwrite=True to replace it")
-        empty = path.is_dir() and not path.is_symlink() and not any(path.iterdir())
-        if not (is_bundle(path) or empty):
-            raise ModelError(f"{path}: exists and is not a promod policy bundle; refusing to "
-                             "replace it")  # fmt: skip
-    return path
+def check_bundle_target(path: str | os.PathLike[str], overwrite: bool) -> Path:
+    """Check that a bundle may be written at `path` (before training); `ModelError` if it exists
+    without `overwrite`, or exists and is neither a bundle nor an empty directory."""
+    return check_target(path, overwrite, kind="promod policy bundle", is_kind=is_bundle, error=ModelError)
 
 
 def _json_float(v: float) -> float | None:

@@ -11,15 +11,15 @@ weights alone define the policy: both classes take raw features.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from promod._io import read_toml, validate_model
 from promod._types import FloatArray
 from promod.errors import ConfigError, ModelError
 from promod.model._policy_kernels import gru_layer, head, lstm_layer
@@ -110,23 +110,13 @@ class PolicyConfig(BaseModel):
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, where: str = "policy config") -> PolicyConfig:
         """Validate a mapping of fields; `ConfigError` naming `where` and the field."""
-        try:
-            return cls.model_validate(dict(data))
-        except ValidationError as exc:
-            err = exc.errors()[0]
-            field = ".".join(str(p) for p in err["loc"]) or "config"
-            raise ConfigError(f"{where}: {field}: {err['msg']}") from None
+        return validate_model(cls, dict(data), where)
 
     @classmethod
     def from_toml(cls, path: str | Path, *, table: str | None = None) -> PolicyConfig:
         """Read fields from a TOML file (from its `table`, e.g. ``"policy"``, if given)."""
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read policy config: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+        data = read_toml(path, what="policy config")
         if table is not None:
             if not isinstance(data.get(table), dict):
                 raise ConfigError(f"{path}: no [{table}] table")

@@ -8,13 +8,13 @@ that names the field.
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from promod._io import read_toml, validate_model
 from promod.errors import ConfigError
 from promod.vehicle.layout import MAX_CURVE, MAX_GEARS
 
@@ -260,17 +260,7 @@ class Setup(BaseModel):
 
 def _validate(model: type[BaseModel], data: Any, where: str) -> Any:
     """`model.model_validate(data)`, with a pydantic error turned into one `ConfigError` line."""
-    if isinstance(data, model):
-        return data
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        parts = []
-        for err in exc.errors():
-            field = ".".join(str(x) for x in err["loc"]) or "(top level)"
-            got = f" (got {err['input']!r})" if err["type"] != "missing" else ""
-            parts.append(f"{field}: {err['msg']}{got}")
-        raise ConfigError(f"{where}: " + "; ".join(parts)) from None
+    return validate_model(model, data, where, all_errors=True)
 
 
 _PRESETS = resources.files("promod.vehicle") / "presets"
@@ -290,17 +280,14 @@ def load_preset(name: str, setup: Setup | dict | None = None) -> VehicleParams:
     """
     path = Path(name)
     if name.endswith(".toml") and path.is_file():
-        text, where = path.read_text(encoding="utf-8"), str(path)
+        data, where = read_toml(path, what="vehicle preset"), str(path)
     else:
         res = _PRESETS / f"{name}.toml"
         if not res.is_file():
             known = ", ".join(preset_names())
             raise ConfigError(f"unknown vehicle preset '{name}'; known: {known}")
-        text, where = res.read_text(encoding="utf-8"), f"preset '{name}'"
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
+        with resources.as_file(res) as file:
+            data, where = read_toml(file, what="vehicle preset"), f"preset '{name}'"
     data = _inherit(data, where, seen=(name,))
     return _validate(VehicleParams, data, where).with_setup(setup)
 
@@ -323,7 +310,9 @@ def _inherit(data: dict[str, Any], where: str, *, seen: tuple[str, ...]) -> dict
     res = _PRESETS / f"{base}.toml"
     if not res.is_file():
         raise ConfigError(f"{where}: unknown base preset '{base}'; known: {', '.join(preset_names())}")
-    parent = _inherit(tomllib.loads(res.read_text(encoding="utf-8")), f"preset '{base}'", seen=(*seen, base))
+    with resources.as_file(res) as file:
+        raw = read_toml(file, what="vehicle preset")
+    parent = _inherit(raw, f"preset '{base}'", seen=(*seen, base))
     merged = dict(parent)
     for key, value in data.items():
         if isinstance(value, dict) and isinstance(parent.get(key), dict):

@@ -42,12 +42,12 @@ A typo (unknown key), an unknown unit or a missing ratio is a `DataError`.
 from __future__ import annotations
 
 import os
-import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from promod._io import read_toml, validate_model
 from promod.data.importers.units import MAPPABLE, check_unit
 from promod.errors import DataError
 
@@ -206,17 +206,5 @@ class LogMapping(BaseModel):
 def load_mapping(path: str | os.PathLike[str]) -> LogMapping:
     """Read and validate a mapping TOML file; any problem is one `DataError` line naming it."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read mapping: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise DataError(f"{path}: invalid TOML: {exc}") from None
-    try:
-        return LogMapping.model_validate(raw)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
-        msg = str(err["msg"]).removeprefix("Value error, ")
-        more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-        raise DataError(f"{path}: {loc + ': ' if loc else ''}{msg}{more}") from None
+    raw = read_toml(path, what="mapping", error=DataError)
+    return validate_model(LogMapping, raw, str(path), error=DataError)
