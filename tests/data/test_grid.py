@@ -23,7 +23,7 @@ MAX_GAP = 0.5
 def test_linear_channel_and_its_holes(steps, t0, a, b):
     t = t0 + np.concatenate([[0.0], np.cumsum(steps)])
     ch = RawChannel("vx", "Speed", t, a + b * t)
-    grid, values, gap = resample([ch], 50.0, MAX_GAP, "log.csv")
+    grid, values, gap = resample([ch], 50.0, MAX_GAP, "log.csv", gap_intervals=0.0)
     assert grid[0] == t[0] and grid[-1] <= t[-1] + 1e-9
     assert_allclose(np.diff(grid), 0.02, atol=1e-9)
     # brute force: a grid point is a gap iff it lies strictly inside an interval > MAX_GAP

@@ -12,11 +12,13 @@ from typing import Any
 import numpy as np
 
 from promod.data.records import LapRecord
-from promod.data.schema import SAMPLE_FIELDS
+from promod.data.schema import BOOL_FIELDS, SAMPLE_FIELDS
 
 __all__ = ["lap_records_from_sim"]
 
-_FROM_TRACE = tuple(f for f in SAMPLE_FIELDS if f != "gap" and not f.startswith("aim_"))
+_FROM_TRACE = tuple(
+    f for f in SAMPLE_FIELDS if f not in BOOL_FIELDS and not f.startswith("aim_")
+)
 
 
 def lap_records_from_sim(

@@ -1,7 +1,8 @@
 """Laps in memory: `LapRecord` (what is written) and `LapData` (what is read, with resampling).
 
 A lap is its metadata (the schema's lap fields) plus one float64 array per sample field, all of
-shape (T,). `gear` is float64 with NaN for unknown, as in `promod.sim.Trace`; `gap` is bool.
+shape (T,). `gear` is float64 with NaN for unknown, as in `promod.sim.Trace`; the flags `gap` and
+`vx_derived` are bool.
 Resampling puts a lap on a uniform grid in distance (for driving-line statistics over s) or time.
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 
 from promod._types import FloatArray
-from promod.data.schema import FLOAT_FIELDS, LAP_FIELDS, SAMPLE_FIELDS, SCHEMA
+from promod.data.schema import BOOL_FIELDS, FLOAT_FIELDS, LAP_FIELDS, SAMPLE_FIELDS, SCHEMA
 from promod.errors import DataError
 
 __all__ = ["LapData", "LapRecord"]
@@ -41,8 +42,8 @@ class LapRecord:
         Period of `s` (the track's lap length); NaN when `s` is distance travelled.
     samples : mapping of str to ndarray, shape (T,)
         The schema's sample fields (`SAMPLE_FIELDS`): t [s] is required, finite and strictly
-        increasing; a float field left out is all NaN, `gap` left out is all False. Stored as
-        read-only float64 copies (`gap` as bool).
+        increasing; a float field left out is all NaN, a flag (`gap`, `vx_derived`) left out is
+        all False. Stored as read-only float64 copies (the flags as bool; null flags are False).
     """
 
     session: str
@@ -69,12 +70,12 @@ class LapRecord:
         out: dict[str, np.ndarray] = {}
         for name in SAMPLE_FIELDS:
             if name in self.samples:
-                dtype = bool if name == "gap" else float
+                dtype = bool if name in BOOL_FIELDS else float
                 a = np.array(self.samples[name], dtype=dtype)
                 if a.shape != t.shape:
                     raise DataError(f"{where}: '{name}' has shape {a.shape}, 't' has {t.shape}")
             else:
-                a = np.zeros(t.shape, bool) if name == "gap" else np.full(t.shape, np.nan)
+                a = np.zeros(t.shape, bool) if name in BOOL_FIELDS else np.full(t.shape, np.nan)
             a.setflags(write=False)
             out[name] = a
         object.__setattr__(self, "samples", MappingProxyType(out))
@@ -107,7 +108,8 @@ class LapRecord:
         if np.any(known & (gear != np.round(gear))):
             raise DataError(f"lap {self.lap} of {self.driver!r}: 'gear' holds non-integer values")
         cols["gear"] = pa.array(np.where(known, gear, 0).astype(np.int16), mask=~known)
-        cols["gap"] = pa.array(self.samples["gap"], pa.bool_())
+        for name in BOOL_FIELDS:
+            cols[name] = pa.array(self.samples[name], pa.bool_())
         return pa.Table.from_pydict(cols, schema=SCHEMA)
 
 
@@ -251,7 +253,8 @@ def _interp_all(
             out[name] = v[lo]
         else:
             out[name] = np.where(on_lo, v[lo], v[lo] + w * (v[hi] - v[lo]))
-    gaps = np.concatenate([[0], np.cumsum(samples["gap"])])  # gaps[i] = gap count before i
     a, b = idx[lo], np.where(on_lo, idx[lo], idx[hi])
-    out["gap"] = (gaps[b + 1] - gaps[a]) > 0
+    for name in BOOL_FIELDS:
+        flags = np.concatenate([[0], np.cumsum(samples[name])])  # flags[i] = count before i
+        out[name] = (flags[b + 1] - flags[a]) > 0
     return out

@@ -16,6 +16,7 @@ import pyarrow.compute as pc
 from promod.errors import DataError
 
 __all__ = [
+    "BOOL_FIELDS",
     "COLUMNS",
     "FORMAT_VERSION",
     "LAP_FIELDS",
@@ -53,7 +54,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("lap", pa.int32(), "-",
            "Lap number, unique within (session, driver, track, vehicle, setup_id)."),
     Column("completed", pa.bool_(), "-",
-           "True for a clean lap, start line to start line with no data gap."),
+           "True for a clean lap, start line to start line with no gap in the positions."),
     Column("lap_time", pa.float64(), "s", "Start-line to start-line time; NaN unless completed."),
     Column("track_length", pa.float64(), "m",
            "Lap length of the track's reference line (the period of `s`); NaN when `s` is "
@@ -97,6 +98,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("gap", pa.bool_(), "-",
            "True where a logged channel had no data within the importer's gap limit; the "
            "sample's values from that channel are NaN."),
+    Column("vx_derived", pa.bool_(), "-",
+           "True where `vx` is the speed over ground derived from the positions (no speed "
+           "channel, or a hole in it); null in datasets written before the column (read as "
+           "false).", nullable=True),
 )  # fmt: skip
 
 #: The pyarrow schema of a dataset's rows (all columns, in this order).
@@ -107,8 +112,12 @@ LAP_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[:9])
 LAP_KEYS: tuple[str, ...] = ("driver", "track", "session", "vehicle", "setup_id", "lap")
 #: Per-sample columns, the arrays of a `LapRecord`.
 SAMPLE_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[9:])
-#: Sample columns stored as float64 (all but gear and gap).
-FLOAT_FIELDS: tuple[str, ...] = SAMPLE_FIELDS[:-2]
+#: Sample columns stored as float64 (all but gear and the flags).
+FLOAT_FIELDS: tuple[str, ...] = tuple(
+    c.name for c in COLUMNS[9:] if pa.types.is_floating(c.type)
+)
+#: Per-sample flags (bool; a missing `vx_derived` reads as false).
+BOOL_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[9:] if pa.types.is_boolean(c.type))
 _PEDALS = ("throttle", "brake")
 _PEDAL_TOL = 1e-9  # round-off allowed outside [0, 1]
 
@@ -142,18 +151,30 @@ def schema_markdown() -> str:
         "the time in which every mapped channel has data. A grid point between two samples of a "
         "channel at most `sampling.max_gap_s` apart (default 0.5 s) is interpolated (linearly; "
         "gear holds the earlier value). Inside a longer hole the channel's value is "
-        "NaN and the row's `gap` is true, and the lap holding it is stored with `completed` = "
-        "false and `lap_time` NaN (or, with `on_gap = \"error\"`, the import fails).",
-        "- Repairs: empty/NaN cells are missing samples; of duplicate time stamps the first finite "
-        "value is kept; pedal values within 0.05 outside 0..1 are clipped (further is an error).",
+        "NaN and the row's `gap` is true (or, with `on_gap = \"error\"`, the import fails). "
+        "Each channel is read at its own rate: a hole within `sampling.gap_intervals` (2.5) of "
+        "the channel's median sample interval is interpolated too (a 1 Hz channel is not in a "
+        "gap between two of its samples), and a channel's own `max_gap_s` overrides the limit "
+        "(a gear logged on change). The grid spans the positions' time; another channel is in a "
+        "gap where it has no data. A lap with a hole in the positions is stored with "
+        "`completed` = false and `lap_time` NaN; holes in other channels only flag their "
+        "samples. Where the speed channel has a hole (or there is none), `vx` is the speed over "
+        "ground from the positions and `vx_derived` is true.",
+        "- Repairs: empty/NaN cells are missing samples; a repeated sample (same stamp, same "
+        "value) is dropped; several values at one stamp (a logger stamping on receipt) are "
+        "spread back from the stamp at the channel's sample interval (`sampling.bursts = "
+        "\"first\"` keeps the first); pedal values within 0.05 outside 0..1 are clipped "
+        "(further is an error).",
+        "- Long-format CSV (`[long]` names the channel-name and value columns, `[time]` the time "
+        "column): pivoted, each mapped channel from the rows carrying its name.",
         "- GPS: WGS84 latitude/longitude → east/north of the tangent plane at the first fix (or "
         "`position.origin`); the plane shortens a distance d from the origin by ≈ d³/(6R²) "
         "(< 1 mm within 5 km); ignoring altitude moves a point by ≈ Δh·d/R (≈ 2 cm for 50 m of "
         "climb 2 km away).",
         "- Laps: by a lap-number column (a lap starts at the first sample with its number; "
         "the first and last runs are partial), or by crossing the track's s = 0 or a configured "
-        "line (crossing times interpolated). Only laps bounded by two crossings and free of gaps "
-        "are completed. Without a track, `s` is distance travelled since the lap began and `n` is "
+        "line (crossing times interpolated). Only laps bounded by two crossings with continuous "
+        "positions are completed. Without a track, `s` is distance travelled since the lap began and `n` is "
         "NaN; a log with no completed lap is an error.",
         "",
     ]

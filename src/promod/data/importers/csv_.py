@@ -1,6 +1,8 @@
 """CSV logs: one header row of channel names, one row per time stamp, empty cells where a channel
 was not logged (channels at lower rates). Read with pyarrow; time stamps in seconds,
-milliseconds or ISO-8601 (all with or all without a UTC offset).
+milliseconds or ISO-8601 (all with or all without a UTC offset). A long-format CSV (the
+mapping's `[long]`: one row per time stamp, channel name and value) is pivoted: each mapped
+channel is the rows carrying its name, in file order.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from promod._types import FloatArray
@@ -83,6 +86,8 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     """
     names = _header(file, mapping)
     sources = mapping.sources()
+    if mapping.long is not None:
+        return _read_long(file, mapping, names)
     wanted = {"time": mapping.time.channel} | {f: ch.name for f, ch in sources.items()}
     for field, name in wanted.items():
         what = "the time channel" if field == "time" else f"mapped to {field}"
@@ -116,5 +121,57 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     out = []
     for field, ch in sources.items():
         values = table.column(ch.name).to_numpy(zero_copy_only=False).astype(float)
-        out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS))
+        out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS,
+                              max_gap_s=ch.max_gap_s))  # fmt: skip
+    return out
+
+
+def _read_long(file: Path, mapping: LogMapping, names: list[str]) -> list[RawChannel]:
+    """The mapped channels of a long-format CSV (time, channel name, value on each row)."""
+    long, tname = mapping.long, mapping.time.channel
+    for role, name in (("the time channel", tname), ("long.name", long.name),
+                       ("long.value", long.value)):  # fmt: skip
+        if name not in names:
+            listed = ", ".join(repr(n) for n in names[:30])
+            raise DataError(f"{file}: column '{name}' ({role}) not in the file; it has {listed}")
+    iso = mapping.time.format == "iso8601"
+    types = {tname: pa.string() if iso else pa.float64(), long.name: pa.string(),
+             long.value: pa.string()}  # fmt: skip
+    try:
+        table = pacsv.read_csv(
+            file,
+            read_options=pacsv.ReadOptions(
+                skip_rows=mapping.skip_rows + 1, column_names=_unique(names),
+                skip_rows_after_names=mapping.skip_rows_after_header, encoding="utf8",
+            ),
+            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
+            convert_options=pacsv.ConvertOptions(
+                include_columns=list(dict.fromkeys((tname, long.name, long.value))),
+                column_types=types, strings_can_be_null=True,
+            ),
+        )  # fmt: skip
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise DataError(f"{file}: {str(exc).splitlines()[0]}") from None
+    t_all = _parse_time(table.column(tname), mapping.time.format, file, tname)
+    channel = np.asarray(pc.utf8_trim_whitespace(table.column(long.name)).to_pylist(), object)
+    value = table.column(long.value).to_pylist()
+    out = []
+    for field, ch in mapping.sources().items():
+        rows = np.flatnonzero(channel == ch.name)
+        if rows.size == 0:
+            have = sorted({c for c in channel if c is not None})
+            listed = ", ".join(repr(n) for n in have[:30])
+            raise DataError(f"{file}: channel '{ch.name}' (mapped to {field}) has no rows in "
+                            f"column '{long.name}'; it holds {listed}")  # fmt: skip
+        values = np.empty(rows.size)
+        for i, r in enumerate(rows):
+            text = value[r]
+            try:
+                values[i] = np.nan if text is None or not text.strip() else float(text)
+            except ValueError:
+                raise DataError(f"{file}: row {r}: channel '{ch.name}' value {text!r} is not a "
+                                "number") from None  # fmt: skip
+        check_time(t_all[rows], str(file), f"{tname}' of channel '{ch.name}")
+        out.append(RawChannel(field, ch.name, t_all[rows], values, hold=field in HOLD_FIELDS,
+                              max_gap_s=ch.max_gap_s))  # fmt: skip
     return out

@@ -3,12 +3,15 @@
 Pipeline: the format's reader returns the mapped channels raw; units are converted (steering
 road-wheel angles × steering ratio, brake pressure / maximum pressure); pedal channels must lie in
 0..1 after conversion within ±0.05 (then clipped; beyond, the unit is wrong: `DataError`); all
-channels go onto the common grid (`grid.resample`: gaps beyond `max_gap_s` are NaN and flagged);
-lat/lon become tangent-plane x/y (`gps`); unmapped vx and psi are derived from the positions
-(speed and course over ground; psi NaN below 1 m/s); s, n come from the track when one is given,
-else s is distance travelled since the lap began and n is NaN; the log is split into laps
-(`laps`). A lap is complete when bounded by two crossings and free of gap samples; a lap with a
-gap keeps its samples (flagged) with completed = False and lap_time NaN.
+channels go onto the common grid over the positions' time span, each at its own rate
+(`grid.resample_channels`: holes beyond a channel's limit are NaN and flagged); lat/lon become
+tangent-plane x/y (`gps`); unmapped vx and psi are derived from the positions (speed and course
+over ground; psi NaN below 1 m/s), and so is vx inside the speed channel's holes (flagged
+`vx_derived`, not `gap`); s, n come from the track when one is given, else s is distance
+travelled since the lap began and n is NaN; the log is split into laps (`laps`). A lap is
+complete when bounded by two crossings with no hole in the positions; holes in other channels
+flag their samples (`gap`) and keep the lap. A lap with a position hole keeps its samples
+(flagged) with completed = False and lap_time NaN.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from promod._types import FloatArray
 from promod.data.importers import laps as split
 from promod.data.importers.csv_ import read_csv
 from promod.data.importers.gps import geodetic_to_enu
-from promod.data.importers.grid import RawChannel, resample
+from promod.data.importers.grid import RawChannel, resample_channels
 from promod.data.importers.mapping import LogMapping, MetaMap, load_mapping
 from promod.data.importers.mdf import read_mdf
 from promod.data.importers.units import to_si
@@ -40,6 +43,7 @@ READERS = {"csv": read_csv, "mdf": read_mdf}
 SUFFIXES = {".csv": "csv", ".txt": "csv", ".mf4": "mdf", ".mdf": "mdf", ".mf3": "mdf"}
 PEDAL_SLACK = 0.05  # pedal values this far outside 0..1 are clipped; further is a unit error
 MIN_COURSE_SPEED = 1.0  # m/s, below it a derived course (psi) is NaN
+POSITION_FIELDS = ("x", "y", "lat", "lon")
 
 
 def import_log(
@@ -72,7 +76,8 @@ def import_log(
     -------
     dict
         ``{"laps": completed laps, "lap_time_s": [their times, s], "partial_laps": n (out and
-        in laps, laps with gaps), "gap_laps": n, "samples": rows, "path": str}``.
+        in laps, laps with position holes), "gap_laps": n (laps with a flagged sample),
+        "derived_speed_samples": n (`vx_derived`), "samples": rows, "path": str}``.
     """
     check_target(out_dir, overwrite)
     mapping = load_mapping(mapping_path)
@@ -92,6 +97,7 @@ def import_log(
         "lap_time_s": [round(r.lap_time, 4) for r in done],
         "partial_laps": len(records) - len(done),
         "gap_laps": sum(bool(np.any(r.samples["gap"])) for r in records),
+        "derived_speed_samples": sum(int(np.sum(r.samples["vx_derived"])) for r in records),
         "samples": sum(len(r) for r in records),
         "path": str(out_dir),
     }
@@ -128,9 +134,18 @@ def read_log(
     lap_raw = next((ch for ch in raw if ch.field == "lap"), None)
     sm = mapping.sampling
     grid_in = [ch for ch in raw if ch.field != "lap"]
-    t, v, gap = resample(grid_in, sm.rate_hz, sm.max_gap_s, name, on_gap=sm.on_gap)
+    t, v, holes = resample_channels(
+        grid_in, sm.rate_hz, sm.max_gap_s, name, on_gap=sm.on_gap,
+        gap_intervals=sm.gap_intervals, bursts=sm.bursts, span=POSITION_FIELDS,
+    )  # fmt: skip
     x, y, origin = _positions(v, mapping, name)
-    _derive_motion(t, x, y, v)
+    derived = _derive_motion(t, x, y, v)
+    pos_gap = np.zeros(t.shape, bool)
+    gap = np.zeros(t.shape, bool)
+    for field, hole in holes.items():
+        if field in POSITION_FIELDS:
+            pos_gap |= hole
+        gap |= hole & ~derived if field == "vx" else hole
     if circuit is not None:
         s, n = np.full_like(t, np.nan), np.full_like(t, np.nan)
         ok = np.isfinite(x) & np.isfinite(y)
@@ -157,13 +172,14 @@ def read_log(
         if rows.size < 2:
             continue
         start = crossings[k - 1] if k > 0 else t[rows[0]]
-        done = 0 < k < crossings.size and not np.any(gap[rows])
+        done = 0 < k < crossings.size and not np.any(pos_gap[rows])
         if circuit is None:
             s_lap = dist[rows] - np.interp(start, t, dist)
         else:
             s_lap = s[rows]
         samples = {f: v[f][rows] for f in v if f not in ("lat", "lon")}
-        samples.update(t=t[rows] - start, s=s_lap, n=n[rows], x=x[rows], y=y[rows], gap=gap[rows])
+        samples.update(t=t[rows] - start, s=s_lap, n=n[rows], x=x[rows], y=y[rows], gap=gap[rows],
+                       vx_derived=derived[rows])  # fmt: skip
         records.append(
             LapRecord(
                 **m, lap=ids[k], completed=done,
@@ -172,7 +188,7 @@ def read_log(
             )  # fmt: skip
         )
     if not any(r.completed for r in records):
-        gaps = sum(bool(np.any(r.samples["gap"])) for r in records)
+        gaps = sum(bool(np.any(r.samples["gap"] & np.isnan(r.samples["x"]))) for r in records)
         if lap_raw is not None:
             how = f"lap changes in column '{mapping.laps.column}'"
         elif mapping.laps.line is not None:
@@ -181,7 +197,7 @@ def read_log(
             how = "crossings of the track's s = 0"
         raise DataError(
             f"{name}: no lap found: {crossings.size} {how}, no complete lap between two"
-            + (f" ({gaps} laps have data gaps)" if gaps else "")
+            + (f" ({gaps} laps have holes in the positions)" if gaps else "")
         )
     return records
 
@@ -234,19 +250,23 @@ def _line_xy(mapping: LogMapping, origin, file: str) -> tuple[tuple[float, float
     return ((float(x[0]), float(y[0])), (float(x[1]), float(y[1])))
 
 
-def _derive_motion(t: FloatArray, x: FloatArray, y: FloatArray, v: dict[str, FloatArray]) -> None:
-    """Fill unmapped vx (speed over ground) and psi (course over ground) from the positions."""
-    if "vx" in v and "psi" in v:
-        return
+def _derive_motion(
+    t: FloatArray, x: FloatArray, y: FloatArray, v: dict[str, FloatArray]
+) -> np.ndarray:
+    """Fill unmapped vx (speed over ground) and psi (course over ground) from the positions, and
+    vx where the speed channel is NaN (its holes). Returns where vx was derived, shape (K,)."""
     dx, dy = np.gradient(x, t), np.gradient(y, t)
     speed = np.hypot(dx, dy)
-    v.setdefault("vx", speed)
+    vx = v.setdefault("vx", np.full_like(t, np.nan))
+    derived = np.isnan(vx) & np.isfinite(speed)
+    v["vx"] = np.where(derived, speed, vx)
     if "psi" not in v:
         course = np.where(speed >= MIN_COURSE_SPEED, np.arctan2(dy, dx), np.nan)
         fin = np.flatnonzero(np.isfinite(course))
         if fin.size:
             course[fin] = np.unwrap(course[fin])
         v["psi"] = course
+    return derived
 
 
 def _meta(base: MetaMap, over: Mapping[str, str] | None, path: Path, circuit) -> dict[str, str]:

@@ -17,7 +17,13 @@ Example (``mapping.toml``)::
     [sampling]
     rate_hz = 50.0                   # the common grid (the control rate)
     max_gap_s = 0.5                  # longest hole interpolated; beyond it samples are gaps
+    gap_intervals = 2.5              # ... unless within this many of the channel's own intervals
+    bursts = "spread"                # several values at one stamp: spread back, or "first"
     on_gap = "flag"                  # or "error"
+
+    [long]                           # optional: a long-format CSV (time, name, value per row)
+    name = "Channel"                 # the column holding channel names
+    value = "Value"                  # the column holding their values (time: [time].channel)
 
     [position]                       # lat/lon (WGS84) or x/y
     lat = { name = "GPS_Lat", unit = "deg" }
@@ -30,6 +36,7 @@ Example (``mapping.toml``)::
 
     [channels]                       # field = { name, unit, scale = 1.0, offset = 0.0 }
     vx = { name = "Speed", unit = "km/h" }
+    gear = { name = "Gear", max_gap_s = 30.0 }    # logged on change: held up to 30 s
     steer = { name = "SteerAngle", unit = "deg", angle = "road_wheel" }
     brake = { name = "BrakePressure", unit = "bar" }
 
@@ -52,8 +59,8 @@ from promod.data.importers.units import MAPPABLE, check_unit
 from promod.errors import DataError
 
 __all__ = [
-    "ChannelMap", "LapsMap", "LogMapping", "MetaMap", "PositionMap", "SamplingMap", "TimeMap",
-    "load_mapping",
+    "ChannelMap", "LapsMap", "LogMapping", "LongMap", "MetaMap", "PositionMap", "SamplingMap",
+    "TimeMap", "load_mapping",
 ]  # fmt: skip
 
 _STRICT = ConfigDict(frozen=True, extra="forbid")
@@ -69,6 +76,9 @@ class ChannelMap(BaseModel):
     offset: float = Field(0.0, description="added after scaling, in SI units (e.g. π/2 rad)")
     angle: Literal["steering_wheel", "road_wheel"] | None = Field(
         None, description="steer only: which angle the channel logs"
+    )
+    max_gap_s: float | None = Field(
+        None, gt=0, description="this channel's gap limit [s] (default: sampling.max_gap_s)"
     )
 
 
@@ -97,7 +107,21 @@ class SamplingMap(BaseModel):
     model_config = _STRICT
     rate_hz: float = Field(50.0, gt=0, le=10_000, description="grid rate [Hz]")
     max_gap_s: float = Field(0.5, gt=0, description="longest hole interpolated [s]")
+    gap_intervals: float = Field(
+        2.5, ge=0, description="holes within this many of a channel's median intervals are kept"
+    )
+    bursts: Literal["spread", "first"] = Field(
+        "spread", description="several values at one time stamp: spread back from it, or first"
+    )
     on_gap: Literal["flag", "error"] = "flag"
+
+
+class LongMap(BaseModel):
+    """A long-format CSV: one row per (time stamp, channel, value); pivoted on reading."""
+
+    model_config = _STRICT
+    name: str = Field(min_length=1, description="column holding the channel names")
+    value: str = Field(min_length=1, description="column holding the values")
 
 
 class PositionMap(BaseModel):
@@ -158,6 +182,7 @@ class LogMapping(BaseModel):
     meta: MetaMap = MetaMap()
     time: TimeMap = TimeMap()
     sampling: SamplingMap = SamplingMap()
+    long: LongMap | None = Field(None, description="long-format CSV columns (default: wide)")
     position: PositionMap
     laps: LapsMap
     channels: dict[str, ChannelMap] = {}

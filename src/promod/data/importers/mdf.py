@@ -61,5 +61,6 @@ def read_mdf(file: Path, mapping: LogMapping) -> list[RawChannel]:
             if values.shape != t.shape:
                 raise DataError(f"{file}: channel '{ch.name}' ({field}) is not a scalar channel")
             check_time(t, str(file), f"{ch.name} (time stamps)")
-            out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS))
+            out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS,
+                                  max_gap_s=ch.max_gap_s))  # fmt: skip
     return out
