@@ -19,7 +19,7 @@ from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lines import DrivingLine, METHODS, as_circuit, driving_line
 from promod.sim import LapResult, SimResult, simulate_laps
 from promod.track import Circuit
-from promod.vehicle import SingleTrack, VehicleParams
+from promod.vehicle import SingleTrack, VehicleModel, VehicleParams
 
 DRIVERS = ("baseline",)
 
@@ -44,19 +44,31 @@ def line_estimate(circuit: Circuit, params: VehicleParams, *, method: str = "min
     return LineEstimate(line, line_circuit, envelope, qss_lap(line_circuit, envelope))
 
 
+#: Lines `promod laptime` estimates on: the circuit's own reference line, or a computed one.
+LAPTIME_METHODS = ("centreline", *METHODS)
+
+
 def lap_time_summary(circuit: Circuit, params: VehicleParams, *, method: str = "mincurv") -> dict:
     """Figures of `promod laptime`: QSS lap time and speed range on the `method` line.
 
-    A summary for printing; `promod.lapsim.lap_time_estimate` is the speed profile itself.
+    "centreline" is the circuit's own reference line: for a circuit built from driven laps
+    (`promod track from-laps`) that is the line actually driven. A summary for printing;
+    `promod.lapsim.lap_time_estimate` is the speed profile itself.
     """
-    est = line_estimate(circuit, params, method=method)
+    if method == "centreline":
+        profile, length = qss_lap(circuit, envelope_from_vehicle(params)), circuit.length
+    elif method in METHODS:
+        est = line_estimate(circuit, params, method=method)
+        profile, length = est.profile, est.line_circuit.length
+    else:
+        raise ConfigError(f"--method must be one of {', '.join(LAPTIME_METHODS)}, got {method!r}")
     return {
         "track": circuit.name,
         "line": method,
-        "lap_time_s": est.profile.lap_time,
-        "v_max_mps": float(est.profile.v.max()),
-        "v_min_mps": float(est.profile.v.min()),
-        "line_length_m": est.line_circuit.length,
+        "lap_time_s": profile.lap_time,
+        "v_max_mps": float(profile.v.max()),
+        "v_min_mps": float(profile.v.min()),
+        "line_length_m": length,
     }
 
 
@@ -75,8 +87,8 @@ def write_line(circuit: Circuit, out: Path, *, method: str = "mincurv") -> dict:
             "out": str(out)}
 
 
-def make_driver(name: str, params: VehicleParams, circuit: Circuit, **kw) -> BaselineDriver:
-    """A driver by its CLI name."""
+def make_driver(name: str, params: VehicleParams | VehicleModel, circuit: Circuit, **kw) -> BaselineDriver:
+    """A driver by its CLI name (for a car's parameters or for a vehicle model itself)."""
     if name == "baseline":
         return BaselineDriver(params, circuit, **kw)
     raise ConfigError(f"--driver must be one of {', '.join(DRIVERS)}, got {name!r}")
@@ -91,10 +103,18 @@ def drive_laps(
     batch: int = 1,
     seed: int = 0,
     progress=None,
+    vehicle: VehicleModel | None = None,
 ) -> tuple[BaselineDriver, SimResult]:
-    """Drive `laps` flying laps with `batch` cars; the driver (its line, target) and the result."""
-    drv = make_driver(driver, params, circuit)
-    result = simulate_laps(SingleTrack(params), drv, circuit, batch=batch, laps=laps,
+    """Drive `laps` flying laps with `batch` cars; the driver (its line, target) and the result.
+
+    `vehicle` (e.g. an `FmuVehicle`) replaces `SingleTrack(params)` as the car: the driver learns
+    that car's pedal and steering maps, and takes its line's speed targets from `params`' envelope.
+    """
+    if vehicle is None:
+        model, drv = SingleTrack(params), make_driver(driver, params, circuit)
+    else:
+        model, drv = vehicle, make_driver(driver, vehicle, circuit, envelope=envelope_from_vehicle(params))
+    result = simulate_laps(model, drv, circuit, batch=batch, laps=laps,
                            rng=np.random.default_rng(seed), progress=progress)
     return drv, result
 
