@@ -1,0 +1,432 @@
+"""BuildProMP: a driver's corner experience on the tracks it knows, (dy, κ) per track.
+
+For every known track of a driver, Algorithm 1 needs a distribution of the driver's lines in a
+form that transfers to another track: the lateral offset dy(s) of each lap's line from that
+track's BuildDrivingLine mean line (`generalize.driving_line`), and the curvature κ(s) that
+describes the corner shapes. Both are projected on the same periodic RBF basis by ridge
+regression; the per-lap dy weights give μ_w^dy, Σ_w^dy, and κ gives μ_w^κ.
+
+κ here is the curvature of the track's mean line (the elastic band), not of each lap: on a new
+track only the band exists, so comparing band with band is comparing like with like, and a known
+track presented as new matches itself exactly (a test). dy is measured along the band's normal
+at the band's own arc length, which is exactly how `reconstruct` puts it back on a new band.
+
+Lines are what the driver aimed at when every lap records it (reference drivers), the driven
+paths otherwise (imported logs): the same rule as `model.demonstrations.fit_target`.
+
+The experience is stored as one .npz (written atomically) beside a model: an ensemble names it
+in ensemble.json, a bundle in its manifest.json (key ``"experience"``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from promod._types import FloatArray
+from promod.data import Dataset
+from promod.data.records import LapData
+from promod.errors import DataError, ModelError
+from promod.lapsim.envelope import Envelope
+from promod.lapsim.qss import speed_profile
+from promod.model.demonstrations import aim_line
+from promod.model.target_trajectory import TargetTrajectory
+from promod.promp import Basis, ProMP
+from promod.track import Circuit
+
+from promod.generalize.driving_line import DEFAULT_SPACING, RIDGE, MeanLine, build_driving_line
+
+__all__ = ["EXPERIENCE_FILE", "Experience", "TrackExperience", "attach_experience", "build_experience",
+           "build_promp", "experience_from_dataset", "experience_path", "load_experience"]
+
+EXPERIENCE_FILE = "experience.npz"
+EXPERIENCE_KEY = "experience"
+FORMAT = "promod.experience"
+FORMAT_VERSION = 1
+#: Shrinkage λ of Σ_w^dy towards its diagonal, as `ProMP.fit`: 25 laps give a rank-24 sample
+#: covariance of ~300 weights.
+SHRINKAGE = 0.1
+#: Variance floor of the dy weights [m²]: keeps Σ_w^dy positive definite where laps agree.
+FLOOR = 1e-6
+#: Bracket of the envelope share searched for a driver's pace (Envelope.scaled allows ≤ 1.5).
+FRACTION_RANGE = (0.5, 1.5)
+
+
+@dataclass(frozen=True, eq=False)
+class TrackExperience:
+    """One known track: the driver's dy weights per lap and the mean line's κ weights.
+
+    Attributes
+    ----------
+    name : str
+        The track.
+    basis : Basis
+        Periodic basis over the track's mean-line length (centres ~`spacing` m apart).
+    w_dy : ndarray, shape (N, n_basis), m
+        Ridge weights of each lap's dy(s).
+    mu_kappa : ndarray, shape (n_basis,), 1/m
+        μ_w^κ of the mean line.
+    s_circuit : ndarray, shape (n_basis,), m
+        The track's reference-line s at each basis centre (to say where a match lies).
+    envelope_fraction : float
+        The share of the envelope at which the QSS lap on the mean line takes the driver's
+        median lap time (NaN when unknown): how hard this driver pushed here.
+    lap_time_s : float
+        The driver's median lap time on its lines (NaN when unknown).
+    """
+
+    name: str
+    basis: Basis
+    w_dy: FloatArray
+    mu_kappa: FloatArray
+    s_circuit: FloatArray
+    envelope_fraction: float = float("nan")
+    lap_time_s: float = float("nan")
+
+    def __post_init__(self) -> None:
+        nb = self.basis.n_basis
+        w = np.atleast_2d(np.asarray(self.w_dy, dtype=float))
+        if w.shape[1] != nb or np.asarray(self.mu_kappa).shape != (nb,) or np.asarray(self.s_circuit).shape != (nb,):
+            raise ModelError(f"experience of {self.name!r}: weights do not match its {nb} basis functions")
+        object.__setattr__(self, "w_dy", w)
+        object.__setattr__(self, "mu_kappa", np.asarray(self.mu_kappa, dtype=float))
+        object.__setattr__(self, "s_circuit", np.asarray(self.s_circuit, dtype=float))
+
+    @property
+    def laps(self) -> int:
+        return int(self.w_dy.shape[0])
+
+    @cached_property
+    def mu_dy(self) -> FloatArray:
+        """μ_w^dy: the mean dy weights (the driver's systematic offset from the band) [m]."""
+        return self.w_dy.mean(axis=0)
+
+    @cached_property
+    def cov_dy(self) -> FloatArray:
+        """Σ_w^dy as `ProMP.fit` forms it: 1/N sample covariance shrunk towards its diagonal,
+        plus a floor, so it is positive definite with few laps."""
+        dev = self.w_dy - self.mu_dy
+        sample = dev.T @ dev / max(self.laps, 1)
+        cov = (1.0 - SHRINKAGE) * sample
+        cov[np.diag_indices_from(cov)] += SHRINKAGE * np.diag(sample) + FLOOR
+        return 0.5 * (cov + cov.T)
+
+    @cached_property
+    def kappa_centres(self) -> FloatArray:
+        """Φ μ_w^κ at the basis centres [1/m]: the corner shapes windows are compared by."""
+        return self.basis.at(self.basis.centres) @ self.mu_kappa
+
+    def promp(self) -> ProMP:
+        """The track's ProMP over ("dy", "kappa"): dy with its lap-to-lap covariance, κ with the
+        mean line's weights (deterministic: only the floor as variance, no cross terms)."""
+        nb = self.basis.n_basis
+        cov = np.zeros((2 * nb, 2 * nb))
+        cov[:nb, :nb] = self.cov_dy
+        cov[nb:, nb:] = FLOOR * np.eye(nb) * 1e-6
+        return ProMP(self.basis, ("dy", "kappa"), np.concatenate([self.mu_dy, self.mu_kappa]), cov, RIDGE)
+
+
+@dataclass(frozen=True, eq=False)
+class Experience:
+    """A driver's experience: one `TrackExperience` per known track, on one basis spacing.
+
+    Attributes
+    ----------
+    driver : str
+    tracks : tuple of TrackExperience
+    spacing : float, m
+        Basis-centre spacing used on every track (a new track must use the same).
+    band : dict
+        Keyword arguments of the elastic band used for every mean line.
+    """
+
+    driver: str
+    tracks: tuple[TrackExperience, ...]
+    spacing: float = DEFAULT_SPACING
+    band: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.tracks:
+            raise ModelError(f"experience of {self.driver!r}: no known track")
+        object.__setattr__(self, "tracks", tuple(self.tracks))
+        object.__setattr__(self, "band", dict(self.band))
+
+    @property
+    def names(self) -> list[str]:
+        return [t.name for t in self.tracks]
+
+    def without(self, names: Iterable[str]) -> Experience:
+        """The experience less some tracks (a leave-one-out check); ModelError if none is left."""
+        drop = set(names)
+        return Experience(self.driver, tuple(t for t in self.tracks if t.name not in drop), self.spacing, self.band)
+
+    def envelope_ceiling(self) -> float:
+        """The share of the envelope the driver used on its known tracks (median; 1.0 unknown)."""
+        f = np.array([t.envelope_fraction for t in self.tracks], dtype=float)
+        f = f[np.isfinite(f)]
+        return float(np.median(f)) if f.size else 1.0
+
+    # ------------------------------------------------------------------------------- files
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write to one .npz atomically (temporary file, rename).
+
+        dy weights are stored as their mean (float32) plus each lap's deviation (float16, about
+        1 mm resolution at ±2 m): a dozen tracks stay within a few hundred kB.
+        """
+        path = Path(path)
+        meta = {"format": FORMAT, "version": FORMAT_VERSION, "driver": self.driver, "spacing": self.spacing,
+                "band": self.band, "tracks": []}
+        arrays: dict[str, np.ndarray] = {}
+        for i, t in enumerate(self.tracks):
+            b = t.basis
+            meta["tracks"].append({"name": t.name, "length": b.length, "n_basis": b.n_basis, "width": b.width,
+                                   "envelope_fraction": _json_float(t.envelope_fraction),
+                                   "lap_time_s": _json_float(t.lap_time_s), "laps": t.laps})
+            arrays[f"t{i}_mu_dy"] = t.mu_dy.astype(np.float32)
+            arrays[f"t{i}_dev_dy"] = (t.w_dy - t.mu_dy).astype(np.float16)
+            arrays[f"t{i}_mu_kappa"] = t.mu_kappa.astype(np.float32)
+            arrays[f"t{i}_s_circuit"] = t.s_circuit.astype(np.float32)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+            os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide a shipped file from other users
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Experience:
+        """Read a file written by `save`; ModelError if it is missing, broken or another format."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: np.asarray(z[k], dtype=float) for k in z.files if k != "meta"}
+        except FileNotFoundError as exc:
+            raise ModelError(f"{path}: no such experience file; build it with `promod models experience`") from exc
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise ModelError(f"{path}: not a readable experience file ({exc}); build it again") from exc
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise ModelError(f"{path}: not an experience file (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+        if meta.get("version") != FORMAT_VERSION:
+            raise ModelError(f"{path}: experience format version {meta.get('version')}, this promod reads "
+                             f"{FORMAT_VERSION}; build it again")
+        try:
+            tracks = []
+            for i, tm in enumerate(meta["tracks"]):
+                basis = Basis(float(tm["length"]), int(tm["n_basis"]), float(tm["width"]), True)
+                w = arrays[f"t{i}_mu_dy"][None] + arrays[f"t{i}_dev_dy"]
+                tracks.append(TrackExperience(
+                    str(tm["name"]), basis, w, arrays[f"t{i}_mu_kappa"], arrays[f"t{i}_s_circuit"],
+                    _nan(tm.get("envelope_fraction")), _nan(tm.get("lap_time_s"))))
+            return cls(str(meta["driver"]), tuple(tracks), float(meta["spacing"]), dict(meta.get("band") or {}))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"{path}: experience file is incomplete ({exc!r}); build it again") from exc
+
+
+def _json_float(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _nan(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
+# ----------------------------------------------------------------------------------- building
+
+
+def build_promp(mean_line: MeanLine, lines_xy: Sequence[tuple[FloatArray, FloatArray]], *,
+                lap_time_s: float = float("nan"), envelope: Envelope | None = None) -> TrackExperience:
+    """BuildProMP of Algorithm 1 on one known track.
+
+    Parameters
+    ----------
+    mean_line : MeanLine
+        The track's BuildDrivingLine (`build_driving_line`), the reference of dy.
+    lines_xy : sequence of (x, y) arrays, m
+        Each lap's line as points in order around the lap (any sampling that resolves it).
+    lap_time_s : float, s
+        The driver's median lap time on these lines (NaN: unknown).
+    envelope : Envelope, optional
+        The car's full envelope: with a lap time it gives `envelope_fraction`.
+
+    Returns
+    -------
+    TrackExperience
+    """
+    if len(lines_xy) < 2:
+        raise DataError(f"experience on {mean_line.circuit.name!r}: needs at least 2 lines, got {len(lines_xy)}")
+    line = mean_line.line
+    dy = np.stack([_offsets_on(line, mean_line.s, np.asarray(x, float), np.asarray(y, float)) for x, y in lines_xy])
+    w = mean_line.fit_weights(dy)
+    fraction = float("nan")
+    if envelope is not None and np.isfinite(lap_time_s):
+        fraction = pace_fraction(line, envelope, lap_time_s)
+    return TrackExperience(mean_line.circuit.name, mean_line.basis, w, mean_line.mu_kappa,
+                           mean_line.circuit_s_at(mean_line.basis.centres), fraction, float(lap_time_s))
+
+
+def _offsets_on(line: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
+    """dy [m] of the closed line through (x, y) from `line` at its arc lengths `s_grid` (periodic)."""
+    s, n = line.to_frenet(x, y)
+    order = np.argsort(s)
+    return np.interp(s_grid, np.asarray(s)[order], np.asarray(n)[order], period=line.length)
+
+
+def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, iterations: int = 30) -> float:
+    """The envelope share f at which the QSS lap on `line` takes `lap_time_s` (bisection; the
+    QSS lap time falls as f grows). Clipped to FRACTION_RANGE."""
+    lo, hi = FRACTION_RANGE
+
+    def lap(f: float) -> float:
+        return speed_profile(np.asarray(line.curvature), line.ds, envelope.scaled(f), closed=True).lap_time
+
+    if lap(hi) >= lap_time_s:
+        return hi
+    if lap(lo) <= lap_time_s:
+        return lo
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if lap(mid) > lap_time_s:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[FloatArray, FloatArray]], float]:
+    """The lines of a driver's completed laps and their median lap time [s].
+
+    The aims when every lap recorded one (their time from the aim speeds), else the driven
+    paths (their recorded lap times): `fit_target`'s rule.
+    """
+    done = [lap for lap in laps if lap.completed]
+    s_grid = TargetTrajectory.grid(float(circuit.length))
+    aims = [aim_line(lap, circuit, s_grid) for lap in done]
+    if done and all(a is not None for a in aims):
+        times = [float(a.steps()[1].sum()) for a in aims]
+        return [(a.x[0], a.y[0]) for a in aims], float(np.median(times))
+    return ([(np.asarray(lap.x, float), np.asarray(lap.y, float)) for lap in done],
+            float(np.median([lap.lap_time for lap in done])) if done else float("nan"))
+
+
+def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Sequence[tuple[FloatArray, FloatArray]], float]],
+                     *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING, **band) -> Experience:
+    """The experience of `driver` from {track: (circuit, lines, lap_time_s)}."""
+    tracks = []
+    for _, (circuit, lines, lap_time) in per_track.items():
+        mean_line = build_driving_line(circuit, spacing=spacing, **band)
+        tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
+    return Experience(driver, tuple(tracks), spacing, band)
+
+
+def experience_from_dataset(dataset: Dataset | str | os.PathLike[str], driver: str, circuits: Mapping[str, Circuit],
+                            *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING) -> Experience:
+    """The experience of `driver` on each of `circuits` (track name → circuit) from a dataset."""
+    ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
+    per_track = {}
+    for name, circuit in circuits.items():
+        laps = ds.laps(driver=driver, track=name, completed=True)
+        if len(laps) < 2:
+            raise DataError(f"{ds.path}: {driver!r} needs at least 2 completed laps on {name!r} for its experience")
+        lines, lap_time = driver_lines(laps, circuit)
+        per_track[name] = (circuit, lines, lap_time)
+    return build_experience(driver, per_track, envelope=envelope, spacing=spacing)
+
+
+# ----------------------------------------------------------------------------------- beside a model
+
+
+def experience_path(model_path: str | os.PathLike[str]) -> Path:
+    """Where the experience of the model at `model_path` is (bundle or ensemble directory);
+    ModelError when the model names none."""
+    path = Path(model_path)
+    for spec_name in ("ensemble.json", "manifest.json"):
+        spec_path = path / spec_name
+        if spec_path.is_file():
+            try:
+                spec = json.loads(spec_path.read_text(encoding="utf-8"))
+            except ValueError as exc:
+                raise ModelError(f"{spec_path}: invalid JSON: {exc}") from None
+            name = spec.get(EXPERIENCE_KEY) if isinstance(spec, dict) else None
+            if name:
+                return path / str(name)
+            raise ModelError(f"{path}: the model carries no experience (no {EXPERIENCE_KEY!r} in {spec_name}); "
+                             "build it with `promod models experience`")
+    raise ModelError(f"{path}: not a model (no ensemble.json, no manifest.json)")
+
+
+def load_experience(model_path: str | os.PathLike[str]) -> Experience:
+    """The experience a model carries: a bundle dir, an ensemble dir, or a shipped model name."""
+    from promod.model.library import resolve_model
+
+    return Experience.load(experience_path(resolve_model(model_path)))
+
+
+def attach_experience(model_path: str | os.PathLike[str], experience: Experience) -> Path:
+    """Store `experience` beside the model at `model_path` and name it in the model's
+    ensemble.json or manifest.json (both rewritten atomically). Returns the file written."""
+    path = Path(model_path)
+    spec_path = path / ("ensemble.json" if (path / "ensemble.json").is_file() else "manifest.json")
+    if not spec_path.is_file():
+        raise ModelError(f"{path}: not a model (no ensemble.json, no manifest.json)")
+    out = experience.save(path / EXPERIENCE_FILE)
+    spec = json.loads(spec_path.read_text(encoding="utf-8"))
+    spec[EXPERIENCE_KEY] = EXPERIENCE_FILE
+    if spec_path.name == "manifest.json" and isinstance(spec.get("files"), list) and EXPERIENCE_FILE not in spec["files"]:
+        spec["files"].append(EXPERIENCE_FILE)
+    text = json.dumps(spec, indent=2, sort_keys=spec_path.name == "manifest.json") + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=f".{spec_path.name}.", suffix=".tmp", dir=path)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, spec_path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def experience_for_model(model_path: str | os.PathLike[str], demos: str | os.PathLike[str], *, driver: str | None = None,
+                         tracks: Sequence[str] | None = None, track_files: Sequence[str] = (),
+                         envelope: Envelope | None = None) -> dict[str, Any]:
+    """Build the experience of a model's driver from its demonstrations and store it beside the
+    model (`attach_experience`). Default driver and tracks: those the model was trained on.
+
+    Returns
+    -------
+    dict
+        {"path", "driver", "tracks", "laps", "bytes", "envelope_ceiling"}.
+    """
+    from promod.model.demonstrations import dataset_circuits
+    from promod.model.ensemble import load_model
+
+    path = Path(model_path)
+    bundle = load_model(path)[0]
+    driver = driver or bundle.extra.get("driver")
+    if not driver:
+        raise DataError(f"{path}: the model names no driver; pass --driver")
+    ds = Dataset.open(demos)
+    names = list(tracks) if tracks else list(bundle.extra.get("tracks") or ds.tracks)
+    missing = [t for t in names if t not in ds.tracks]
+    if missing:
+        raise DataError(f"{ds.path}: no laps on {missing[0]!r}; tracks: {', '.join(ds.tracks)}")
+    exp = experience_from_dataset(ds, driver, dataset_circuits(ds, names, track_files), envelope=envelope)
+    out = attach_experience(path, exp)
+    return {"path": str(out), "driver": driver, "tracks": exp.names, "laps": sum(t.laps for t in exp.tracks),
+            "bytes": out.stat().st_size, "envelope_ceiling": exp.envelope_ceiling()}

@@ -1,0 +1,163 @@
+"""Preparation and warm-up: approach the limit of a new track lap by lap.
+
+Drivers in the paper's interview prepare a new track and then warm up: first laps well within
+the car's limits, then a little faster each lap while the laps stay clean and get quicker. Here
+a lap is driven on the generalized target with its speeds on a share f of the envelope
+(`Generalization.with_envelope`); the schedule decides the next share:
+
+- a completed lap that is faster than the best so far (by `min_gain`): f grows by `step`, up
+  to the `ceiling` (the share this driver used on its known tracks, `Experience.envelope_ceiling`);
+- a completed lap that is not faster: one lap without improvement;
+- a failed lap: f steps back by `back` (not below `floor`), also a lap without improvement;
+- the warm-up stops after `patience` laps in a row without improvement, or at `max_laps`.
+
+The share kept is that of the fastest completed lap (`start` when none completed), the share
+the driver then races at. The schedule itself (`WarmUpSchedule.next`) is plain arithmetic, so
+it is tested without driving; `warm_up` runs it with ProMoD in the closed loop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from promod.drivers.promod_driver import ProModDriver
+from promod.errors import ConfigError
+from promod.lapsim.envelope import Envelope
+from promod.model.bundle import Bundle
+from promod.sim import simulate_laps
+from promod.track import Circuit
+from promod.vehicle import SingleTrack, VehicleParams
+
+from promod.generalize.generalization import Generalization
+from promod.generalize.speed import vehicle_envelope
+
+__all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "run_schedule", "warm_up"]
+
+
+@dataclass(frozen=True)
+class WarmUpSchedule:
+    """How the envelope share moves from lap to lap (shares of the full envelope P).
+
+    Attributes
+    ----------
+    start : float
+        Share of the first (preparation) lap.
+    step : float
+        Growth after a completed lap that improved.
+    back : float
+        Step back after a failed lap.
+    ceiling, floor : float
+        Bounds of the share.
+    patience : int
+        Laps in a row without improvement that end the warm-up.
+    max_laps : int
+        Most warm-up laps.
+    min_gain : float
+        Relative lap-time gain that counts as an improvement.
+    """
+
+    start: float = 0.85
+    step: float = 0.03
+    back: float = 0.06
+    ceiling: float = 1.0
+    floor: float = 0.6
+    patience: int = 2
+    max_laps: int = 12
+    min_gain: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.floor <= self.start <= 1.5 and self.floor <= self.ceiling <= 1.5):
+            raise ConfigError(f"warm-up: need 0 < floor ≤ start ≤ 1.5 and floor ≤ ceiling ≤ 1.5, got floor "
+                              f"{self.floor}, start {self.start}, ceiling {self.ceiling}")
+        if not (self.step > 0 and self.back > 0 and self.patience >= 1 and self.max_laps >= 1 and self.min_gain >= 0):
+            raise ConfigError("warm-up: step and back must be > 0, patience and max_laps ≥ 1, min_gain ≥ 0")
+
+    def first(self) -> float:
+        return min(self.start, self.ceiling)
+
+    def next(self, fraction: float, completed: bool, improved: bool) -> float:
+        """The share of the next lap after a lap at `fraction`."""
+        if not completed:
+            return max(self.floor, fraction - self.back)
+        if improved:
+            return min(self.ceiling, fraction + self.step)
+        return fraction
+
+
+@dataclass(frozen=True)
+class WarmUpLap:
+    """One warm-up lap: the share it ran at, whether it completed, its time [s] (NaN if not)."""
+
+    envelope_fraction: float
+    completed: bool
+    lap_time_s: float
+
+    def as_dict(self) -> dict:
+        return {"envelope_fraction": float(self.envelope_fraction), "completed": bool(self.completed),
+                "lap_time_s": float(self.lap_time_s) if math.isfinite(self.lap_time_s) else None}
+
+
+@dataclass(frozen=True)
+class WarmUpResult:
+    """The warm-up laps and the share kept (that of the fastest completed lap)."""
+
+    laps: list[WarmUpLap] = field(default_factory=list)
+    fraction: float = 1.0
+
+    @property
+    def completed(self) -> int:
+        return sum(lap.completed for lap in self.laps)
+
+
+def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bool, float]]) -> WarmUpResult:
+    """Run the warm-up: `drive_lap(f)` drives one lap at share f and says (completed, lap time).
+
+    Returns
+    -------
+    WarmUpResult
+    """
+    f = schedule.first()
+    laps: list[WarmUpLap] = []
+    best_time, best_f, stale = np.inf, None, 0
+    while len(laps) < schedule.max_laps:
+        completed, lap_time = drive_lap(f)
+        lap_time = float(lap_time) if completed else float("nan")
+        laps.append(WarmUpLap(f, bool(completed), lap_time))
+        improved = bool(completed and lap_time < best_time * (1.0 - schedule.min_gain))
+        if improved:
+            best_time, best_f, stale = lap_time, f, 0
+        else:
+            stale += 1
+        if stale >= schedule.patience:
+            break
+        f = schedule.next(f, bool(completed), improved)
+    return WarmUpResult(laps, float(best_f if best_f is not None else schedule.first()))
+
+
+def warm_up(generalization: Generalization, circuit: Circuit, members: list[Bundle], params: VehicleParams, *,
+            schedule: WarmUpSchedule, rng: np.random.Generator, envelope: Envelope | None = None
+            ) -> tuple[WarmUpResult, Generalization]:
+    """The warm-up with ProMoD on `circuit`: one flying lap per share, on the generalized lines
+    with that share's speeds. Returns the laps and the generalization at the share kept."""
+    env = envelope if envelope is not None else vehicle_envelope(params)
+    car = SingleTrack(params)
+    seeds = iter(rng.spawn(schedule.max_laps))
+    targets: dict[float, Generalization] = {}
+
+    def at(f: float) -> Generalization:
+        key = round(f, 6)
+        if key not in targets:
+            targets[key] = generalization.with_envelope(circuit, f, envelope=env)
+        return targets[key]
+
+    def drive_lap(f: float) -> tuple[bool, float]:
+        driver = ProModDriver(members, at(f).target, circuit)
+        lap = simulate_laps(car, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
+        return bool(lap.completed), float(lap.lap_time)
+
+    result = run_schedule(schedule, drive_lap)
+    return result, at(result.fraction)
