@@ -13,6 +13,7 @@ import numpy as np
 
 from promod.data.records import LapRecord
 from promod.data.schema import BOOL_FIELDS, SAMPLE_FIELDS
+from promod.errors import DataError
 
 __all__ = ["lap_records_from_sim"]
 
@@ -56,7 +57,7 @@ def lap_records_from_sim(
     cars = list(result)
     drivers = [driver] * len(cars) if isinstance(driver, str) else list(driver)
     if len(drivers) != len(cars):
-        raise ValueError(f"lap_records_from_sim: {len(drivers)} driver names for {len(cars)} cars")
+        raise DataError(f"lap_records_from_sim: {len(drivers)} driver names for {len(cars)} cars")
     if isinstance(track, str):
         name, length = track, np.nan
     else:

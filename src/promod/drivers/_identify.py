@@ -15,6 +15,7 @@ from numba import njit
 
 from promod._types import FloatArray
 from promod.drivers._kernels import _pedals
+from promod.errors import ModelError
 
 THROTTLE_LEVELS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
 BRAKE_LEVELS = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
@@ -155,7 +156,7 @@ def steering_table(
         if np.isnan(capacity[i]):
             good = np.flatnonzero(np.isfinite(capacity))
             if good.size == 0:
-                raise RuntimeError("steering sweep found no steady state at any speed")
+                raise ModelError("steering sweep found no steady state at any speed; the vehicle preset cannot corner")
             k = good[np.argmin(np.abs(good - i))]
             table[i], capacity[i] = table[k], capacity[k]
     return table, capacity

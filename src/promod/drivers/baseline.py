@@ -21,6 +21,7 @@ import numpy as np
 from promod._types import FloatArray
 from promod.drivers import _identify
 from promod.drivers import _kernels as K
+from promod.errors import ConfigError
 from promod.lapsim.envelope import Envelope
 from promod.lapsim.qss import SpeedProfile, lap_time_estimate
 from promod.lines import line_as_circuit
@@ -164,7 +165,7 @@ class BaselineDriver:
         self.envelope_scale = float(envelope_scale)
         n = _default_line(circuit) if line_n is None else np.asarray(line_n, dtype=float)
         if n.shape != circuit.s.shape:
-            raise ValueError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
+            raise ConfigError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
         self.line_n: FloatArray = n
         self.line: Circuit = line_as_circuit(circuit, n)
         target = self.envelope.scaled(envelope_scale)

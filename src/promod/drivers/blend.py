@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.sim.driver import Driver, Observation
 
 __all__ = ["BlendedDriver"]
@@ -32,7 +33,7 @@ class BlendedDriver:
 
     def __init__(self, expert: Driver, learner: Driver, share: float) -> None:
         if not 0.0 <= share <= 1.0:
-            raise ValueError(f"expert share must lie in [0, 1], got {share}")
+            raise ConfigError(f"expert share must lie in [0, 1], got {share}")
         self.expert, self.learner, self.share = expert, learner, float(share)
         for name in ("line_n", "speed_profile"):
             if hasattr(expert, name):

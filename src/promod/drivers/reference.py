@@ -33,6 +33,7 @@ from promod.drivers import _identify
 from promod.drivers import _reference_kernels as K
 from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
+from promod.errors import ConfigError
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lapsim.qss import SpeedProfile, lap_time_estimate, speed_profile
 from promod.lines import elastic_band, line_as_circuit, min_curvature_line
@@ -322,7 +323,7 @@ class ReferenceDriver:
         else:
             n = np.asarray(line_n, dtype=float)
             if n.shape != circuit.s.shape:
-                raise ValueError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
+                raise ConfigError(f"line_n must have shape {circuit.s.shape} (the circuit's knots), got {n.shape}")
         self.line_n: FloatArray = n
         self.line: Circuit = line_as_circuit(circuit, n)
         self.target_envelope: Envelope = persona_envelope(self.envelope, p)
@@ -579,11 +580,11 @@ class ReferenceDriver:
 
     def _logged(self, car: int, t: FloatArray, k: int) -> FloatArray:
         if not self._aim_log:
-            raise ValueError("nothing recorded: set record_aims = True before the run")
+            raise ConfigError("nothing recorded: set record_aims = True before the run")
         times = np.array([entry[0] for entry in self._aim_log])
         idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
         if np.any(np.abs(times[idx] - t) > 1e-6):
-            raise ValueError("a time that is not one of the run's control steps")
+            raise ConfigError("a time that is not one of the run's control steps")
         return np.stack([self._aim_log[i][k][car] for i in idx])
 
     def _set_dt(self, dt: float) -> None:

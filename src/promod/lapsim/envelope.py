@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.vehicle import VehicleParams, params_to_array
 from promod.vehicle.layout import (
     G0, P_BRAKE_BIAS, P_BRAKE_TORQUE, P_G, P_INERTIA_F, P_INERTIA_R, P_IZ, P_LF, P_LR, P_MASS,
@@ -98,7 +99,7 @@ class Envelope:
     def scaled(self, factor: float) -> Envelope:
         """The envelope with every limit multiplied by `factor` (0 < factor ≤ 1.5)."""
         if not 0.0 < factor <= 1.5:
-            raise ValueError(f"envelope scale must be in (0, 1.5], got {factor}")
+            raise ConfigError(f"envelope scale must be in (0, 1.5], got {factor}")
         return replace(
             self,
             ay_max=self.ay_max * factor,
@@ -638,7 +639,7 @@ def envelope_from_vehicle(params: VehicleParams, *, v_grid: FloatArray | None = 
     v = DEFAULT_V_GRID if v_grid is None else np.asarray(v_grid, dtype=np.float64)
     bad = v.ndim != 1 or v.size < 2 or not np.all(np.isfinite(v))
     if bad or np.any(np.diff(v) <= 0) or v[0] < 0:
-        raise ValueError("v_grid must be a finite, strictly ascending 1-D grid of speeds ≥ 0")
+        raise ConfigError("v_grid must be a finite, strictly ascending 1-D grid of speeds ≥ 0")
     p = params_to_array(params)
     key = (p.tobytes(), v.tobytes())
     if key not in _CACHE:

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from promod._types import FloatArray
+from promod.errors import ConfigError, TrackError
 from promod.lapsim.envelope import Envelope
 from promod.track import Circuit
 
@@ -283,16 +284,16 @@ def speed_profile(
     """
     kappa = np.ascontiguousarray(curvature, dtype=float)
     if kappa.ndim != 1 or kappa.size < (3 if closed else 2):
-        raise ValueError(f"curvature must be a 1-D array of at least 3 points, got shape {kappa.shape}")
+        raise TrackError(f"curvature must be a 1-D array of at least 3 points, got shape {kappa.shape}")
     if not np.all(np.isfinite(kappa)):
-        raise ValueError("curvature must be finite everywhere")
+        raise TrackError("curvature must be finite everywhere")
     if not (np.isfinite(ds) and ds > 0.0):
-        raise ValueError(f"ds must be a positive spacing in m, got {ds}")
+        raise ConfigError(f"ds must be a positive spacing in m, got {ds}")
     if closed and (v_start is not None or v_end is not None):
-        raise ValueError("v_start/v_end apply to open paths only (closed=False)")
+        raise ConfigError("v_start/v_end apply to open paths only (closed=False)")
     for name, val in (("v_start", v_start), ("v_end", v_end)):
         if val is not None and not (np.isfinite(val) and val >= 0.0):
-            raise ValueError(f"{name} must be a speed ≥ 0 in m/s, got {val}")
+            raise ConfigError(f"{name} must be a speed ≥ 0 in m/s, got {val}")
     ev, eay, eax, eaxn = _envelope_arrays(envelope)
     cap = _speed_cap(envelope)
     m = kappa.size

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.sim import _kernels as K
 from promod.sim.driver import Driver, Observation
 from promod.sim.results import TRACE_FIELDS, Failure, LapResult, SimResult, Trace
@@ -58,9 +59,9 @@ class FailureCriteria:
         for name in ("spin_sideslip", "spin_min_speed", "stall_speed", "stall_time"):
             val = getattr(self, name)
             if not (np.isfinite(val) and val > 0.0):
-                raise ValueError(f"FailureCriteria.{name} must be a positive number, got {val}")
+                raise ConfigError(f"FailureCriteria.{name} must be a positive number, got {val}")
         if self.max_lap_time is not None and not self.max_lap_time > 0.0:
-            raise ValueError(f"FailureCriteria.max_lap_time must be > 0 s, got {self.max_lap_time}")
+            raise ConfigError(f"FailureCriteria.max_lap_time must be > 0 s, got {self.max_lap_time}")
 
 
 def start_pose(circuit: Circuit, line_n: FloatArray | None) -> tuple[float, float, float, float]:
@@ -71,7 +72,7 @@ def start_pose(circuit: Circuit, line_n: FloatArray | None) -> tuple[float, floa
         return float(x), float(y), float(psi), 0.0
     line_n = np.asarray(line_n, dtype=float)
     if line_n.shape != circuit.s.shape:
-        raise ValueError(
+        raise ConfigError(
             f"driver line_n has shape {line_n.shape}, circuit {circuit.name} has {circuit.s.shape}"
         )
     m = circuit.n_points
@@ -86,17 +87,17 @@ def _state_index(model: VehicleModel) -> np.ndarray:
     fields = tuple(model.state_fields)
     missing = [f for f in _REQUIRED if f not in fields]
     if missing:
-        raise ValueError(f"vehicle model state_fields lack {missing}; need {_REQUIRED}")
+        raise ConfigError(f"vehicle model state_fields lack {missing}; need {_REQUIRED}")
     return np.array([fields.index(f) if f in fields else -1 for f in _REQUIRED + _OPTIONAL])
 
 
 def _substeps(model: VehicleModel, control_hz: float) -> int:
     if not (np.isfinite(control_hz) and control_hz > 0):
-        raise ValueError(f"control_hz must be positive, got {control_hz}")
+        raise ConfigError(f"control_hz must be positive, got {control_hz}")
     ratio = 1.0 / (control_hz * float(model.dt))
     n_sub = int(round(ratio))
     if n_sub < 1 or abs(ratio - n_sub) > 1e-6 * ratio:
-        raise ValueError(
+        raise ConfigError(
             f"control period 1/{control_hz} s is not a whole number of model steps dt={model.dt} s"
         )
     return n_sub
@@ -148,9 +149,9 @@ def simulate_laps(
         `result[b][k]` is the `LapResult` of car b, lap k.
     """
     if batch < 1 or laps < 1:
-        raise ValueError(f"batch and laps must be ≥ 1, got batch={batch}, laps={laps}")
+        raise ConfigError(f"batch and laps must be ≥ 1, got batch={batch}, laps={laps}")
     if not (np.isfinite(off_track_margin) and off_track_margin >= 0.0):
-        raise ValueError(f"off_track_margin must be ≥ 0 m, got {off_track_margin}")
+        raise ConfigError(f"off_track_margin must be ≥ 0 m, got {off_track_margin}")
     criteria = criteria or FailureCriteria()
     idx = _state_index(model)
     n_sub = _substeps(model, control_hz)
@@ -161,11 +162,11 @@ def simulate_laps(
     x0, y0, psi0, n0 = start_pose(circuit, line_n)
     if start_speed is None:
         if profile is None:
-            raise ValueError("start_speed is needed: the driver has no speed_profile")
+            raise ConfigError("start_speed is needed: the driver has no speed_profile")
         start_speed = float(profile.v[0])
     v0 = np.broadcast_to(np.asarray(start_speed, dtype=float), (batch,)).copy()
     if not np.all(np.isfinite(v0) & (v0 >= 0.0)):
-        raise ValueError(f"start_speed must be finite and ≥ 0 m/s, got {start_speed}")
+        raise ConfigError(f"start_speed must be finite and ≥ 0 m/s, got {start_speed}")
     max_lap = criteria.max_lap_time
     if max_lap is None:
         max_lap = 2.0 * profile.lap_time + 30.0 if profile is not None else 600.0
@@ -216,7 +217,7 @@ def simulate_laps(
         if k == 0:
             u = np.asarray(u)
             if u.shape != (batch, 3):
-                raise ValueError(f"driver.act returned shape {u.shape}, expected ({batch}, 3)")
+                raise ConfigError(f"driver.act returned shape {u.shape}, expected ({batch}, 3)")
         u = np.ascontiguousarray(u, dtype=np.float64)
         advance_into(state, u, n_sub, new_state)
         if k >= capacity:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.vehicle.protocol import VehicleModel
 
 __all__ = [
@@ -286,7 +287,7 @@ def follow_path(
     kappa = np.atleast_2d(np.asarray(kappa, dtype=np.float64))
     v_ref = np.atleast_2d(np.asarray(v_ref, dtype=np.float64))
     if kappa.shape != v_ref.shape or kappa.shape[1] < 2:
-        raise ValueError(f"kappa and v_ref must have the same shape (B, M ≥ 2), got {kappa.shape}, {v_ref.shape}")
+        raise ConfigError(f"kappa and v_ref must have the same shape (B, M ≥ 2), got {kappa.shape}, {v_ref.shape}")
     b_n = kappa.shape[0]
     heading, px, py = _path_geometry(kappa, ds)
     a_ref = np.gradient(0.5 * v_ref**2, ds, axis=1)
@@ -412,7 +413,7 @@ def braking_in_turn(
     decel = np.atleast_2d(np.asarray(decel, dtype=float))
     b_n = ay.shape[0]
     if not (0.0 < v_end < v0) or not np.all(decel > 0.0) or ay.shape != decel.shape:
-        raise ValueError("braking_in_turn needs 0 < v_end < v0 and decel > 0 everywhere, ay and decel (B, K)")
+        raise ConfigError("braking_in_turn needs 0 < v_end < v0 and decel > 0 everywhere, ay and decel (B, K)")
     kap_rows, v_rows, s_from, s_to = [], [], np.empty(b_n), np.empty(b_n)
     for b in range(b_n):
         a0 = np.interp(v0, v_grid, ay[b])

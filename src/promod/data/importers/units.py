@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from promod._types import FloatArray
+from promod.errors import DataError
 
 __all__ = ["G0", "MAPPABLE", "QUANTITY", "UNITS", "check_unit", "to_si"]
 
@@ -50,7 +51,7 @@ def check_unit(field: str, unit: str | None) -> None:
     known = UNITS[quantity]
     if (unit if unit is not None else "-") not in known:
         listed = ", ".join(repr(u) for u in known if u)
-        raise ValueError(f"unknown unit {unit!r} for {field} ({quantity}); known: {listed}")
+        raise DataError(f"unknown unit {unit!r} for {field} ({quantity}); known: {listed}")
 
 
 def to_si(
@@ -78,6 +79,6 @@ def to_si(
     factor = UNITS[QUANTITY[field]][unit if unit is not None else "-"]
     if math.isnan(factor):  # brake pressure
         if brake_max_pressure_bar is None:
-            raise ValueError("brake in 'bar' needs brake_max_pressure_bar")
+            raise DataError("brake in 'bar' needs brake_max_pressure_bar")
         factor = 1.0 / brake_max_pressure_bar
     return np.asarray(values, dtype=float) * factor
