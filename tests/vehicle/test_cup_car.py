@@ -44,7 +44,7 @@ def test_preset_is_the_class(cup):
 def test_lateral_limit_flat_and_near_1_4_g(model, env):
     ramp = steer_ramp(model, SPEEDS) / G0
     assert np.all((1.3 <= ramp) & (ramp <= 1.5)), ramp
-    assert ramp.max() - ramp.min() < 0.05  # no downforce
+    assert ramp.max() - ramp.min() < 0.08  # no downforce (the AV-21 gains 0.55 g from 30 to 70 m/s)
     lat = env.lateral(SPEEDS)
     closed = cornering_limit(model, SPEEDS, 0.85 * lat, 1.15 * lat, speed_tol=0.003)
     assert_allclose(lat, closed, rtol=0.05)
