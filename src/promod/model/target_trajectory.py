@@ -287,6 +287,7 @@ class TargetTrajectory:
         *,
         variables: str | Sequence[str] | None = None,
         taper: FloatArray | None = None,
+        joseph: bool = True,
     ) -> TargetTrajectory:
         """A new target trajectory conditioned on an observation; see `ProMP.condition`.
 
@@ -302,8 +303,10 @@ class TargetTrajectory:
             Subset of ("x", "y", "dt"); default all three.
         taper : ndarray, shape (n_basis, n_basis), optional
             Factor matrix F_k (`promod.promp.factor_matrix(self.promp.basis, bandwidth)`).
+        joseph : bool
+            See `ProMP.condition` (False: the cheaper form feature adaptation uses).
         """
-        post = self.promp.condition(s, y, cov, variables=variables, taper=taper)
+        post = self.promp.condition(s, y, cov, variables=variables, taper=taper, joseph=joseph)
         return replace(self, promp=post)
 
     def _lines(self, traj: FloatArray) -> TargetLines:

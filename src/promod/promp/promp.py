@@ -351,6 +351,7 @@ class ProMP:
         cov: FloatArray | float,
         variables: str | Sequence[str] | None = None,
         taper: FloatArray | None = None,
+        joseph: bool = True,
     ) -> ProMP:
         """Condition on observing y (with covariance Σ*_y) at s' (Eq. (10)–(12)).
 
@@ -374,6 +375,10 @@ class ProMP:
             Observed variables (default all, in this ProMP's order).
         taper : ndarray, shape (n_basis, n_basis), optional
             Factor matrix F_k from `promod.promp.taper.factor_matrix`.
+        joseph : bool
+            Evaluate Σ_new in Joseph form (default, PSD under round-off, two D×D×D products);
+            False: the paper's Σ - L Ψᵀ Σ, symmetrized, which costs D²·m·q and is what a loop
+            conditioning a 1000-weight ProMP many times a lap can afford (feature adaptation).
 
         Returns
         -------
@@ -412,6 +417,9 @@ class ProMP:
             ) from exc
         gain = sla.cho_solve(factor, sh.T).T  # Eq. (12): L = ΣΨ(Σ*_y + ΨᵀΣΨ)⁻¹
         mean = self.mean + gain @ (y - h @ self.mean)  # Eq. (10)
+        if not joseph:
+            post = prior - gain @ sh.T  # Eq. (11): Σ - L Ψᵀ Σ
+            return ProMP(self.basis, self.variables, mean, 0.5 * (post + post.T), self.ridge)
         a = np.eye(self.dim) - gain @ h
         post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
         return ProMP(self.basis, self.variables, mean, post, self.ridge)

@@ -1,0 +1,375 @@
+"""Algorithm 2, the adaptation process: drive a lap, find what went wrong, condition the target.
+
+Per iteration ProMoD drives one flying lap on the mean of the current target (`simulate`); the
+policy network is never retrained or changed, only the target trajectory it follows. A failed
+lap gives a line observation before the failed corner's apex (`analyse_driving_line`) and,
+when none is found or the car slid (`slip_check`), a lower target speed into that corner
+(`adapt_speed`; each further failure there lowers it more). A completed lap gives line
+observations for smaller corridor excursions (`check_in_envelope`) and more target speed on
+under-used straights (`speed_scaling`); a straight whose scaling made the next lap fail is taken
+back and not scaled again. Every iteration is logged (`IterationLog`), and `AdaptState` holds
+everything adaptation resumes from (`promod.adapt.artifact` writes it).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from promod.adapt.lap_analysis import (
+    Corridor,
+    analyse_driving_line,
+    balance,
+    check_in_envelope,
+    corridor_of,
+    failed_corner,
+    is_completed,
+    slip_check,
+)
+from promod.adapt.speed import SCALE_MAX, SCALE_STEP, adapt_speed, speed_scaling
+from promod.adapt.track_analysis import Corner, MeanTrajectory, TrackInfo, analyse_track, calc_mean_trajectory
+from promod.adapt.variance import DEFAULT_BANDWIDTH, Observation, cond, process_variance
+from promod.drivers.promod_driver import ProModDriver
+from promod.errors import ModelError
+from promod.lapsim.envelope import Envelope, envelope_from_vehicle
+from promod.lapsim.qss import lateral_limit
+from promod.model.bundle import Bundle
+from promod.model.target_trajectory import TargetTrajectory
+from promod.sim import LapResult, simulate_laps
+from promod.track import Circuit
+from promod.vehicle import SingleTrack, VehicleParams
+
+__all__ = ["AdaptConfig", "AdaptState", "IterationLog", "adapt", "simulate", "start_state", "summary"]
+
+#: Speed factors of adaptSpeed for the 1st, 2nd, … failure at the same corner (the paper needs
+#: up to five iterations per turn; a steeper sequence gets there in fewer).
+SPEED_FACTORS = (0.96, 0.92, 0.88, 0.84, 0.80, 0.76)
+#: History arrays kept per iteration for the report (float32 traces, the mean target).
+TRACE_KEYS = ("t", "s", "n", "x", "y", "speed", "steer", "throttle", "brake", "sideslip", "balance")
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """Settings of the adaptation process.
+
+    Attributes
+    ----------
+    bandwidth : float, m
+        Taper support radius k of processVariance.
+    speed_factors : tuple of float
+        adaptSpeed factor for the k-th failure at one corner (the last repeats).
+    envelope_limit : bool
+        Let the car's performance envelope (lapsim) make the first speed step larger where the
+        target's corner speed exceeds the car's lateral limit.
+    scale_step, scale_max : float
+        speedScaling factor per completed lap and its cap per straight.
+    envelope_points : int
+        At most this many checkInEnvelope observations per completed lap.
+    envelope_tries : int
+        At most this many checkInEnvelope observations per corner in all.
+    stop_when_settled : bool
+        End early once a completed lap leads to no change (every later lap would be the same).
+    """
+
+    bandwidth: float = DEFAULT_BANDWIDTH
+    speed_factors: tuple[float, ...] = SPEED_FACTORS
+    envelope_limit: bool = True
+    scale_step: float = SCALE_STEP
+    scale_max: float = SCALE_MAX
+    envelope_points: int = 2
+    envelope_tries: int = 2
+    stop_when_settled: bool = True
+
+    def to_json(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class IterationLog:
+    """One iteration: the lap driven and what was conditioned after it.
+
+    Attributes
+    ----------
+    i : int
+    completed : bool
+    failure : str or None
+        Failure kind (off_track, spin, stall, numerical, timeout).
+    failure_s_m : float or None, m
+    lap_time_s : float or None, s
+    distance_m : float, m
+        Distance along the reference line covered (the lap length when completed).
+    corner : int or None
+        The corner (TrackInfo index) the lap failed in.
+    slip : bool or None
+        slipCheck's verdict on a failed lap.
+    observations : list of Observation
+        Applied after this lap, in order.
+    reverted : list of int
+        Straights (corner indices) whose scaling this lap's failure took back.
+    wall_s : float, s
+        Time of the iteration: lap, analysis, conditioning.
+    """
+
+    i: int
+    completed: bool
+    failure: str | None
+    failure_s_m: float | None
+    lap_time_s: float | None
+    distance_m: float
+    corner: int | None = None
+    slip: bool | None = None
+    observations: list[Observation] = field(default_factory=list)
+    reverted: list[int] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_json(self, full: bool = True) -> dict[str, Any]:
+        """The issue's per-iteration record; `full` adds what the log keeps besides."""
+        out = {"i": self.i, "completed": self.completed, "failure": self.failure, "failure_s_m": self.failure_s_m,
+               "lap_time_s": self.lap_time_s, "distance_m": self.distance_m,
+               "observations": [o.to_json() if full else {"kind": o.kind, "s_m": o.s_ref}
+                                for o in self.observations]}  # fmt: skip
+        if full:
+            out |= {"corner": self.corner, "slip": self.slip, "reverted": self.reverted, "wall_s": self.wall_s}
+        return out
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> IterationLog:
+        return cls(d["i"], d["completed"], d["failure"], d["failure_s_m"], d["lap_time_s"], d["distance_m"],
+                   d.get("corner"), d.get("slip"), [Observation.from_json(o) for o in d["observations"]],
+                   list(d.get("reverted", [])), float(d.get("wall_s", 0.0)))  # fmt: skip
+
+
+@dataclass
+class AdaptState:
+    """Everything the adaptation resumes from.
+
+    Attributes
+    ----------
+    prior : TargetTrajectory
+        The start target with its covariance processed (processVariance): the corridor, the
+        track analysis and the report's "before" come from it.
+    target : TargetTrajectory
+        The target the next iteration drives.
+    best : TargetTrajectory or None
+        The target of the last completed lap (what `promod drive --target` drives).
+    best_iteration : int or None
+    iterations : list of IterationLog
+    attempts : dict corner index → failures there so far
+    scaled : dict corner index → speed factor applied so far to the straight after it
+    blocked : set of corner indices whose straight is not scaled again
+    envelope_tries : dict corner index → checkInEnvelope observations there so far (at most
+        `AdaptConfig.envelope_tries` each: an excursion the line cannot cure is the policy's)
+    pending : dict or None
+        The last completed lap's scaling: {"iteration", "corners", "factors", "before"} (before:
+        the target without it, to go back to if the next lap fails after those straights).
+    history : list of dict
+        Per iteration the driven trace and the mean target driven (arrays, for the report).
+    """
+
+    prior: TargetTrajectory
+    target: TargetTrajectory
+    best: TargetTrajectory | None = None
+    best_iteration: int | None = None
+    iterations: list[IterationLog] = field(default_factory=list)
+    attempts: dict[int, int] = field(default_factory=dict)
+    scaled: dict[int, float] = field(default_factory=dict)
+    blocked: set[int] = field(default_factory=set)
+    envelope_tries: dict[int, int] = field(default_factory=dict)
+    pending: dict[str, Any] | None = None
+    history: list[dict[str, np.ndarray]] = field(default_factory=list)
+
+
+def start_state(target: TargetTrajectory, *, bandwidth: float = DEFAULT_BANDWIDTH) -> AdaptState:
+    """A fresh adaptation of `target`: its covariance processed, nothing driven yet."""
+    prior = process_variance(target, bandwidth=bandwidth)
+    return AdaptState(prior=prior, target=prior)
+
+
+def simulate(target: TargetTrajectory, members: Sequence[Bundle], circuit: Circuit, car: SingleTrack,
+             *, rng: np.random.Generator) -> LapResult:  # fmt: skip
+    """simulate: one flying lap of ProMoD on the target's mean line (the network unchanged)."""
+    driver = ProModDriver(list(members), target, circuit, sample_lines=False)
+    return simulate_laps(car, driver, circuit, batch=1, laps=1, rng=rng)[0][0]
+
+
+def _distance(lap: LapResult, length: float) -> float:
+    if lap.completed:
+        return float(length)
+    tr = lap.trace
+    if not len(tr):
+        return 0.0
+    ds = np.diff(tr.s)
+    ds = (ds + 0.5 * length) % length - 0.5 * length
+    return float(np.clip(np.sum(ds) + (tr.s[0] + 0.5 * length) % length - 0.5 * length, 0.0, length))
+
+
+def _speed_factor(config: AdaptConfig, attempt: int, tau: MeanTrajectory, info: TrackInfo, corner: Corner,
+                  envelope: Envelope | None) -> float:  # fmt: skip
+    """The adaptSpeed factor for the `attempt`-th failure (1-based) at `corner`: the configured
+    sequence, lower where the target's corner speed is beyond the car's lateral limit."""
+    seq = config.speed_factors
+    f = seq[min(attempt, len(seq)) - 1]
+    if envelope is None:
+        return f
+    a, b = corner.entry_s, corner.exit_s
+    idx = np.flatnonzero((tau.s - a) % tau.length <= info.ahead(a, b))
+    if idx.size:
+        v_lim = lateral_limit(np.abs(tau.kappa[idx]), envelope)
+        ratio = float(np.max(tau.v[idx] / v_lim))
+        if ratio > 1.0:
+            f = min(f, 0.98 / ratio)
+    return float(max(f, 0.5))
+
+
+def _record(lap: LapResult, tau: MeanTrajectory, params: VehicleParams) -> dict[str, np.ndarray]:
+    tr = lap.trace
+    cols = {"t": tr.t, "s": tr.s, "n": tr.n, "x": tr.x, "y": tr.y, "speed": tr.speed, "steer": tr.steer,
+            "throttle": tr.throttle, "brake": tr.brake, "sideslip": tr.sideslip,
+            "balance": balance(tr, params) if len(tr) else np.zeros(0)}  # fmt: skip
+    out = {f"trace_{k}": np.asarray(v, dtype=np.float32) for k, v in cols.items()}
+    out |= {"target_x": tau.x.astype(np.float32), "target_y": tau.y.astype(np.float32),
+            "target_n": tau.n.astype(np.float32), "target_v": tau.v.astype(np.float32)}  # fmt: skip
+    return out
+
+
+def adapt(
+    state: AdaptState,
+    members: Sequence[Bundle],
+    circuit: Circuit,
+    params: VehicleParams,
+    *,
+    iterations: int,
+    rng: np.random.Generator,
+    config: AdaptConfig | None = None,
+    progress: Callable[[int, IterationLog], None] | None = None,
+    lap_fn: Callable[[TargetTrajectory, np.random.Generator], LapResult] | None = None,
+) -> AdaptState:
+    """Run `iterations` more iterations of Algorithm 2 on `state` (changed in place, returned).
+
+    Parameters
+    ----------
+    state : AdaptState
+        `start_state(target)` for a new adaptation, or a loaded artifact's to resume.
+    members : sequence of Bundle
+        The ProMoD model (one bundle or an ensemble's members); never changed.
+    circuit : Circuit
+        The target's track.
+    params : VehicleParams
+        The car driven (it may differ from the demonstrations').
+    iterations : int
+        Laps to drive at most (fewer when `config.stop_when_settled` and nothing changes).
+    rng : numpy.random.Generator
+        Seeds each lap's simulation (ProMoD on the mean line draws nothing; kept for samples).
+    config : AdaptConfig, optional
+    progress : callable(i, IterationLog), optional
+        Called after each iteration.
+    lap_fn : callable(target, rng) -> LapResult, optional
+        Drives the lap instead of `simulate` (ProMoD on the mean line): a test's synthetic car,
+        or a driver that samples lines.
+    """
+    config = config or AdaptConfig()
+    if iterations < 1:
+        raise ModelError(f"adapt: iterations must be ≥ 1, got {iterations}")
+    if abs(state.target.length - circuit.length) > 1e-6 * circuit.length:
+        raise ModelError(f"adapt: the target of {state.target.track!r} ({state.target.length:.1f} m) does not fit "
+                         f"circuit {circuit.name!r} ({circuit.length:.1f} m)")  # fmt: skip
+    car = SingleTrack(params)
+    envelope = envelope_from_vehicle(params) if config.envelope_limit else None
+    corridor: Corridor = corridor_of(state.prior, circuit)
+    info: TrackInfo = analyse_track(calc_mean_trajectory(state.prior, circuit))  # 𝓘^track
+    seeds = rng.spawn(iterations)
+    for k in range(iterations):
+        t0 = time.perf_counter()
+        i = len(state.iterations)
+        target = state.target
+        tau = calc_mean_trajectory(target, circuit)
+        lap = simulate(target, members, circuit, car, rng=seeds[k]) if lap_fn is None else lap_fn(target, seeds[k])
+        rec = IterationLog(i, is_completed(lap), None if lap.failure is None else lap.failure.name.lower(),
+                           float(lap.failure_s) if np.isfinite(lap.failure_s) else None,
+                           float(lap.lap_time) if lap.completed else None, _distance(lap, circuit.length))  # fmt: skip
+        state.history.append(_record(lap, tau, params))
+        pending, state.pending = state.pending, None
+        corner = failed_corner(lap, info)
+        rec.corner = None if corner is None else corner.index
+        blamed = []
+        if pending is not None and corner is not None and not lap.completed:
+            n_c = len(info.corners)
+            blamed = [c for c in pending["corners"] if corner.index in (c, (c + 1) % n_c)]
+        if blamed:  # the scaling of the last completed lap made this one fail: take it back
+            target = pending["before"]
+            for c, f in zip(pending["corners"], pending["factors"], strict=True):
+                state.scaled[c] = state.scaled.get(c, 1.0) / f
+            state.blocked |= set(blamed)
+            rec.reverted = sorted(blamed)
+        elif not lap.completed:
+            if corner is not None:
+                state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
+                line = analyse_driving_line(lap, info, corridor, target, tau, circuit)
+                if line is not None:
+                    target = cond(target, [line])
+                    rec.observations.append(line)
+                rec.slip = slip_check(lap, params)
+                if line is None or rec.slip:
+                    tau = calc_mean_trajectory(target, circuit)
+                    f = _speed_factor(config, state.attempts[corner.index], tau, info, corner, envelope)
+                    obs = adapt_speed(target, tau, info, corner, float(lap.failure_s), f)
+                    target = cond(target, [obs])
+                    rec.observations.append(obs)
+        else:
+            state.best, state.best_iteration = target, i
+            env = [o for o in check_in_envelope(lap, info, corridor, target, tau, circuit, max_points=len(info.corners))
+                   if state.envelope_tries.get(o.info["corner"], 0) < config.envelope_tries][: config.envelope_points]
+            for obs in env:
+                state.envelope_tries[obs.info["corner"]] = state.envelope_tries.get(obs.info["corner"], 0) + 1
+            for obs in env:
+                target = cond(target, [obs])
+                rec.observations.append(obs)
+            before = target
+            tau = calc_mean_trajectory(target, circuit) if env else tau
+            scaling = speed_scaling(target, tau, lap, info, scaled=state.scaled, blocked=state.blocked,
+                                    step=config.scale_step, cap=config.scale_max)  # fmt: skip
+            if scaling:
+                target = cond(target, scaling)
+                rec.observations += scaling
+                corners = [o.info["corner"] for o in scaling]
+                factors = [o.info["factor"] for o in scaling]
+                for c, f in zip(corners, factors, strict=True):
+                    state.scaled[c] = state.scaled.get(c, 1.0) * f
+                state.pending = {"iteration": i, "corners": corners, "factors": factors, "before": before}
+        state.target = target
+        rec.wall_s = time.perf_counter() - t0
+        state.iterations.append(rec)
+        if progress is not None:
+            progress(i, rec)
+        if config.stop_when_settled and lap.completed and not rec.observations:
+            break
+    return state
+
+
+def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
+    """The issue's JSON: {track, iterations, first_complete_iteration, final_lap_time_s,
+    scaling_gain_s, time_s}.
+
+    first_complete_iteration is the first iteration whose lap completed (0: the first lap did),
+    None if none did. final_lap_time_s is the lap time of the last completed lap (the target
+    written as the result). scaling_gain_s is the lap time of the last completed lap before any
+    scaling that was kept minus final_lap_time_s (0.0 when nothing was scaled; None without a
+    completed lap).
+    """
+    its = state.iterations
+    first = next((r.i for r in its if r.completed), None)
+    final = None if state.best_iteration is None else its[state.best_iteration - its[0].i].lap_time_s
+    gain = None
+    if final is not None:
+        gain = 0.0
+        scaled_at = [r.i for r in its if any(o.kind == "scaling" for o in r.observations)]
+        if scaled_at:
+            before = [r.lap_time_s for r in its if r.completed and r.i <= scaled_at[0]]
+            if before:
+                gain = before[-1] - final
+    return {"track": track, "iterations": [r.to_json(full=False) for r in its], "first_complete_iteration": first,
+            "final_lap_time_s": final, "scaling_gain_s": gain, "time_s": time_s}  # fmt: skip

@@ -1,0 +1,140 @@
+"""Local conditioning of the target trajectory: processVariance and cond (Algorithm 2).
+
+Conditioning the ProMP with its raw weight covariance moves distant corners too: the handful
+of demonstrations correlates weights across the whole lap (Löckel et al., Fig. 8 (a)). The
+covariance is masked once with a PSD taper F_k (`promod.promp.taper`), so that an observation
+at one corner reaches at most k metres (plus a basis width) along the lap, and every
+observation of the adaptation is then applied one after the other (`cond`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from promod._types import FloatArray
+from promod.errors import ModelError
+from promod.model.target_trajectory import TargetTrajectory
+from promod.promp import factor_matrix
+
+__all__ = ["DEFAULT_BANDWIDTH", "KINDS", "Observation", "cond", "process_variance"]
+
+#: Support radius k [m] of the Wendland taper F_k. Long enough for one corner complex (braking
+#: zone, entry and apex lie within ~150 m of each other), short enough that the next corner but
+#: one is out of reach: on the built-in circuits corners are 250-600 m apart. Beyond k the
+#: masked covariance between basis weights is exactly zero, so a change leaks at most
+#: k + 3 basis widths (36 m at the default 12 m basis) from the observation points.
+DEFAULT_BANDWIDTH = 150.0
+#: What an observation is for: the issue's JSON names (line: back into the corridor after a
+#: failure; speed: lower target speed before a failure; envelope: a smaller excursion on a
+#: completed lap; scaling: more speed on an acceleration interval).
+KINDS = ("line", "speed", "envelope", "scaling")
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One observation y*_s' (with its confidence Σ*_y) the target is conditioned on.
+
+    A group of control points observed jointly: the three or more points of a speed adaptation
+    keep the profile's shape only when conditioned together.
+
+    Attributes
+    ----------
+    kind : {"line", "speed", "envelope", "scaling"}
+    s : ndarray, shape (m,), m
+        Control points s' on the reference line.
+    variables : tuple of str
+        Observed variables of the target ProMP, a subset of ("x", "y", "dt").
+    y : ndarray, shape (m, q)
+        Observed values (x, y in m; dt in s per grid step) in the order of `variables`.
+    var : ndarray, shape (q,)
+        Observation variance per variable (m², s²), the same at every point.
+    s_ref : float, m
+        The one place the log names (the excursion, the speed peak lowered, the interval start).
+    info : dict
+        What led to it (corner, excursion, factor), for the log.
+    """
+
+    kind: str
+    s: FloatArray
+    variables: tuple[str, ...]
+    y: FloatArray
+    var: FloatArray
+    s_ref: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ModelError(f"observation kind must be one of {KINDS}, got {self.kind!r}")
+        s = np.atleast_1d(np.asarray(self.s, dtype=float))
+        y = np.asarray(self.y, dtype=float).reshape(s.size, len(self.variables))
+        var = np.broadcast_to(np.asarray(self.var, dtype=float), (len(self.variables),)).copy()
+        if not (np.all(np.isfinite(y)) and np.all(var > 0)):
+            raise ModelError(f"{self.kind} observation at s = {self.s_ref:.1f} m: values must be "
+                             "finite and variances > 0")  # fmt: skip
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "y", y)
+        object.__setattr__(self, "var", var)
+        object.__setattr__(self, "variables", tuple(self.variables))
+        object.__setattr__(self, "s_ref", float(self.s_ref))
+
+    def to_json(self) -> dict[str, Any]:
+        """The log's record: what was conditioned, where, with which observation and variance."""
+        return {
+            "kind": self.kind, "s_m": self.s_ref, "points_s_m": self.s.tolist(),
+            "variables": list(self.variables), "y": self.y.tolist(), "variance": self.var.tolist(),
+            **({"info": self.info} if self.info else {}),
+        }  # fmt: skip
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Observation:
+        return cls(d["kind"], np.array(d["points_s_m"]), tuple(d["variables"]), np.array(d["y"]),
+                   np.array(d["variance"]), d["s_m"], dict(d.get("info", {})))  # fmt: skip
+
+
+def process_variance(
+    target: TargetTrajectory, *, bandwidth: float = DEFAULT_BANDWIDTH, kind: str = "wendland"
+) -> TargetTrajectory:
+    """processVariance: the target with Σ_w masked block-wise by the PSD taper F_k (Eq. (13)).
+
+    The masked Σ_w keeps its diagonal (so each point's spread is the demonstrations') and stays
+    positive semi-definite (Schur product theorem); correlations between basis weights further
+    apart than `bandwidth` along the lap are removed, so conditioning one corner leaves corners
+    beyond that reach unchanged.
+
+    Parameters
+    ----------
+    target : TargetTrajectory
+    bandwidth : float, m
+        Support radius k of the taper (chordal distance between basis centres).
+    kind : {"wendland", "gaspari_cohn", "gaussian"}
+
+    Returns
+    -------
+    TargetTrajectory
+        Same mean, masked covariance.
+    """
+    f = factor_matrix(target.promp.basis, bandwidth, kind)
+    return TargetTrajectory(target.promp.masked(f), target.s, target.length, target.driver, target.track)
+
+
+def cond(target: TargetTrajectory, observations: Sequence[Observation]) -> TargetTrajectory:
+    """cond: condition the target on each observation in turn (Eq. (10)-(12)).
+
+    The covariance is expected to be masked already (`process_variance`); conditioning keeps it
+    local, as the posterior of a masked prior only changes within the taper's reach.
+    """
+    for obs in observations:
+        target = target.condition(obs.s, obs.y, obs.var, variables=obs.variables, joseph=False)
+    return target
+
+
+def variances(target: TargetTrajectory, s: FloatArray | float, variables: Sequence[str]) -> FloatArray:
+    """Prior variance of `variables` at points s, shape (m, q): what an observation is weighed
+    against (an observation variance well below it pulls the mean nearly onto the observation)."""
+    idx = target.promp.var_index(tuple(variables))
+    c = target.promp.marginal_cov(np.atleast_1d(np.asarray(s, dtype=float)))
+    return np.stack([c[:, i, i] for i in idx], axis=1)
