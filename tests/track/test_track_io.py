@@ -122,7 +122,8 @@ def test_centreline_that_does_not_close(tmp_path):
     rows = np.column_stack([100 * np.cos(th), 100 * np.sin(th), w, w])
     with pytest.raises(
         TrackError, match=r"^arc\.csv line 101: the centreline does not close: its last point is "
-        r"100\.0 m from the first, 19 times the median point spacing of 5\.29 m$"
+        r"100\.0 m from the first, more than 1\.5 times its longest segment \(5\.29 m\) and 3 "
+        r"times its median point spacing \(5\.29 m\)$"
     ):
         load_csv(write_rows(tmp_path / "arc.csv", rows))
 

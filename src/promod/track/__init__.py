@@ -6,6 +6,7 @@ from promod.track.circuit import (
     Circuit,
     TrackWarning,
     circle_circuit,
+    figure_eight_circuit,
     from_centerline,
     wrap_ds,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "builtin",
     "builtin_names",
     "circle_circuit",
+    "figure_eight_circuit",
     "from_centerline",
     "generate_circuit",
     "load_csv",

@@ -217,8 +217,19 @@ def _orient(ax, ay, bx, by, cx, cy):
 
 
 @njit(cache=True)
+def _on_segment(ax, ay, bx, by, px, py):
+    """Whether p, collinear with segment a-b, lies on it (its bounding box)."""
+    return min(ax, bx) <= px <= max(ax, bx) and min(ay, by) <= py <= max(ay, by)
+
+
+@njit(cache=True)
 def segments_cross(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
-    """Whether the closed segments p0-p1 and q0-q1 share a point."""
+    """Whether the half-open segments [p0, p1) and [q0, q1) share a point.
+
+    Half-open, so that where a closed polyline passes through a point of another (or of
+    itself) at a vertex, the two segments that meet there count once, not two or four times:
+    a shared point counts when it is the start or an inner point of both segments.
+    """
     d1 = _orient(q0x, q0y, q1x, q1y, p0x, p0y)
     d2 = _orient(q0x, q0y, q1x, q1y, p1x, p1y)
     d3 = _orient(p0x, p0y, p1x, p1y, q0x, q0y)
@@ -227,15 +238,20 @@ def segments_cross(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
         (d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)
     ):
         return True
-    # touching or collinear: the bounding boxes decide
-    if d1 == 0.0 or d2 == 0.0 or d3 == 0.0 or d4 == 0.0:
-        return (
-            min(p0x, p1x) <= max(q0x, q1x)
-            and min(q0x, q1x) <= max(p0x, p1x)
-            and min(p0y, p1y) <= max(q0y, q1y)
-            and min(q0y, q1y) <= max(p0y, p1y)
-            and ((d1 == 0.0 and d2 == 0.0) or (d1 * d2 <= 0.0 and d3 * d4 <= 0.0))
-        )
+    if d1 == 0.0 and d2 == 0.0:  # collinear: an overlap of positive length, or a start inside
+        if p0x != p1x:
+            a0, a1, b0, b1 = p0x, p1x, q0x, q1x
+        else:
+            a0, a1, b0, b1 = p0y, p1y, q0y, q1y
+        lo = max(min(a0, a1), min(b0, b1))
+        hi = min(max(a0, a1), max(b0, b1))
+        if lo < hi:
+            return True
+    # touching: p0 on [q0, q1) or q0 on [p0, p1) (an end point is the next segment's start)
+    if d1 == 0.0 and _on_segment(q0x, q0y, q1x, q1y, p0x, p0y) and not (p0x == q1x and p0y == q1y):
+        return True
+    if d3 == 0.0 and _on_segment(p0x, p0y, p1x, p1y, q0x, q0y) and not (q0x == p1x and q0y == p1y):
+        return True
     return False
 
 
@@ -243,8 +259,9 @@ def segments_cross(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
 def closed_polyline_crossings(ax, ay, bx, by, same, out):
     """Crossing segment pairs of the closed polylines a (P points) and b (Q points).
 
-    Segment i of a joins point i to point (i + 1) mod P. With `same` (a is b), neighbouring
-    segments, which share a point, are skipped and each pair is reported once with i < j.
+    Segment i of a joins point i to point (i + 1) mod P, half-open (`segments_cross`): a
+    crossing through a vertex is one pair. With `same` (a is b), neighbouring segments, which
+    share a point, are skipped and each pair is reported once with i < j.
     A sweep over segments sorted by their smallest x visits only pairs overlapping in x.
     Writes pairs (i, j) into out (max_out, 2) and returns how many there are (may exceed
     max_out; only the first max_out are written).

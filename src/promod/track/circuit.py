@@ -15,15 +15,20 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
-from promod._types import FloatArray
+from promod._types import FloatArray, IntArray
 from promod.errors import TrackError
 from promod.track import _kernels, frenet
-from promod.track.smoothing import chord_parameter, smooth_closed_line
+from promod.track.smoothing import chord_parameter, densify, smooth_closed_line
 
 DEFAULT_DS = 1.0  # m, knot spacing of the resampled reference line
 ARC_REFITS = 2  # refits on the true arc length: s is arc length to ~1e-10 m per knot
 DEFAULT_SMOOTHING = 0.5  # m, tube radius of the smoothed reference line (see from_centerline)
 MIN_WIDTH = 0.05  # m, smallest width kept after moving the reference line
+DENSIFY_SPACING = 5.5  # m, longer segments get points added (survey files: 5 m, OSM: up to 500 m)
+SEGMENT_TUBE = 0.7  # m, tube radius of the smoother around points added along segments
+ADDED_WEIGHT = 0.05  # starting weight of an added point in the smoother (a given point: 1)
+LINE_TOLERANCE = 1.0  # m, on sparse data the line stays this near the polyline (or 2·smoothing)
+CHECK_SPACING = 0.25  # m, samples of the polyline for that check
 MAX_INSIDE_RATIO = 0.9  # inside width at most this share of the line's radius of curvature
 INSIDE_WINDOW = 30.0  # m, normals this far apart along s are checked for crossings
 
@@ -196,6 +201,7 @@ def from_centerline(
     *,
     ds: float = DEFAULT_DS,
     smoothing: float = DEFAULT_SMOOTHING,
+    lines: IntArray | None = None,
 ) -> Circuit:
     """Build a Circuit from an implicitly closed centreline with widths.
 
@@ -208,6 +214,18 @@ def from_centerline(
     become w_left - n_k and w_right + n_k, interpolated over s. Where an inside width reaches
     the line's radius of curvature (the inside edge would fold, and (s, n) stop being
     one-to-one), it is narrowed, with a `TrackWarning` (`_limit_inside_widths`).
+
+    Sparse data (GPS, OpenStreetMap: a straight given by its two ends, 500 m apart) is
+    densified first: points every DENSIFY_SPACING metres at most along segments longer than
+    that, which start light in the smoother and hold the line within SEGMENT_TUBE (1 m) of the
+    segments, as the given points hold it within `smoothing`. On such data, the line must then
+    stay within max(LINE_TOLERANCE, 2·smoothing) metres (1 m by default) of every given point
+    and segment, and every point of the line as near them, or the load fails with a
+    `TrackError` that names the worst place (with `smoothing` = 0, nothing holds an
+    interpolating spline near long segments, and a sharp corner between them makes it swing
+    metres outside). A sharp corner of the data stays a sharp corner of the line (a 90°
+    corner within `smoothing` of its vertex is about 1.2 m in radius), whose inside width is
+    then narrowed, with a warning.
 
     The default smoothing, a 0.5 m tube, was chosen on the 23 TUMFTM circuits (OpenStreetMap
     centrelines every 5 m). An interpolating spline turns the kinks of those polylines into
@@ -230,6 +248,8 @@ def from_centerline(
         Largest knot spacing of the result.
     smoothing : float, m
         Tube radius for the smoothed line; 0 interpolates.
+    lines : ndarray, shape (K,), int, optional
+        File line of each point, for messages ("line L"; without: "point i").
 
     Returns
     -------
@@ -239,8 +259,9 @@ def from_centerline(
     Raises
     ------
     TrackError
-        Fewer than 4 distinct points, non-finite values, duplicate neighbours. Full validation
-        of file data is `io.validate_centerline`.
+        Fewer than 4 distinct points, non-finite values, duplicate neighbours; a reference line
+        that cannot follow sparse data within its tolerance. Full validation of file data is
+        `io.validate_centerline`.
     """
     pts = np.column_stack([x, y]).astype(float)
     w = np.column_stack([w_right, w_left]).astype(float)
@@ -248,6 +269,8 @@ def from_centerline(
         raise TrackError(f"{name}: centreline and widths must be finite")
     if pts.shape[0] > 1 and np.hypot(*(pts[-1] - pts[0])) < 1e-9:
         pts, w = pts[:-1], w[:-1]
+    if lines is not None:
+        lines = np.asarray(lines)[: pts.shape[0]]
     if pts.shape[0] < 4:
         raise TrackError(f"{name}: a circuit needs at least 4 distinct points, got {pts.shape[0]}")
     if not ds > 0 or not smoothing >= 0:
@@ -256,8 +279,18 @@ def from_centerline(
     if np.any(np.diff(u) < 1e-9):
         i = int(np.argmax(np.diff(u) < 1e-9))
         raise TrackError(f"{name}: consecutive duplicate centreline points at index {i}")
+    given = pts
+    sparse = bool(np.max(np.diff(u)) > DENSIFY_SPACING)
     if smoothing > 0:
-        dense, _ = smooth_closed_line(pts, tolerance=smoothing, spacing=min(ds, 1.0))
+        if sparse:  # densify, then smooth: the added points hold the line near the segments
+            pts, w, segment = densify(pts, w, DENSIFY_SPACING)
+            added = np.concatenate([[False], np.diff(segment) == 0])
+            u = chord_parameter(pts)
+            tol = np.where(added, max(SEGMENT_TUBE, smoothing), smoothing)
+            weights = np.where(added, ADDED_WEIGHT, 1.0)
+        else:
+            tol, weights = smoothing, None
+        dense, _ = smooth_closed_line(pts, tolerance=tol, spacing=min(ds, 1.0), weights=weights)
         line = CubicSpline(
             np.linspace(0.0, u[-1], dense.shape[0] + 1), np.vstack([dense, dense[:1]]),
             bc_type="periodic",
@@ -281,6 +314,9 @@ def from_centerline(
         cx, cy, knot_ds, length, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
         s_guess, s_pts, n_pts,
     )
+    if sparse:
+        _check_line_follows(name, given, lines, cx, cy, knot_ds, length, u_nodes, s_nodes,
+                            xn[:-1], yn[:-1], max(LINE_TOLERANCE, 2.0 * smoothing))  # fmt: skip
     s_knots = s_nodes[:-1]
     wr = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 0] + n_pts, length), MIN_WIDTH)
     wl = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 1] - n_pts, length), MIN_WIDTH)
@@ -298,6 +334,47 @@ def from_centerline(
         w_right=wr,
         cx=cx,
         cy=cy,
+    )
+
+
+def _check_line_follows(
+    name: str, given: FloatArray, lines: IntArray | None, cx: FloatArray, cy: FloatArray,
+    ds: float, length: float, u_nodes: FloatArray, s_nodes: FloatArray,
+    x: FloatArray, y: FloatArray, tolerance: float,
+) -> None:
+    """Raise a `TrackError` where the reference line is further than `tolerance` from the given
+    polyline (K, 2), or the polyline from the line, naming the worst place.
+
+    The polyline is sampled every CHECK_SPACING metres; each sample is projected onto the line
+    from its own place on it (the line's parameter is the polyline's chord length), and each
+    knot (x, y) of the line looks up its nearest sample.
+    """
+    pts, _, segment = densify(given, np.zeros((given.shape[0], 1)), CHECK_SPACING)
+    u = chord_parameter(pts)[:-1]
+    s_guess = np.interp(u, u_nodes, s_nodes)
+    s_p, n_p = np.empty(u.size), np.empty(u.size)
+    _kernels.project_batch(cx, cy, ds, length, np.ascontiguousarray(pts[:, 0]),
+                           np.ascontiguousarray(pts[:, 1]), s_guess, s_p, n_p)  # fmt: skip
+    away, nearest = cKDTree(pts).query(np.column_stack([x, y]))
+    d_poly, d_line = float(np.max(np.abs(n_p))), float(np.max(away))
+    if max(d_poly, d_line) <= tolerance:
+        return
+    if d_poly >= d_line:
+        k = int(np.argmax(np.abs(n_p)))
+        what = f"the centreline passes {d_poly:.1f} m from the reference line at s ≈ {s_p[k]:.0f} m"
+    else:
+        i = int(np.argmax(away))
+        k = int(nearest[i])
+        what = f"the reference line swings {d_line:.1f} m off the centreline at s ≈ {i * ds:.0f} m"
+    seg = int(segment[k])
+
+    def at(i: int) -> str:
+        return f"line {int(lines[i])}" if lines is not None else f"point {i}"
+
+    a, b = at(seg), at((seg + 1) % given.shape[0])
+    raise TrackError(
+        f"{name} {a}: {what}, more than the {tolerance:.1f} m it may: add points between "
+        f"{a} and {b} (a sharp corner between long segments), or load with smoothing > 0"
     )
 
 
@@ -406,4 +483,39 @@ def circle_circuit(
     half = np.full(k, width / 2)
     return from_centerline(
         "circle", radius * np.cos(th), radius * np.sin(th), half, half, ds=ds, smoothing=0.0
+    )
+
+
+def figure_eight_circuit(
+    radius: float = 60.0, width: float = 12.0, *, ds: float = DEFAULT_DS
+) -> Circuit:
+    """A figure-eight: two circles of `radius` joined by two straights that cross at right angles.
+
+    The circles' centres are at (±√2·R, 0); the straights run along y = ±x, tangent to both,
+    and cross at the origin (a crossover, as Suzuka's bridge). The lap starts at (√2·R + R, 0)
+    heading +y, turns 270° left around the right circle, crosses the origin heading south-west
+    at s = (3π/4 + 1)·R, turns 270° right around the left circle and crosses the origin again
+    heading south-east, 3π/2·R + 2R later; the lap is (3π + 4)·R long (R = 60 m: 806 m).
+    """
+    r, d = radius, np.sqrt(2.0) * radius
+    h = 1.0  # m between points
+
+    def arc(cx: float, a0: float, a1: float) -> FloatArray:
+        k = max(int(np.ceil(abs(a1 - a0) * r / h)), 2)
+        a = np.linspace(a0, a1, k, endpoint=False)
+        return np.column_stack([cx + r * np.cos(a), r * np.sin(a)])
+
+    def line(p0: tuple[float, float], p1: tuple[float, float]) -> FloatArray:
+        k = max(int(np.ceil(np.hypot(p1[0] - p0[0], p1[1] - p0[1]) / h)), 2)
+        f = np.linspace(0.0, 1.0, k, endpoint=False)[:, None]
+        return (1 - f) * np.array(p0) + f * np.array(p1)
+
+    q = np.pi / 4
+    pts = np.vstack([
+        arc(d, 0.0, 3 * q), line((d / 2, d / 2), (-d / 2, -d / 2)),
+        arc(-d, -q, -7 * q), line((-d / 2, d / 2), (d / 2, -d / 2)), arc(d, -3 * q, 0.0),
+    ])  # fmt: skip
+    half = np.full(pts.shape[0], width / 2)
+    return from_centerline(
+        "figure-eight", pts[:, 0], pts[:, 1], half, half, ds=ds, smoothing=0.0
     )

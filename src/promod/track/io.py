@@ -25,7 +25,8 @@ from promod.track.geometry import crossing_point, offset_polylines, polyline_cro
 COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 HEADER = "# " + ",".join(COLUMNS)
 MIN_POINTS = 10
-CLOSURE_SPACINGS = 3.0  # the last point may be this many median spacings from the first
+CLOSURE_SPACINGS = 3.0  # the last point may be this many median spacings from the first,
+CLOSURE_LONGEST = 1.5  # or this many times the longest segment (sparse data: 500 m straights)
 BRIDGE_MIN_ANGLE = np.deg2rad(30.0)  # a crossover (bridge) crosses at least this steeply
 MAX_BRIDGES = 2  # more self-crossings of a centreline mean points out of order
 
@@ -111,8 +112,10 @@ def validate_centerline(
     """Reject a centreline that cannot make a circuit, with a one-line `TrackError`.
 
     Checks, in order: equal 1-D shapes; at least 10 points; finite values; widths > 0; no
-    point repeating its predecessor; the line closes (last point within 3 median spacings of
-    the first; a repeated first point is allowed); the left and right edges (centreline ± width
+    point repeating its predecessor; the line closes (the last point within 3 median spacings
+    of the first, or 1.5 times the longest segment between points: sparse GPS or OpenStreetMap
+    data has 500 m straights between 13 m spaced corner points; a repeated first point is
+    allowed); the left and right edges (centreline ± width
     along the polyline normals) cross neither themselves nor each other. A crossover, where the
     centreline crosses itself at 30° or more (Suzuka's bridge), is allowed with the edge
     crossings around it; at most two.
@@ -161,10 +164,12 @@ def validate_centerline(
     m = k - 1 if repeated_first else k
     gap = 0.0 if repeated_first else float(np.linalg.norm(pts[-1] - pts[0]))
     spacing = float(np.median(step[: m - 1]))
-    if gap > CLOSURE_SPACINGS * spacing:
+    longest = float(np.max(step[: m - 1]))
+    if gap > max(CLOSURE_SPACINGS * spacing, CLOSURE_LONGEST * longest):
         raise TrackError(
             f"{where(k - 1)}: the centreline does not close: its last point is {gap:.1f} m from "
-            f"the first, {gap / spacing:.0f} times the median point spacing of {spacing:.2f} m"
+            f"the first, more than {CLOSURE_LONGEST:g} times its longest segment ({longest:.2f} m) "
+            f"and {CLOSURE_SPACINGS:g} times its median point spacing ({spacing:.2f} m)"
         )
     _check_edges(pts[:m], cols["w_tr_right_m"][:m], cols["w_tr_left_m"][:m], name, at)
 
@@ -226,9 +231,14 @@ def load_csv(
     """
     cl = read_csv(path)
     validate_centerline(cl.name, cl.x, cl.y, cl.w_right, cl.w_left, lines=cl.lines)
-    return from_centerline(
-        Path(path).stem, cl.x, cl.y, cl.w_right, cl.w_left, ds=ds, smoothing=smoothing
-    )
+    stem = Path(path).stem
+    try:
+        return from_centerline(
+            stem, cl.x, cl.y, cl.w_right, cl.w_left, ds=ds, smoothing=smoothing, lines=cl.lines
+        )
+    except TrackError as exc:  # name the file, as validation does
+        msg = str(exc)
+        raise TrackError(cl.name + msg[len(stem) :] if msg.startswith(stem) else msg) from exc
 
 
 def write_centerline(
