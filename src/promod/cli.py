@@ -266,6 +266,10 @@ def drive(
     batch: Annotated[int, typer.Option(min=1, help="Cars driven at once.")] = 1,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
+    vehicle_fmu: Annotated[Path | None, typer.Option(
+        help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping).")] = None,
+    fmu_mapping: Annotated[Path | None, typer.Option(
+        help="TOML mapping of the FMU's variables to promod's inputs and states.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Drive laps in closed loop and report lap times and failures."""
@@ -274,9 +278,17 @@ def drive(
     from promod.vehicle import load_preset
 
     with _user_errors():
+        vehicle = None
+        if vehicle_fmu is not None or fmu_mapping is not None:
+            from promod.errors import ConfigError
+            from promod.vehicle.fmu import FmuVehicle
+
+            if vehicle_fmu is None or fmu_mapping is None:
+                raise ConfigError("--vehicle-fmu and --fmu-mapping go together: give both")
+            vehicle = FmuVehicle(vehicle_fmu, fmu_mapping)
         _, result = drive_laps(
             load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
-            seed=seed,
+            seed=seed, vehicle=vehicle,
         )
         summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
         if as_json:

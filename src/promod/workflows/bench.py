@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import statistics
 import time
+import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -188,6 +189,7 @@ def run_benchmarks(*, quick: bool = False) -> dict:
     return {
         "vehicle_us_per_car_step_b1": vehicle_us_per_car_step(model, 1, 2000, repeat),
         "vehicle_us_per_car_step_b256": vehicle_us_per_car_step(model, 256, 100, repeat),
+        **fmu_step_overhead(model, steps=100 if quick else 500, repeat=repeat),
         "closed_loop_rtf_b1": closed_loop_rtf(params, circuits[0], 1),
         "closed_loop_rtf_b64": closed_loop_rtf(params, circuits[0], 8 if quick else 64),
         "closed_loop_promod": closed_loop_promod(params, builtin("halvorsund"), 64,
@@ -198,6 +200,46 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),
         "line_circuits": names,
     }
+
+
+def fmu_step_overhead(model: SingleTrack, *, steps: int, repeat: int) -> dict:
+    """A co-simulation FMU car against the native one: µs per control step (10 ms, one doStep
+    against 10 compiled sub-steps) of one car, and the ratio ``fmu_step_overhead_ratio``.
+
+    The FMU is the example vehicle (`vehicle.fmu_example`, a Python slave), built now with
+    pythonfmu; its step is the adapter (FMPy calls) plus the slave's own Python physics. All
+    None when pythonfmu is not installed (the `test` extra).
+    """
+    import tempfile
+
+    from promod.errors import ConfigError
+    from promod.vehicle.fmu import FmuVehicle
+    from promod.vehicle.fmu_example import EXAMPLE_MAPPING, build_example_fmu
+
+    def per_step(m) -> float:
+        state = m.initial_state(np.array([40.0]))
+        inputs, out = np.array([[0.3, 0.6, 0.0]]), np.empty_like(state)
+
+        def run():
+            s, o = state.copy(), out
+            for _ in range(steps):
+                m.advance_into(s, inputs, 10, o)
+                s, o = o, s
+
+        return 1e6 * _median_time(run, repeat) / steps
+
+    with tempfile.TemporaryDirectory(prefix="promod-bench-fmu-") as tmp:
+        try:
+            fmu = FmuVehicle(build_example_fmu(tmp), tomllib.loads(EXAMPLE_MAPPING))
+        except ConfigError:
+            return {"fmu_step_overhead_ratio": None, "fmu_us_per_step_b1": None, "native_us_per_step_b1": None}
+        try:
+            t_fmu = per_step(fmu)
+        finally:
+            fmu.close()
+    t_native = per_step(model)
+    return {"fmu_step_overhead_ratio": t_fmu / t_native, "fmu_us_per_step_b1": t_fmu,
+            "native_us_per_step_b1": t_native}  # fmt: skip
 
 
 def _shipped_promod(params, steps: int, repeat: int) -> dict | None:

@@ -1,0 +1,159 @@
+"""An example vehicle FMU and its mapping: a kinematic bicycle with a grip limit, built from Python.
+
+The FMU is built on the spot with pythonfmu (FMI 2) or pythonfmu3 (FMI 3) from the slave source
+below (no downloaded binary), so tests and `promod bench` can drive a real co-simulation FMU
+through `FmuVehicle`. It is also the template of a mapping file (`EXAMPLE_MAPPING`): promod's
+inputs and states on one side, the FMU's variable names on the other.
+
+Physics (1 kHz Euler substeps inside each doStep): road-wheel angle = steering-wheel angle /
+ratio, clipped to the lock; longitudinal a = throttle·min(F_max, P/v)/m − brake·a_brake − c_d·v²;
+yaw rate the kinematic v·tan(δ)/L, capped so that v·r stays within the grip a_y,max.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from promod.errors import ConfigError
+
+__all__ = ["EXAMPLE_MAPPING", "build_example_fmu", "example_source"]
+
+_PHYSICS = """
+    def _advance(self, h):
+        n = max(1, int(round(h / 1e-3)))
+        dt = h / n
+        delta = max(-self.max_steer, min(self.max_steer, self.steer_wheel / self.ratio))
+        thr = max(0.0, min(1.0, self.throttle))
+        brk = max(0.0, min(1.0, self.brake))
+        for _ in range(n):
+            v = self.vx
+            drive = thr * min(self.f_max, self.power / max(v, 1.0)) / self.mass
+            a = drive - brk * self.a_brake * (1.0 if v > 0.0 else 0.0) - self.c_drag * v * v
+            v_new = max(0.0, v + a * dt)
+            r_kin = v_new * math.tan(delta) / self.wheelbase
+            if abs(v_new * r_kin) > self.ay_max:
+                r_kin = math.copysign(self.ay_max / max(v_new, 1e-9), r_kin)
+            r = self.r + (r_kin - self.r) * dt / self.tau_yaw
+            self.yaw += r * dt
+            self.x += v_new * math.cos(self.yaw) * dt
+            self.y += v_new * math.sin(self.yaw) * dt
+            self.ax = (v_new - v) / dt
+            self.ay = v_new * r
+            self.vx, self.r, self.delta = v_new, r, delta
+
+    def exit_initialization_mode(self):
+        self.x, self.y, self.yaw, self.vx, self.r = self.x0, self.y0, self.yaw0, self.vx0, self.r0
+        self.ax = self.ay = self.delta = 0.0
+        return {ok}
+
+    def do_step(self, current_time, step_size):
+        self._advance(step_size)
+        return True
+"""
+
+_TEMPLATE = """import math
+
+from {module} import {base}, {causality}, {variability}, {real}
+
+
+class {name}({base}):
+    author = "promod"
+    description = "kinematic bicycle with a grip limit (promod's example vehicle FMU)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.ratio, self.max_steer, self.wheelbase = 15.0, 0.279, 2.9718
+        self.mass, self.power, self.f_max = 790.0, 353e3, 14000.0
+        self.a_brake, self.c_drag, self.ay_max = 40.0, 0.5 * 1.225 * 0.8581 / 790.0, 40.0
+        self.tau_yaw = 0.08
+        self.x0 = self.y0 = self.yaw0 = self.vx0 = self.r0 = 0.0
+        self.steer_wheel = self.throttle = self.brake = 0.0
+        self.x = self.y = self.yaw = self.vx = self.vy = self.r = 0.0
+        self.ax = self.ay = self.delta = 0.0
+        self.gear = 1.0
+        {extra}
+        for name in ("steer_wheel", "throttle", "brake"):
+            self.register_variable({real}(name, causality={causality}.input))
+        for name in ("x0", "y0", "yaw0", "vx0", "r0", "tau_yaw", "ratio", "max_steer", "wheelbase", "ay_max"):
+            self.register_variable({real}(name, causality={causality}.parameter, variability={variability}.tunable))
+        for name in ("x", "y", "yaw", "vx", "vy", "r", "ax", "ay", "gear", "delta"):
+            self.register_variable({real}(name, causality={causality}.output))
+"""
+
+#: The mapping of the example FMU (a `FmuMapping` TOML): promod name = FMU variable name.
+EXAMPLE_MAPPING = """\
+# promod input / state = FMU variable (see promod.vehicle.fmu.FmuMapping)
+dt = 0.001                 # promod's physics step [s]; one doStep per control period
+steering_ratio = 15.0
+max_steer = 0.279          # road-wheel lock [rad]
+wheelbase = 2.9718         # [m]
+
+[inputs]                   # causality "input"
+steer = "steer_wheel"      # steering-wheel angle [rad]
+throttle = "throttle"
+brake = "brake"
+
+[states]                   # causality "output" (or "local"); x..r first, ax, ay, gear, steer needed
+x = "x"
+y = "y"
+yaw = "yaw"
+vx = "vx"
+vy = "vy"
+r = "r"
+ax = "ax"
+ay = "ay"
+gear = "gear"
+steer = "delta"            # road-wheel angle [rad]
+
+[start]                    # causality "parameter": where initial_state puts the car
+x = "x0"
+y = "y0"
+yaw = "yaw0"
+vx = "vx0"
+r = "r0"
+"""
+
+
+def example_source(fmi_version: int = 2) -> str:
+    """Python source of the example slave for pythonfmu (FMI 2) or pythonfmu3 (FMI 3)."""
+    if fmi_version == 2:
+        names = dict(module="pythonfmu", base="Fmi2Slave", causality="Fmi2Causality",
+                     variability="Fmi2Variability", real="Real", extra="", ok="None", name="PointMassCar")  # fmt: skip
+    elif fmi_version == 3:
+        names = dict(module="pythonfmu3", base="Fmi3Slave", causality="Fmi3Causality",
+                     variability="Fmi3Variability", real="Float64", ok="None", name="PointMassCar3",
+                     extra='self.time = 0.0\n        self.register_variable(Float64("time", '
+                           'causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous))')  # fmt: skip
+    else:
+        raise ConfigError(f"example FMU: fmi_version must be 2 or 3, got {fmi_version}")
+    return _TEMPLATE.format(**names) + _PHYSICS.format(ok=names["ok"])
+
+
+def build_example_fmu(out_dir: str | Path, *, fmi_version: int = 2) -> Path:
+    """Build `PointMassCar.fmu` (FMI 2) or `PointMassCar3.fmu` (FMI 3) in `out_dir`, with
+    pythonfmu or pythonfmu3 (the `test` extra).
+
+    Returns the FMU path. Raises `ConfigError` when the builder is not installed or fails.
+    """
+    module = "pythonfmu" if fmi_version == 2 else "pythonfmu3"
+    source = example_source(fmi_version)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    # the FMU imports its script by module name: the FMI 3 car has its own, so that both FMUs
+    # can run in one Python process (a second "PointMassCar" would get the first one's class)
+    name = "PointMassCar" if fmi_version == 2 else "PointMassCar3"
+    script = out / f"{name}.py"
+    script.write_text(source, encoding="utf-8")
+    try:
+        __import__(module)
+    except ImportError:
+        raise ConfigError(f"building the example FMU needs {module}: pip install {module}") from None
+    proc = subprocess.run([sys.executable, "-m", module, "build", "-f", str(script), "-d", str(out)],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    fmu = out / f"{name}.fmu"
+    if proc.returncode != 0 or not fmu.is_file():
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise ConfigError(f"{module} build of {script} failed: {tail[0]}")
+    return fmu
