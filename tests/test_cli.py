@@ -109,3 +109,64 @@ def test_demo_writes_report_and_summary(tmp_path):
     assert summary["reference_driver"]["laps"]  # a virtual professional's laps are shown too
     html = (out / "report.html").read_text()
     assert html.count("<img") >= 5 and "track map" in html and "driving lines per corner" in html
+
+
+# ---- sealed boundaries: option errors, limits, refusals before work, strict JSON ------------
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["drive", "halvorsund", "--laps", "x"], "--laps"),
+    (["drive", "halvorsund", "--seed", "-5"], "--seed"),
+    (["drive", "halvorsund", "--bogus"], "--bogus"),
+    (["demos", "generate"], "--out"),
+    (["track", "info"], "track"),
+    (["nosuch"], "nosuch"),
+])  # fmt: skip
+def test_option_errors_are_one_line_exit_2(args, needle):
+    line = _fails_cleanly(args, needle)
+    assert line.startswith("promod: error: ") and "╭" not in line and "Usage" not in line
+
+
+def test_help_still_works():
+    res = runner.invoke(app, ["--help"])
+    assert res.exit_code == 0 and "Usage" in res.stdout and "drive" in res.stdout
+    res = runner.invoke(app, ["drive", "--help"])
+    assert res.exit_code == 0 and "deterministic" in " ".join(res.stdout.split())  # --seed and baseline
+
+
+def test_drive_refuses_more_laps_than_memory_allows():
+    _fails_cleanly(["drive", "halvorsund", "--laps", "100000", "--json"], "--laps", "at most")
+
+
+@pytest.mark.parametrize("command, target", [
+    (["demos", "generate", "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "50"],
+     "promod.workflows.record_demos.generate_demonstrations"),
+    (["demos", "dagger", "--demos", "DEMOS", "--laps", "50"], "promod.workflows.dagger.generate_dagger"),
+    (["demos", "import", "LOG", "--mapping", "MAP"], "promod.data.import_log"),
+    (["train", "--demos", "DEMOS", "--driver", "smooth"], "promod.workflows.training.train_driver"),
+])  # fmt: skip
+def test_writers_refuse_an_existing_out_before_any_work(tmp_path, monkeypatch, command, target):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+
+    def no_work(*a, **k):
+        raise AssertionError("work started before the --out check")
+
+    monkeypatch.setattr(target, no_work)
+    names = {"DEMOS": str(tmp_path / "demos"), "LOG": str(tmp_path / "log.csv"), "MAP": str(tmp_path / "m.toml")}
+    line = _fails_cleanly([names.get(a, a) for a in command] + ["--out", str(out)], str(out), "--overwrite")
+    assert "overwrite=True" not in line  # the CLI names its flag, not the library's argument
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_json_output_is_strict_with_nan(monkeypatch, capsys):
+    from promod import cli
+
+    cli._emit({"lap_time_s": float("nan"), "laps": [np.float64("inf"), 1.5], "n": np.int64(3)}, True)
+    text = capsys.readouterr().out
+
+    def reject(token):
+        raise ValueError(f"non-standard JSON token {token}")
+
+    assert json.loads(text, parse_constant=reject) == {"lap_time_s": None, "laps": [None, 1.5], "n": 3}
