@@ -8,7 +8,6 @@ flying lap from the start line, so a failure costs one lap); the figures compare
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,11 +16,12 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from promod._io import write_json
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, driving_line_map
-from promod.evaluate.report import Report, write_atomic
+from promod.evaluate.report import Report
 from promod.model.demonstrations import dataset_circuits, demonstrated_target
 from promod.model.ensemble import load_model
 from promod.sim import simulate_laps
@@ -184,4 +184,4 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         rep.figure(action_traces(traces, labels=labels), alt=f"action traces on {track}")
     path.mkdir(parents=True, exist_ok=True)
     rep.write(path / "report.html")
-    write_atomic(path / "evaluation.json", json.dumps(results, indent=2))
+    write_json(path / "evaluation.json", results)  # strict: NaN is null

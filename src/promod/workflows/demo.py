@@ -6,7 +6,6 @@ lap table) and DIR/summary.json (figures, inputs, seeds, version).
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -15,11 +14,12 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from promod import __version__
+from promod._io import write_json
 from promod.drivers.reference import ReferenceDriver
 from promod.data import lap_records_from_sim, write_dataset
 from promod.workflows.record_demos import with_aims
 from promod.evaluate.plots import action_traces, driving_line_map, gg_diagram, track_map
-from promod.evaluate.report import Report, write_atomic
+from promod.evaluate.report import Report
 from promod.evaluate.promod_eval import evaluate_model
 from promod.workflows.runs import drive_laps, lap_summary, line_estimate
 from promod.lapsim.envelope import vehicle_summary
@@ -88,8 +88,7 @@ def run_demo(
         }
         _write_report(out / "report.html", circuit, est, driver, car, summary, ref, ref_laps)
         summary["elapsed_s"] = time.perf_counter() - t_start
-        write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False,
-                                                      default=_none_for_nan) + "\n")
+        write_json(out / "summary.json", summary)  # strict: a NaN lap time is null
     return summary
 
 
@@ -109,10 +108,6 @@ def _promod_run(out: Path, circuit, track: str | None, ref: ReferenceDriver, ref
     results = evaluate_model(models[0]["path"], demos, tracks=[circuit.name], laps=PROMOD_LAPS, seed=seed,
                              driver=ref.persona.name, track_files=files, report=out / "promod")  # fmt: skip
     return {"model": models[0]["name"], "report": "promod/report.html", **results[circuit.name]}
-
-
-def _none_for_nan(obj):  # json hook for numpy scalars
-    return None if isinstance(obj, float) and not np.isfinite(obj) else float(obj)
 
 
 def _write_report(path, circuit, est, driver, car, summary, ref, ref_laps) -> None:
