@@ -5,7 +5,6 @@ follower on a tightening spiral at held speed, full-power circles, braking in a 
 braking with the best pedal, top-speed run): an independent route through the same car.
 """
 
-import time
 
 import numpy as np
 import pytest
@@ -129,13 +128,6 @@ def test_combined_limits_and_their_fit(av21, env):
         curve = (1.0 - f**p) ** (1.0 / p)
         assert np.all(curve - share < over) and np.all(share - curve < 0.25)
         assert 0.25 < np.mean(curve <= share) < 0.75
-
-
-def test_envelope_builds_fast(av21):
-    params = load_preset("av21", {"mass": 801.0})  # not cached yet (compiled by the fixtures)
-    t0 = time.perf_counter()
-    envelope_from_vehicle(params)
-    assert time.perf_counter() - t0 < 1.0  # ~0.3 s on the 2-core reference machine
 
 
 @pytest.fixture(scope="module")

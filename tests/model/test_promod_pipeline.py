@@ -122,11 +122,12 @@ def test_target_is_fitted_on_the_lines_the_driver_aimed_at(demos):
     assert_allclose(fit_target(bare, circuit, driver="smooth", track=TRACK).promp.mean, driven.promp.mean)
 
 
-def test_bundle_records_what_the_driver_needs(bundle):
+def test_bundle_records_what_the_driver_needs(bundle, demos):
     b = load_bundle(bundle)
     assert b.feature_names == policy_inputs()
     assert b.extra["driver"] == "smooth" and b.extra["tracks"] == [TRACK]
-    assert b.manifest["training_data"]["laps"] >= 2 if "training_data" in b.manifest else True
+    data = b.manifest["training_data"]
+    assert data["driver"] == "smooth" and data["laps"] >= 2 and data["dataset"] == str(demos.resolve())
 
 
 def test_promod_driver_conforms_and_features_match_live(bundle, demos):
