@@ -30,7 +30,7 @@ from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
 from promod.evaluate.promod_eval import line_offsets
 from promod.evaluate.report import Report, write_atomic
-from promod.generalize import Generalization, generalize_track, load_experience
+from promod.generalize import Experience, Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
 from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, warm_up
 from promod.model.demonstrations import dataset_circuits
@@ -52,9 +52,14 @@ SHOWN_LINES = 25
 
 
 def _edges(ax, circuit: Circuit) -> None:
-    for edge in (circuit.left_boundary, circuit.right_boundary):
+    """The track as a light grey area (quads between the edges), as in the paper's figures."""
+    left, right = circuit.left_boundary, circuit.right_boundary
+    a = np.stack([left, right], axis=1)
+    quads = np.concatenate([a, np.roll(a, -1, axis=0)[:, ::-1]], axis=1)
+    ax.add_collection(PolyCollection(quads, facecolor="0.88", edgecolor="0.88", lw=0.3))
+    for edge in (left, right):
         closed = np.vstack([edge, edge[:1]])
-        ax.plot(closed[:, 0], closed[:, 1], color="0.45", lw=0.7)
+        ax.plot(closed[:, 0], closed[:, 1], color="0.6", lw=0.5)
 
 
 def _band(ax, circuit: Circuit, s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -91,7 +96,7 @@ def distribution_map(circuit: Circuit, gen: Generalization, reference: Sequence[
         _edges(ax, circuit)
         _band(ax, circuit, s, lo, hi)
         for i, xy in enumerate(reference[:SHOWN_LINES]):
-            ax.plot(xy[:, 0], xy[:, 1], color="0.15", lw=0.5, alpha=0.6,
+            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.5, alpha=0.7,
                     label="reference laps" if i == 0 and ax is overview else None)
         for i in range(lines.batch):
             ax.plot(lines.x[i], lines.y[i], color="tab:red", lw=0.4, alpha=0.6,
@@ -233,6 +238,8 @@ def evaluate_generalized(
     report: str | Path | None = None,
     samples: int = 32,
     schedule: WarmUpSchedule | None = None,
+    experience: Experience | None = None,
+    mean_offset: bool = False,
 ) -> dict[str, Any]:
     """ProMoD `model` on each of `tracks` with targets from Algorithm 1 (the held-out protocol).
 
@@ -256,7 +263,7 @@ def evaluate_generalized(
     params = load_preset(preset)
     env = vehicle_envelope(params)
     car = SingleTrack(params)
-    experience = load_experience(model)
+    experience = load_experience(model) if experience is None else experience
     trained = set(bundle.extra.get("tracks", []))
     seeds = np.random.SeedSequence(seed).spawn(len(tracks))
     results: dict[str, Any] = {}
@@ -270,7 +277,7 @@ def evaluate_generalized(
         r_gen, r_warm, r_laps = (np.random.default_rng(s) for s in seeds[i].spawn(3))
         ceiling = known.envelope_ceiling()
         gen = generalize_track(circuit, known, params, samples=samples, rng=r_gen, envelope_fraction=ceiling,
-                               envelope=env)
+                               envelope=env, mean_offset=mean_offset)
         sched = schedule or WarmUpSchedule(ceiling=ceiling)
         warm, gen_final = warm_up(gen, circuit, members, params, schedule=sched, rng=r_warm, envelope=env)
         pm = ProModDriver(members, gen_final.target, circuit)

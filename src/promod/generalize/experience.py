@@ -57,6 +57,8 @@ FORMAT_VERSION = 1
 SHRINKAGE = 0.1
 #: Variance floor of the dy weights [m²]: keeps Σ_w^dy positive definite where laps agree.
 FLOOR = 1e-6
+#: Elastic-band stiffnesses (bending weight, m²) tried for a driver's mean line.
+BENDINGS = (1.0e4, 1.0e5, 1.0e6)
 #: Bracket of the envelope share searched for a driver's pace (Envelope.scaled allows ≤ 1.5).
 FRACTION_RANGE = (0.5, 1.5)
 
@@ -325,13 +327,31 @@ def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[
 
 
 def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Sequence[tuple[FloatArray, FloatArray]], float]],
-                     *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING, **band) -> Experience:
-    """The experience of `driver` from {track: (circuit, lines, lap_time_s)}."""
-    tracks = []
-    for _, (circuit, lines, lap_time) in per_track.items():
-        mean_line = build_driving_line(circuit, spacing=spacing, **band)
-        tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
-    return Experience(driver, tuple(tracks), spacing, band)
+                     *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING,
+                     bendings: Sequence[float] = BENDINGS, **band) -> Experience:
+    """The experience of `driver` from {track: (circuit, lines, lap_time_s)}.
+
+    The mean line's stiffness is part of the experience: of `bendings` (the elastic band's
+    bending weight, m²) the one whose bands lie nearest the driver's lines on the known tracks
+    (least mean |μ_w^dy|) is kept, and every new track's band is built with it. Algorithm 1 takes
+    the band as the mean line (μ_w^dy' = 0), so the band should be the driver's kind of line: a
+    stiff band is close to the minimum-curvature line, a soft one cuts towards the shortest
+    path. (On the 12 training circuits the `smooth` driver's lines lie a median 0.14 m from the
+    1e4 band and 0.05 m from the 1e6 one, p90 1.3 m and 0.4 m.)
+    """
+    if "bending" in band:
+        bendings = (float(band.pop("bending")),)
+    best: tuple[float, list[TrackExperience], float] | None = None
+    for bending in bendings:
+        tracks = []
+        for _, (circuit, lines, lap_time) in per_track.items():
+            mean_line = build_driving_line(circuit, spacing=spacing, bending=bending, **band)
+            tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
+        offset = float(np.mean(np.concatenate([np.abs(t.mu_dy) for t in tracks])))
+        if best is None or offset < best[0]:
+            best = (offset, tracks, bending)
+    assert best is not None
+    return Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
 
 
 def experience_from_dataset(dataset: Dataset | str | os.PathLike[str], driver: str, circuits: Mapping[str, Circuit],

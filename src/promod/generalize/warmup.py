@@ -6,13 +6,15 @@ a lap is driven on the generalized target with its speeds on a share f of the en
 (`Generalization.with_envelope`); the schedule decides the next share:
 
 - a completed lap that is faster than the best so far (by `min_gain`): f grows by `step`, up
-  to the `ceiling` (the share this driver used on its known tracks, `Experience.envelope_ceiling`);
+  to the `ceiling` (the share this driver used on its known tracks, `Experience.envelope_ceiling`)
+  and never again to a share at which a lap failed;
 - a completed lap that is not faster: one lap without improvement;
-- a failed lap: f steps back by `back` (not below `floor`), also a lap without improvement;
+- a failed lap: f steps back by `back` (not below `floor`), and shares from there up are
+  closed; it counts as a lap without improvement once some lap has completed;
 - the warm-up stops after `patience` laps in a row without improvement, or at `max_laps`.
 
-The share kept is that of the fastest completed lap (`start` when none completed), the share
-the driver then races at. The schedule itself (`WarmUpSchedule.next`) is plain arithmetic, so
+The share kept is that of the fastest completed lap below every share that failed (`floor`
+when none completed), the share the driver then races at. The schedule itself (`WarmUpSchedule.next`) is plain arithmetic, so
 it is tested without driving; `warm_up` runs it with ProMoD in the closed loop.
 """
 
@@ -122,20 +124,30 @@ def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bo
     """
     f = schedule.first()
     laps: list[WarmUpLap] = []
-    best_time, best_f, stale = np.inf, None, 0
+    best_time, stale = np.inf, 0
+    failed_at = np.inf  # the lowest share at which a lap failed
     while len(laps) < schedule.max_laps:
         completed, lap_time = drive_lap(f)
         lap_time = float(lap_time) if completed else float("nan")
         laps.append(WarmUpLap(f, bool(completed), lap_time))
         improved = bool(completed and lap_time < best_time * (1.0 - schedule.min_gain))
         if improved:
-            best_time, best_f, stale = lap_time, f, 0
-        else:
+            best_time, stale = lap_time, 0
+        elif completed or np.isfinite(best_time):
             stale += 1
+        if not completed:
+            failed_at = min(failed_at, f)
         if stale >= schedule.patience:
             break
-        f = schedule.next(f, bool(completed), improved)
-    return WarmUpResult(laps, float(best_f if best_f is not None else schedule.first()))
+        nxt = schedule.next(f, bool(completed), improved)
+        if nxt >= failed_at:  # not back to where a lap failed: halfway there at most
+            nxt = max(f, 0.5 * (f + failed_at)) if completed else nxt
+            if nxt >= failed_at or abs(nxt - f) < 1e-3:
+                nxt = f
+        f = nxt
+    ok = [lap for lap in laps if lap.completed and lap.envelope_fraction < failed_at]
+    kept = min(ok, key=lambda lap: lap.lap_time_s).envelope_fraction if ok else schedule.floor
+    return WarmUpResult(laps, float(kept))
 
 
 def warm_up(generalization: Generalization, circuit: Circuit, members: list[Bundle], params: VehicleParams, *,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -51,12 +52,14 @@ def generalize_to_dir(circuit: Circuit, params: VehicleParams, out: str | os.Pat
 
 def drive_promod(circuit: Circuit, params: VehicleParams, *, model: str | None = None,
                  target: str | os.PathLike[str] | None = None, laps: int = 3, batch: int = 1, seed: int = 0,
-                 samples: int = 32, schedule: WarmUpSchedule | None = None) -> dict[str, Any]:
+                 samples: int = 32, schedule: WarmUpSchedule | None = None, warmup_laps: int | None = None
+                 ) -> dict[str, Any]:
     """ProMoD's laps on `circuit`: {"laps": [lap_summary...], "warmup": [{envelope_fraction,
     completed, lap_time_s}], "envelope_fraction", "generalize_s"}.
 
     With `target` (a `promod generalize` directory) it drives that target, no warm-up;
-    otherwise it generalizes (`samples` lines, rng from `seed`) and warms up first.
+    otherwise it generalizes (`samples` lines, rng from `seed`) and warms up first (`schedule`,
+    default `WarmUpSchedule` up to the experience's ceiling; `warmup_laps` caps its laps).
     """
     from promod.workflows.runs import lap_summary
 
@@ -73,6 +76,8 @@ def drive_promod(circuit: Circuit, params: VehicleParams, *, model: str | None =
                                envelope_fraction=experience.envelope_ceiling(), envelope=env)
         gen_s = gen.time_s
         sched = schedule or WarmUpSchedule(ceiling=experience.envelope_ceiling())
+        if warmup_laps is not None:
+            sched = replace(sched, max_laps=int(warmup_laps))
         result, gen = warm_up(gen, circuit, members, params, schedule=sched, rng=np.random.default_rng(seeds[1]),
                               envelope=env)
         warm = [lap.as_dict() for lap in result.laps]

@@ -1,0 +1,52 @@
+"""The warm-up schedule, without driving: a lap is a function of the envelope share."""
+
+import numpy as np
+import pytest
+
+from promod.errors import ConfigError
+from promod.generalize.warmup import WarmUpSchedule, run_schedule
+
+
+def _shares(result):
+    return [round(lap.envelope_fraction, 4) for lap in result.laps]
+
+
+def test_grows_on_success_up_to_the_ceiling_and_stops_when_laps_stop_improving():
+    sched = WarmUpSchedule(start=0.85, step=0.03, ceiling=0.95, patience=2)
+    result = run_schedule(sched, lambda f: (True, 100.0 / f))
+    assert _shares(result) == [0.85, 0.88, 0.91, 0.94, 0.95, 0.95, 0.95]
+    assert result.fraction == pytest.approx(0.95)
+    assert result.completed == len(result.laps)
+
+
+def test_steps_back_after_a_failure_and_never_returns_there():
+    sched = WarmUpSchedule(start=0.85, step=0.03, back=0.06, ceiling=1.0, patience=2, max_laps=20)
+    result = run_schedule(sched, lambda f: (f < 0.9, 100.0 / f))
+    shares = _shares(result)
+    assert shares[:4] == [0.85, 0.88, 0.91, 0.85]  # 0.91 failed: back by 0.06
+    assert not result.laps[2].completed
+    assert max(shares[3:]) < 0.91  # growth stops short of the failed share
+    assert result.fraction < 0.9 and result.fraction == pytest.approx(max(s for s in shares if s < 0.9))
+
+
+def test_stops_when_laps_stop_improving():
+    sched = WarmUpSchedule(patience=3)
+    result = run_schedule(sched, lambda f: (True, 90.0))  # faster shares give nothing
+    assert len(result.laps) == 4  # the first lap, then three without improvement
+    assert result.fraction == pytest.approx(sched.start)
+
+
+def test_keeps_stepping_back_until_a_lap_completes_and_stops_at_max_laps():
+    sched = WarmUpSchedule(start=0.85, back=0.05, floor=0.7, max_laps=6)
+    result = run_schedule(sched, lambda f: (f < 0.72, 120.0 / f))
+    assert _shares(result)[:4] == [0.85, 0.8, 0.75, 0.7]
+    assert result.laps[3].completed and result.fraction == pytest.approx(0.7)
+    never = run_schedule(sched, lambda f: (False, np.nan))
+    assert len(never.laps) == 6 and never.completed == 0 and never.fraction == sched.floor
+
+
+def test_a_schedule_is_validated():
+    with pytest.raises(ConfigError):
+        WarmUpSchedule(start=0.5, floor=0.6)
+    with pytest.raises(ConfigError):
+        WarmUpSchedule(step=0.0)
