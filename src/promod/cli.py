@@ -261,7 +261,8 @@ def line(
 @app.command()
 def drive(
     track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
-    driver: Annotated[str, typer.Option(help="Driver: baseline.")] = "baseline",
+    driver: Annotated[str, typer.Option(
+        help="Driver: baseline, or promod (generalizes and warms up first without --target).")] = "baseline",
     laps: Annotated[int, typer.Option(min=1, help="Laps per car.")] = 3,
     batch: Annotated[int, typer.Option(min=1, help="Cars driven at once.")] = 1,
     preset: PresetOpt = "av21",
@@ -270,6 +271,11 @@ def drive(
         help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping).")] = None,
     fmu_mapping: Annotated[Path | None, typer.Option(
         help="TOML mapping of the FMU's variables to promod's inputs and states.")] = None,
+    warmup_laps: Annotated[int, typer.Option(
+        min=1, help="Most warm-up laps of promod when it generalizes first.")] = 12,
+    target: Annotated[Path | None, typer.Option(
+        help="ProMoD drives this target (a `promod generalize` directory) instead of generalizing.")] = None,
+    model: Annotated[str, typer.Option(help="ProMoD model: bundle, ensemble or shipped name.")] = "",
     as_json: JsonOpt = False,
 ) -> None:
     """Drive laps in closed loop and report lap times and failures."""
@@ -278,6 +284,18 @@ def drive(
     from promod.vehicle import load_preset
 
     with _user_errors():
+        if driver == "promod" and (target is None or (target / "generalization.json").is_file()):
+            from promod.workflows.promod_drive import drive_promod
+
+            summary = drive_promod(load_track(track), load_preset(preset), model=model or None, target=target,
+                                   laps=laps, batch=batch, seed=seed, warmup_laps=warmup_laps)  # fmt: skip
+            if as_json:
+                _emit(summary, True)
+            else:
+                _emit(summary["laps"], False, f"{driver} on {track}")
+                if summary["warmup"]:
+                    _emit(summary["warmup"], False, "warm-up")
+            return
         vehicle = None
         if vehicle_fmu is not None or fmu_mapping is not None:
             from promod.errors import ConfigError
@@ -353,6 +371,8 @@ def evaluate(
     report: Annotated[Path | None, typer.Option(help="Directory for report.html.")] = None,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
+    generalize: Annotated[bool, typer.Option(
+        "--generalize", help="Held out: targets from track generalization, the demonstrations only score.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """ProMoD against the reference driver on each track: completion, lap times, lines, actions."""
@@ -360,12 +380,19 @@ def evaluate(
     from promod.model.library import resolve_model
 
     with _user_errors():
-        result = evaluate_model(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
-                                seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
+        if generalize:
+            from promod.evaluate.generalized import evaluate_generalized
+
+            result = evaluate_generalized(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
+                                          seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
+        else:
+            result = evaluate_model(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
+                                    seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
     if as_json:
         _emit(result, True)
     else:
-        _emit([{"track": k, **{f: v for f, v in r.items() if f != "action_similarity"}} for k, r in result.items()],
+        _emit([{"track": k, **{f: v for f, v in r.items() if f not in ("action_similarity", "warmup", "failures")}}
+               for k, r in result.items()],
               False, "ProMoD evaluation")  # fmt: skip
 
 
@@ -400,6 +427,122 @@ def demo(
         _out.print(f"report: {out / 'report.html'}")
         _out.print(f"summary: {out / 'summary.json'}  (lap times: "
                    f"{', '.join(f'{t:.3f} s' for t in summary['lap_times_s'] if t == t)})")
+
+
+# --------------------------------------------------------------- track generalization (Algorithm 1)
+
+
+@app.command()
+def generalize(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    out: Annotated[Path, typer.Option(help="Directory to write the predicted target into.")],
+    model: Annotated[str, typer.Option(help="Model whose experience to use: bundle, ensemble or shipped name.")] = "",
+    samples: Annotated[int, typer.Option(min=2, help="Lines sampled from the predicted distribution.")] = 32,
+    envelope_fraction: Annotated[float | None, typer.Option(
+        min=0.1, max=1.5, help="Share of the envelope for the speeds (default: the driver's own).")] = None,
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Track generalization (Algorithm 1): the driver's target trajectory on a circuit from its
+    boundaries and the model's experience elsewhere, for `promod drive --target`."""
+    from promod.track import load_track
+    from promod.vehicle import load_preset
+    from promod.workflows.promod_drive import generalize_to_dir
+
+    with _user_errors():
+        circuit = load_track(track)
+        gen, summary = generalize_to_dir(circuit, load_preset(preset), out, model=model or None, samples=samples,
+                                         seed=seed, envelope_fraction=envelope_fraction)  # fmt: skip
+        from promod.evaluate.generalized import write_generalization_figures
+
+        write_generalization_figures(out, circuit, gen)
+    if as_json:
+        _emit(summary, True)
+    else:
+        _emit({k: v for k, v in summary.items() if k != "matches"}, False, f"generalized {track}")
+
+
+@models_app.command("experience")
+def models_experience(
+    demos: Annotated[Path, typer.Option(help="The driver's demonstrations on the model's training tracks.")],
+    model: Annotated[str, typer.Option(help="Model to store the experience with: bundle, ensemble or name.")] = "",
+    driver: Annotated[str, typer.Option(help="Driver (default: the model's).")] = "",
+    tracks: Annotated[str, typer.Option(help="Comma-separated tracks (default: the model's).")] = "",
+    track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
+    preset: PresetOpt = "av21",
+    as_json: JsonOpt = False,
+) -> None:
+    """Build a model's track-generalization experience (BuildProMP per known track) and store it
+    beside the model."""
+    from promod.generalize.experience import experience_for_model
+    from promod.generalize.speed import vehicle_envelope
+    from promod.model.library import resolve_model
+    from promod.vehicle import load_preset
+
+    with _user_errors():
+        result = experience_for_model(resolve_model(model or None), demos, driver=driver or None,
+                                      tracks=_names(tracks) or None, track_files=track_file,
+                                      envelope=vehicle_envelope(load_preset(preset)))  # fmt: skip
+    _emit(result, as_json, "experience")
+
+
+# --- circuits from driven laps, target trajectories from real laps (issue 14) ---------------
+
+target_app = typer.Typer(no_args_is_help=True, help="Target trajectories fitted on a driver's laps.")
+app.add_typer(target_app, name="target")
+
+
+@track_app.command("from-laps")
+def track_from_laps(
+    dataset: Annotated[Path, typer.Argument(help="Dataset of completed laps of one circuit.")],
+    out: Annotated[Path, typer.Option(help="TUMFTM CSV to write.")],
+    width_m: Annotated[float | None, typer.Option(min=0.5, help="Track width (default: the laps' spread plus a margin).")] = None,
+    margin_m: Annotated[float, typer.Option(min=0.0, help="Margin each side of the estimated width.")] = 2.0,
+    track: Annotated[str, typer.Option(help="Which circuit of the dataset (default: its only one).")] = "",
+    as_json: JsonOpt = False,
+) -> None:
+    """Build a circuit from driven laps: their mean path is the reference line (the line
+    driven, not the middle of the road), the width given or from their spread."""
+    from promod.data.circuit_from_laps import write_circuit_from_laps
+
+    with _user_errors():
+        res = write_circuit_from_laps(dataset, out, track=track or None, width_m=width_m, margin_m=margin_m)
+        _emit(res, as_json, f"circuit from {dataset}")
+
+
+@target_app.command("fit")
+def target_fit(
+    demos: Annotated[Path, typer.Option(help="Dataset of the driver's laps.")],
+    track: Annotated[str, typer.Option(help="Built-in circuit name or TUMFTM CSV path.")],
+    out: Annotated[Path, typer.Option(help="Target file to write (.npz; a .laps.json beside it).")],
+    driver: Annotated[str, typer.Option(help="Driver (default: the only one on the track).")] = "",
+    holdout_laps: Annotated[int, typer.Option(min=0, help="Leave out the last K laps (for target check).")] = 0,
+    driven: Annotated[bool, typer.Option(help="Fit on the paths driven even where laps recorded an aim.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Fit a driver's Global Target Trajectory on its completed laps of a circuit."""
+    from promod.evaluate.target_check import fit_target_file
+
+    with _user_errors():
+        res = fit_target_file(demos, track, out, driver=driver or None, holdout_laps=holdout_laps, driven=driven)
+        _emit(res, as_json, f"target on {res['track']}")
+
+
+@target_app.command("check")
+def target_check_cmd(
+    file: Annotated[Path, typer.Argument(help="Target file written by promod target fit.")],
+    demos: Annotated[Path, typer.Option(help="Dataset holding the held-out laps.")],
+    holdout_laps: Annotated[int, typer.Option(min=1, help="Score the last K completed laps (not fitted on).")],
+    track: Annotated[str, typer.Option(help="Circuit CSV when the track is not built in.")] = "",
+    as_json: JsonOpt = False,
+) -> None:
+    """Share of held-out laps' points inside the target's 2σ corridor, and the corridor's σ."""
+    from promod.evaluate.target_check import check_target
+
+    with _user_errors():
+        res = check_target(file, demos, holdout_laps=holdout_laps, track=track or None)
+        _emit(res, as_json, f"target check on {res['track']}")
 
 
 def main() -> None:  # pragma: no cover - console entry point
