@@ -43,7 +43,7 @@ def test_check_in_envelope_turns_small_excursions_into_control_points(processed,
     c = info.corners[1]
     s0 = c.apex_s
     lo, _ = corridor.at(np.array([s0]))
-    lap = synthetic_lap(tau, n=_bump(tau, s0, float(lo[0] - tau.at(tau.n, s0)) - 0.5))
+    lap = synthetic_lap(tau, n=_bump(tau, s0, float(lo[0] - tau.at(tau.n, s0)) - 0.8))
     obs = check_in_envelope(lap, info, corridor, processed, tau, circuit)
     assert [o.kind for o in obs] == ["envelope"] and obs[0].info["corner"] == c.index
     assert obs[0].info["n_to_m"] > obs[0].info["n_from_m"]

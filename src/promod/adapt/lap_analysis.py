@@ -17,7 +17,7 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.adapt.track_analysis import Corner, MeanTrajectory, TrackInfo
-from promod.adapt.variance import Observation, variances
+from promod.adapt.variance import Observation, observation_variance
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim.results import LapResult, Trace
 from promod.track import Circuit
@@ -39,9 +39,11 @@ BAND_K = 2.0
 LOST_TAIL_S = 1.0
 #: Least excursion [m] that makes a line observation after a failure, and on a completed lap.
 MIN_EXCURSION_FAILED = 0.1
-MIN_EXCURSION_COMPLETED = 0.3
+MIN_EXCURSION_COMPLETED = 0.5
 #: Extra shift [m] beyond the excursion: the target moves so far that the car ends up inside.
 EXTRA_SHIFT = 0.3
+#: Half length [m] of a line move: full at the excursion, none this far before and after.
+LINE_HALF = 60.0
 #: Observation standard deviations: lateral position [m] (confident: the corridor is known) and
 #: the relative step time kept where the line moves.
 LINE_STD = 0.05
@@ -116,17 +118,33 @@ def _window(trace: Trace, info: TrackInfo, a: float, b: float) -> np.ndarray:
 def line_observation(target: TargetTrajectory, tau: MeanTrajectory, corridor: Corridor, circuit: Circuit,
                      s: float, excursion: float, kind: str, info: dict) -> Observation:  # fmt: skip
     """An observation that moves the mean line at s by −(excursion ± EXTRA_SHIFT), kept inside
-    the corridor: (x, y) of the new point on the normal at s, and the step time dt kept."""
+    the corridor there, fading to no move `LINE_HALF` before and after (raised cosine).
+
+    The move is observed at control points one basis spacing apart (with two unmoved anchors
+    beyond each end), and the step time dt is kept at each: a single point moved many standard
+    deviations of a few demonstrations away drags the line between it and the neighbouring
+    corners wherever the demonstrations happened to correlate, metres off the track.
+    """
     n_now = float(tau.at(tau.n, s))
     shift = -np.sign(excursion) * (abs(excursion) + EXTRA_SHIFT)
     lo, hi = (float(a[0]) for a in corridor.at(np.array([s])))
-    n_new = float(np.clip(n_now + shift, lo + 0.1, hi - 0.1))
-    x, y, _ = circuit.to_cartesian(np.array([s]), np.array([n_new]))
-    dt = float(tau.at(tau.dt, s))
-    var_xy = min(LINE_STD**2, 0.1 * float(variances(target, s, ("x",))[0, 0]))
-    return Observation(kind, [s], ("x", "y", "dt"), [[float(x[0]), float(y[0]), dt]],
-                       [var_xy, var_xy, (DT_KEEP_REL * dt) ** 2], s,
-                       {**info, "excursion_m": float(excursion), "n_from_m": n_now, "n_to_m": n_new})  # fmt: skip
+    shift = float(np.clip(n_now + shift, lo + 0.1, hi - 0.1)) - n_now
+    sp = target.promp.basis.spacing
+    k = int(np.ceil(LINE_HALF / sp))
+    anchors = LINE_HALF + sp * np.array([1.0, 2.0])
+    u = np.concatenate([np.linspace(-LINE_HALF, LINE_HALF, 2 * k + 1), -anchors, anchors])
+    pts = np.mod(s + u, tau.length)
+    bump = np.where(np.abs(u) <= LINE_HALF, 0.5 + 0.5 * np.cos(np.pi * u / LINE_HALF), 0.0)
+    w_left, w_right = circuit.widths(pts)
+    n_new = np.clip(tau.at(tau.n, pts) + shift * bump, CAR_MARGIN - np.asarray(w_right),
+                    np.asarray(w_left) - CAR_MARGIN)
+    x, y, _ = circuit.to_cartesian(pts, n_new)
+    dt = tau.at(tau.dt, pts)
+    xy = np.full(pts.size, LINE_STD**2)
+    ceiling = np.column_stack([xy, xy, (DT_KEEP_REL * dt) ** 2])
+    var = observation_variance(target, pts, ("x", "y", "dt"), ceiling)
+    what = {**info, "excursion_m": float(excursion), "n_from_m": n_now, "n_to_m": n_now + shift}
+    return Observation(kind, pts, ("x", "y", "dt"), np.column_stack([x, y, dt]), var, s, what)
 
 
 def analyse_driving_line(

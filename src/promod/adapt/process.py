@@ -80,7 +80,7 @@ class AdaptConfig:
     envelope_limit: bool = True
     scale_step: float = SCALE_STEP
     scale_max: float = SCALE_MAX
-    envelope_points: int = 2
+    envelope_points: int = 1
     envelope_tries: int = 2
     stop_when_settled: bool = True
 
@@ -109,7 +109,8 @@ class IterationLog:
     observations : list of Observation
         Applied after this lap, in order.
     reverted : list of int
-        Straights (corner indices) whose scaling this lap's failure took back.
+        Corners whose envelope fix, or whose straight's scaling, after the last completed lap
+        this lap's failure took back.
     wall_s : float, s
         Time of the iteration: lap, analysis, conditioning.
     """
@@ -155,7 +156,7 @@ class AdaptState:
     target : TargetTrajectory
         The target the next iteration drives.
     best : TargetTrajectory or None
-        The target of the last completed lap (what `promod drive --target` drives).
+        The target of the fastest completed lap (what `promod drive --target` drives).
     best_iteration : int or None
     iterations : list of IterationLog
     attempts : dict corner index → failures there so far
@@ -164,8 +165,9 @@ class AdaptState:
     envelope_tries : dict corner index → checkInEnvelope observations there so far (at most
         `AdaptConfig.envelope_tries` each: an excursion the line cannot cure is the policy's)
     pending : dict or None
-        The last completed lap's scaling: {"iteration", "corners", "factors", "before"} (before:
-        the target without it, to go back to if the next lap fails after those straights).
+        What the last completed lap led to: {"iteration", "corners", "factors" (scaled straights),
+        "envelope" (corners of envelope fixes), "before"} (before: the target without them, to go
+        back to if the next lap fails at those corners or after those straights).
     history : list of dict
         Per iteration the driven trace and the mean target driven (arrays, for the report).
     """
@@ -295,16 +297,20 @@ def adapt(
         pending, state.pending = state.pending, None
         corner = failed_corner(lap, info)
         rec.corner = None if corner is None else corner.index
-        blamed = []
+        blamed_s: list[int] = []
+        blamed_e: list[int] = []
         if pending is not None and corner is not None and not lap.completed:
             n_c = len(info.corners)
-            blamed = [c for c in pending["corners"] if corner.index in (c, (c + 1) % n_c)]
-        if blamed:  # the scaling of the last completed lap made this one fail: take it back
+            blamed_s = [c for c in pending["corners"] if corner.index in (c, (c + 1) % n_c)]
+            blamed_e = [c for c in pending.get("envelope", []) if corner.index in ((c - 1) % n_c, c, (c + 1) % n_c)]
+        if blamed_s or blamed_e:  # what the last completed lap led to made this one fail: take it back
             target = pending["before"]
             for c, f in zip(pending["corners"], pending["factors"], strict=True):
                 state.scaled[c] = state.scaled.get(c, 1.0) / f
-            state.blocked |= set(blamed)
-            rec.reverted = sorted(blamed)
+            state.blocked |= set(blamed_s)
+            for c in blamed_e:
+                state.envelope_tries[c] = config.envelope_tries
+            rec.reverted = sorted(set(blamed_s) | set(blamed_e))
         elif not lap.completed:
             if corner is not None:
                 state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
@@ -320,26 +326,28 @@ def adapt(
                     target = cond(target, [obs])
                     rec.observations.append(obs)
         else:
-            state.best, state.best_iteration = target, i
+            if state.best_iteration is None or lap.lap_time < state.iterations[state.best_iteration].lap_time_s:
+                state.best, state.best_iteration = target, i
+            before = target
             env = [o for o in check_in_envelope(lap, info, corridor, target, tau, circuit, max_points=len(info.corners))
                    if state.envelope_tries.get(o.info["corner"], 0) < config.envelope_tries][: config.envelope_points]
             for obs in env:
                 state.envelope_tries[obs.info["corner"]] = state.envelope_tries.get(obs.info["corner"], 0) + 1
-            for obs in env:
                 target = cond(target, [obs])
                 rec.observations.append(obs)
-            before = target
             tau = calc_mean_trajectory(target, circuit) if env else tau
             scaling = speed_scaling(target, tau, lap, info, scaled=state.scaled, blocked=state.blocked,
                                     step=config.scale_step, cap=config.scale_max)  # fmt: skip
             if scaling:
                 target = cond(target, scaling)
                 rec.observations += scaling
-                corners = [o.info["corner"] for o in scaling]
-                factors = [o.info["factor"] for o in scaling]
-                for c, f in zip(corners, factors, strict=True):
-                    state.scaled[c] = state.scaled.get(c, 1.0) * f
-                state.pending = {"iteration": i, "corners": corners, "factors": factors, "before": before}
+            corners = [o.info["corner"] for o in scaling]
+            factors = [o.info["factor"] for o in scaling]
+            for c, f in zip(corners, factors, strict=True):
+                state.scaled[c] = state.scaled.get(c, 1.0) * f
+            if env or scaling:
+                state.pending = {"iteration": i, "corners": corners, "factors": factors,
+                                 "envelope": [o.info["corner"] for o in env], "before": before}  # fmt: skip
         state.target = target
         rec.wall_s = time.perf_counter() - t0
         state.iterations.append(rec)
@@ -355,8 +363,8 @@ def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
     scaling_gain_s, time_s}.
 
     first_complete_iteration is the first iteration whose lap completed (0: the first lap did),
-    None if none did. final_lap_time_s is the lap time of the last completed lap (the target
-    written as the result). scaling_gain_s is the lap time of the last completed lap before any
+    None if none did. final_lap_time_s is the lap time of the fastest completed lap (its target
+    is the result). scaling_gain_s is the lap time of the last completed lap before any
     scaling that was kept minus final_lap_time_s (0.0 when nothing was scaled; None without a
     completed lap).
     """

@@ -15,7 +15,7 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.adapt.track_analysis import Corner, MeanTrajectory, TrackInfo
-from promod.adapt.variance import Observation
+from promod.adapt.variance import Observation, observation_variance
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim.results import LapResult
 
@@ -32,12 +32,14 @@ KEEP_XY_STD = 0.02
 DT_REL_STD = 0.002
 #: speedScaling: the factor per completed lap, its cap per straight, and the throttle test
 #: (full throttle: pedal ≥ FULL; not at full: less than FULL_SHARE of the samples at full;
-#: fluctuating: standard deviation above FLUCTUATION).
+#: fluctuating: a dip deeper than FLUCTUATION and a rise after it).
 SCALE_STEP = 1.03
 SCALE_MAX = 1.09
 FULL = 0.98
 FULL_SHARE = 0.85
 FLUCTUATION = 0.03
+#: Metres before the next braking point left out of the throttle test: the lift into a corner.
+LIFT_M = 50.0
 
 
 def factor_profile(offset: FloatArray, total: float, ramp_in: float, ramp_out: float, factor: float) -> FloatArray:
@@ -62,7 +64,9 @@ def _window_observation(
     f = factor_profile(off, total, ramp_in, ramp_out, factor)
     dt = tau.at(tau.dt, s) / f
     y = np.column_stack([tau.at(tau.x, s), tau.at(tau.y, s), dt])
-    var = [KEEP_XY_STD**2, KEEP_XY_STD**2, (DT_REL_STD * float(np.median(dt))) ** 2]
+    keep = np.full(s.size, KEEP_XY_STD**2)
+    ceiling = np.column_stack([keep, keep, (DT_REL_STD * dt) ** 2])
+    var = observation_variance(target, s, ("x", "y", "dt"), ceiling)
     window = [float(start % tau.length), float(total)]
     return Observation(kind, s, ("x", "y", "dt"), y, var, s_ref, {**info, "factor": float(factor), "window_m": window})
 
@@ -94,19 +98,26 @@ def adapt_speed(
 
 def straight_needs_scaling(lap: LapResult, info: TrackInfo, corner: Corner) -> bool:
     """Whether the acceleration interval after `corner` was under-used: from the corner's exit
-    to its end, the throttle was at full in less than `FULL_SHARE` of the samples and fluctuated."""
+    to `LIFT_M` before the next braking point (a lift there is the next corner's), the throttle
+    was at full in less than `FULL_SHARE` of the samples and fluctuated: it fell by more than
+    `FLUCTUATION` below a value it had reached and rose again (a driver tracking a target speed
+    below what the car could do, not one limited by traction on the way out of the corner)."""
     tr = lap.trace
     if not lap.completed or not len(tr):
         return False
     a, b = corner.exit_s, corner.next_brake_s
-    span = info.ahead(a, b)
+    span = info.ahead(a, b) - LIFT_M
     if span < 60.0:
         return False
-    mask = (tr.s - a) % info.length <= 0.9 * span
+    u = (tr.s - a) % info.length
+    mask = u <= span
     if mask.sum() < 20:
         return False
-    th = tr.throttle[mask]
-    return bool(np.mean(th >= FULL) < FULL_SHARE and np.std(th) > FLUCTUATION)
+    th = tr.throttle[mask][np.argsort(u[mask])]
+    drop = np.maximum.accumulate(th) - th  # how far below the highest throttle so far
+    k = int(np.argmax(drop))
+    dip = drop[k] > FLUCTUATION and np.max(th[k:]) > th[k] + FLUCTUATION
+    return bool(np.mean(th >= FULL) < FULL_SHARE and dip)
 
 
 def speed_scaling(

@@ -50,8 +50,9 @@ class Observation:
         Observed variables of the target ProMP, a subset of ("x", "y", "dt").
     y : ndarray, shape (m, q)
         Observed values (x, y in m; dt in s per grid step) in the order of `variables`.
-    var : ndarray, shape (q,)
-        Observation variance per variable (m², s²), the same at every point.
+    var : ndarray, shape (m, q)
+        Observation variance per point and variable (m², s²); a (q,) array is the same at every
+        point.
     s_ref : float, m
         The one place the log names (the excursion, the speed peak lowered, the interval start).
     info : dict
@@ -71,7 +72,8 @@ class Observation:
             raise ModelError(f"observation kind must be one of {KINDS}, got {self.kind!r}")
         s = np.atleast_1d(np.asarray(self.s, dtype=float))
         y = np.asarray(self.y, dtype=float).reshape(s.size, len(self.variables))
-        var = np.broadcast_to(np.asarray(self.var, dtype=float), (len(self.variables),)).copy()
+        var = np.asarray(self.var, dtype=float)
+        var = np.broadcast_to(var if var.ndim == 2 else var[None], (s.size, len(self.variables))).copy()
         if not (np.all(np.isfinite(y)) and np.all(var > 0)):
             raise ModelError(f"{self.kind} observation at s = {self.s_ref:.1f} m: values must be "
                              "finite and variances > 0")  # fmt: skip
@@ -128,13 +130,29 @@ def cond(target: TargetTrajectory, observations: Sequence[Observation]) -> Targe
     local, as the posterior of a masked prior only changes within the taper's reach.
     """
     for obs in observations:
-        target = target.condition(obs.s, obs.y, obs.var, variables=obs.variables, joseph=False)
+        cov = np.einsum("mq,qr->mqr", obs.var, np.eye(obs.var.shape[1]))  # (m, q, q), diagonal
+        target = target.condition(obs.s, obs.y, cov, variables=obs.variables, joseph=False)
     return target
 
 
 def variances(target: TargetTrajectory, s: FloatArray | float, variables: Sequence[str]) -> FloatArray:
-    """Prior variance of `variables` at points s, shape (m, q): what an observation is weighed
-    against (an observation variance well below it pulls the mean nearly onto the observation)."""
+    """Variance of `variables` at points s under the target's distribution, shape (m, q)."""
     idx = target.promp.var_index(tuple(variables))
     c = target.promp.marginal_cov(np.atleast_1d(np.asarray(s, dtype=float)))
     return np.stack([c[:, i, i] for i in idx], axis=1)
+
+
+#: An observation's variance is at most this share of the distribution's own there, so that the
+#: mean moves at least 1/(1 + REL_VAR) ≈ 95 % of the way to it, also where an earlier observation
+#: already made the distribution sure of itself (there a fixed variance would move it half way,
+#: then a third, …: repeated fixes at one corner would stall).
+REL_VAR = 0.05
+
+
+def observation_variance(target: TargetTrajectory, s: FloatArray, variables: Sequence[str],
+                         ceiling: Sequence[float] | FloatArray) -> FloatArray:  # fmt: skip
+    """Per point and variable min(ceiling, REL_VAR × the target's variance there), shape (m, q),
+    floored at 1e-12 of the ceiling (a variance never reaches zero)."""
+    ceiling = np.broadcast_to(np.asarray(ceiling, dtype=float), (np.size(s), len(variables)))
+    own = variances(target, s, variables)
+    return np.maximum(np.minimum(ceiling, REL_VAR * own), 1e-12 * ceiling)

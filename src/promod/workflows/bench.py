@@ -195,11 +195,42 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "closed_loop_promod": closed_loop_promod(params, builtin("halvorsund"), 64,
                                                  200 if quick else 1000, 2 if quick else 3),
         "closed_loop_promod_shipped": _shipped_promod(params, 200 if quick else 1000, 2 if quick else 3),
+        "adapt_iteration_s": adapt_iteration_s(params, repeat=1 if quick else 2),
         "qss_ms_5km": 1e3 * qss,
         "line_s_per_circuit": statistics.median(line_times["mincurv"]),
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),
         "line_circuits": names,
     }
+
+
+def adapt_iteration_s(params, *, track: str = "lunegarde", repeat: int = 2) -> float | None:
+    """Median wall time [s] of one feature-adaptation iteration (lap, analysis, conditioning) of
+    the shipped model on a 5 km circuit (lunegarde, 4978 m), after one warm-up iteration.
+
+    The target is fitted on the aims of two laps of the `smooth` reference driver (as `promod
+    adapt --demos` starts); None when no model is shipped.
+    """
+    from promod.adapt import AdaptConfig, adapt, start_state
+    from promod.drivers.reference import ReferenceDriver
+    from promod.model.demonstrations import fit_target
+    from promod.workflows.record_demos import with_aims
+
+    models = shipped_models()
+    if not models:
+        return None
+    members = load_model(models[0]["path"])
+    circuit = builtin(track)
+    car = SingleTrack(params)
+    ref = ReferenceDriver("smooth", car, circuit)
+    ref.record_aims = True
+    result = simulate_laps(car, ref, circuit, batch=2, laps=1, rng=np.random.default_rng(0))
+    records = with_aims(lap_records_from_sim(result, session="bench", driver="smooth", track=circuit,
+                                             vehicle="av21", setup_id="bench"), result, ref)  # fmt: skip
+    laps = [LapData(**r.meta, samples=r.samples) for r in records]
+    state = start_state(fit_target(laps, circuit, driver="smooth", track=circuit.name))
+    config = AdaptConfig(stop_when_settled=False)
+    adapt(state, members, circuit, params, iterations=1 + repeat, rng=np.random.default_rng(0), config=config)
+    return statistics.median(r.wall_s for r in state.iterations[1:])
 
 
 def fmu_step_overhead(model: SingleTrack, *, steps: int, repeat: int) -> dict:
