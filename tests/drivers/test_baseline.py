@@ -158,6 +158,7 @@ def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_p
     """act_batch interpreted (NUMBA_DISABLE_JIT=1) gives the compiled inputs (a twin)."""
     import json
     import os
+    import pickle
     import subprocess
     import sys
 
@@ -172,19 +173,55 @@ def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_p
     state[:, list(car.state_fields).index("r")] = gen.normal(0.0, 0.2, 6)
     drv.reset(6, rng=np.random.default_rng(0))
     drv._s_line[:], _ = drv.line.to_frenet(x, y)
-    arrays = {f"a{i}": np.asarray(a) for i, a in enumerate(drv._args)}
-    np.savez(tmp_path / "args.npz", state=state, **arrays)
+    # the kernel's arguments: arrays, floats and named tuples of them (pickled: copies)
+    args = (drv._cols, drv._line, drv.maps.kernel, drv._profile, drv._gains, drv._mem, drv._out)
+    (tmp_path / "args.pkl").write_bytes(pickle.dumps((state, args)))
     code = (
-        "import json, sys, numpy as np\n"
+        "import json, pickle\n"
         "from promod.drivers import _kernels as K\n"
-        f"d = np.load({str(tmp_path / 'args.npz')!r})\n"
-        f"args = [d[f'a{{i}}'] for i in range({len(arrays)})]\n"
-        "args = [a.item() if a.ndim == 0 else a.copy() for a in args]\n"
-        "K.act_batch(d['state'], 0.02, *args)\n"
+        f"state, args = pickle.loads(open({str(tmp_path / 'args.pkl')!r}, 'rb').read())\n"
+        "K.act_batch(state, 0.02, *args)\n"
         "print(json.dumps(args[-1].tolist()))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip
-    K.act_batch(state, 0.02, *drv._args)
+    K.act_batch(state, 0.02, *args)
     assert_allclose(np.array(json.loads(out.stdout)), drv._out, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(drv._out))
+
+
+def test_below_the_steering_maps_lowest_speed_the_curvature_is_kept(car, small_circuit, ostravel_driver):
+    """At walking pace the car turns kinematically: the road-wheel angle for a curvature stays
+    that of the map's lowest speed (the reference drivers' law, now shared), not the angle for
+    the lateral acceleration v²·κ there, which is (v/v_0)² of it."""
+    from promod.drivers import _kernels as K
+
+    drv = ostravel_driver
+    kappa = drv._line.kappa
+    k = int(np.argmax(np.abs(kappa)))  # the tightest corner of the line
+    s = drv.line.s[k]
+    x, y, psi = drv.line.to_cartesian(np.array([s, s]), np.zeros(2))
+    v0 = float(drv.maps.steer_speeds[0])
+    speeds = np.array([0.5 * v0, v0])
+    state = car.initial_state(speeds, x=x, y=y, yaw=psi)
+    state[:, list(car.state_fields).index("r")] = speeds * kappa[k]  # turning with the line
+    mem = K.Memory(np.array([s, s]) - speeds * 0.01, np.zeros(2))
+    out = np.zeros((2, 3))
+    K.act_batch(state, 0.01, drv._cols, drv._line, drv.maps.kernel, drv._profile, drv._gains, mem, out)
+    slow, at_v0 = out[:, 0]
+    assert abs(at_v0) > 0.02  # a real corner: the test measures something
+    assert_allclose(slow, at_v0, rtol=0.15)  # not a quarter of it
+
+
+def test_both_drivers_share_one_steering_law():
+    """One copy of the lateral law (drivers/_kernels.py); the kernels take named tuples."""
+    import inspect
+
+    from promod.drivers import _kernels as K
+    from promod.drivers import _reference_kernels as R
+
+    for name in ("steer_law", "predict_errors", "integrate", "feedforward", "slip_factor", "pedals"):
+        assert getattr(R, name) is getattr(K, name), name
+    assert "_steer_map(" not in inspect.getsource(R.act_batch.py_func)
+    for kernel in (K.act_batch, R.act_batch):
+        assert len(inspect.signature(kernel.py_func).parameters) <= 13

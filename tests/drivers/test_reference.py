@@ -2,6 +2,7 @@
 
 import json
 import os
+import pickle
 import subprocess
 import sys
 import warnings
@@ -9,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from pydantic import ValidationError
 
 from promod.drivers import PERSONAS, Persona, ReferenceDriver, load_persona, persona_names
 from promod.drivers import _reference_kernels as K
@@ -92,7 +94,7 @@ def _stats(result, driver):
 def test_personas_are_data_and_differ():
     assert len(persona_names()) >= 3 and set(persona_names()) == set(PERSONAS)
     p = PERSONAS["smooth"]
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         p.grip_use = 0.9  # frozen
     styles = [(q.shortest_path_blend, q.apex_shift, q.grip_use, q.trail_braking, q.throttle_rate,
                q.reaction_delay, q.steer_noise) for q in PERSONAS.values()]  # fmt: skip
@@ -103,7 +105,7 @@ def test_personas_are_data_and_differ():
 
 def test_persona_from_toml(tmp_path):
     path = tmp_path / "rookie.toml"
-    path.write_text('grip_use = 0.96\nmistake_rate = 0.05\n', encoding="utf-8")
+    path.write_text("grip_use = 0.96\nmistake_rate = 0.05\n", encoding="utf-8")
     p = load_persona(path, base="smooth")
     assert p.name == "rookie" and p.grip_use == 0.96 and p.trail_braking == PERSONAS["smooth"].trail_braking
     path.write_text("grip_use = 1.2\n", encoding="utf-8")
@@ -212,16 +214,14 @@ def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path):
     lap = np.zeros(6, dtype=np.int64)
     d.act(Observation(state, s_now, n_now, 0.0, small_circuit, lap, s_now, np.ones(6, bool)))  # locate
     noise = gen.standard_normal((6, 3))
-    args = [*d._args_pre, noise, *d._args_post]
-    arrays = {f"a{i}": np.asarray(a) for i, a in enumerate(args)}
-    np.savez(tmp_path / "args.npz", state=state, **arrays)
+    # the kernel's arguments: arrays, floats and named tuples of them (pickled: copies)
+    args = (d._cols, d._line, d.maps.kernel, d._v_ref, d._env, d._corners, d._gains, noise, d._mem, d._out, d._aim)
+    (tmp_path / "args.pkl").write_bytes(pickle.dumps((state, args)))
     code = (
-        "import json, numpy as np\n"
+        "import json, pickle\n"
         "from promod.drivers import _reference_kernels as K\n"
-        f"d = np.load({str(tmp_path / 'args.npz')!r})\n"
-        f"args = [d[f'a{{i}}'] for i in range({len(arrays)})]\n"
-        "args = [a.item() if a.ndim == 0 else a.copy() for a in args]\n"
-        "K.act_batch(d['state'], 0.01, *args)\n"
+        f"state, args = pickle.loads(open({str(tmp_path / 'args.pkl')!r}, 'rb').read())\n"
+        "K.act_batch(state, 0.01, *args)\n"
         "print(json.dumps(args[-2].tolist()))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,

@@ -1,19 +1,12 @@
-"""Compiled control law of the baseline driver, for a batch of cars.
+"""Compiled control laws of the drivers: the steering law they share, and the baseline's.
 
-Lateral. Each car is tracked on the driving line (its own arc length, heading, curvature). The
-lateral error e and course-angle error are predicted `G_T_PRED` seconds ahead, with the course
-turning at the measured yaw rate (the path lags the yaw by the sideslip build-up, ~0.2 s on this
-car at speed; predicting with r puts that lead back). A curvature command is the line's curvature
-a little ahead plus feedback chosen in the distance domain, e'' = -e/L² - 2ζe'/L with preview
-L = max(L_min, T·v), so the error settles over about one preview length at any speed; a clamped
-integral removes the offset understeer leaves. The command becomes a road-wheel angle through
-the car's steady-state steering map δ(v, a_y), plus yaw-rate damping whose gain is normalised by
-the car's own yaw gain (1/(v·∂δ/∂a_y), with the kinematic slope as a floor so that countersteer
-still acts beyond the car's grip).
-Longitudinal. The acceleration that reaches the profile's speed one preview ahead,
-a = (v_ref(s + Δs)² − v²)/(2Δs), turned into pedal positions by the car's pedal maps; both pedals
-ease off when the sideslip shows the rear letting go.
+One copy of the lateral law (`steer_law`: curvature feedback in the distance domain through the
+car's steady-state steering map, with yaw-rate damping) serves the baseline (`act_batch`) and the
+reference drivers (`_reference_kernels.py`), so a fix reaches both. Arguments are arrays, floats
+and named tuples of them (`Line`, `Maps`, `Memory`); nothing allocates or raises.
 """
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -27,6 +20,49 @@ from promod.track.frenet import interp_knots as _interp_periodic
 N_GAINS = 15
 # state columns
 C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
+
+
+class Line(NamedTuple):
+    """The line a driver follows, as its kernels read it (`Circuit` spline of the line)."""
+
+    cx: np.ndarray  # (4, M) cubic coefficients of x per knot interval
+    cy: np.ndarray  # (4, M) of y
+    ds: float  # knot spacing [m]
+    length: float  # [m]
+    kappa: np.ndarray  # (M,) curvature at the knots [1/m], > 0 turning left
+
+
+class Maps(NamedTuple):
+    """A car's steering and pedal maps as the kernels read them (`baseline.CarMaps`)."""
+
+    steer_speeds: np.ndarray  # (ns,) [m/s]
+    steer_ay: np.ndarray  # (na,) [m/s²]
+    steer: np.ndarray  # (ns, na) steady road-wheel angle [rad]
+    pedal_speeds: np.ndarray  # (nv,) [m/s]
+    throttle_levels: np.ndarray  # (lt,) throttle positions, [0] = 0
+    a_throttle: np.ndarray  # (nv, lt) net acceleration [m/s²]
+    brake_levels: np.ndarray  # (lb,) brake positions, [0] = 0
+    a_brake: np.ndarray  # (nv, lb) [m/s²]
+
+
+class Profile(NamedTuple):
+    """The baseline's speed profile on its line, at the line's knots."""
+
+    v: np.ndarray  # (M,) [m/s]
+    ax: np.ndarray  # (M,) [m/s²]
+
+
+class Memory(NamedTuple):
+    """The baseline's per-car memory, shape (B,) each."""
+
+    s_line: np.ndarray  # arc length on the line [m]; NaN: locate the car first
+    e_int: np.ndarray  # the lateral error's clamped integral
+
+
+def kernel_line(line) -> Line:
+    """The `Line` of a line given as a `Circuit` (`lines.line_as_circuit`)."""
+    kappa = np.ascontiguousarray(line.curvature, dtype=float)
+    return Line(line.cx, line.cy, float(line.ds), float(line.length), kappa)
 
 
 @njit(cache=True)
@@ -86,19 +122,97 @@ def read_car(state, b, cols):
 
 
 @njit(cache=True)
-def course_error(cx, cy, ds, length, s, yaw, vx, vy):
+def course_error(line, s, yaw, vx, vy):
     """Angle [rad] of the car's course (heading + sideslip) to the line's tangent at s."""
-    _, _, tx, ty, _, _ = eval_line(cx, cy, ds, length, s)
+    _, _, tx, ty, _, _ = eval_line(line.cx, line.cy, line.ds, line.length, s)
     dpsi = yaw + np.arctan2(vy, max(vx, 0.5)) - np.arctan2(ty, tx)
     return (dpsi + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @njit(cache=True)
-def act_batch(
-    state, dt, cols, cx, cy, ds, length, kappa, v_ref, a_ref, sv, sa, steer_tab,
-    pv, thr_lv, a_thr, brk_lv, a_brk, gains, s_line, e_int, out,
-):  # fmt: skip
-    """Inputs for every car into out (B, 3); s_line (line arc length) and e_int are per-car memory."""
+def kappa_at(line, s):
+    """The line's curvature [1/m] at s (wrapped)."""
+    return _interp_periodic(line.kappa, line.ds, line.length, s)
+
+
+@njit(cache=True)
+def feedforward(line, at, lp):
+    """The line's curvature [1/m] around `at`: the mean at at − L/4, at and at + L/4."""
+    return (kappa_at(line, at - 0.25 * lp) + kappa_at(line, at) + kappa_at(line, at + 0.25 * lp)) / 3.0
+
+
+@njit(cache=True)
+def predict_errors(e, dpsi, r, v, kappa_here, tau):
+    """Lateral [m] and course [rad] errors tau [s] ahead, the course turning at the yaw rate r
+    (the path lags the yaw by the sideslip build-up; predicting with r puts that lead back)."""
+    dpsi_p = dpsi + tau * (r - v * kappa_here)
+    return e + v * tau * np.sin(0.5 * (dpsi + dpsi_p)), dpsi_p
+
+
+@njit(cache=True)
+def integrate(ei, e, v, dt, lp, lim):
+    """The lateral error's integral in the distance domain (∫ e/L² ds), clamped to ±lim."""
+    ei += e * v * dt / (lp * lp)
+    return min(max(ei, -lim), lim)
+
+
+@njit(cache=True)
+def steer_law(k_ff, e_p, dpsi_p, ei, r, v, lp, maps, zeta, k_int, k_yaw, wb, max_steer):
+    """Road-wheel angle [rad] for predicted errors e_p [m], dpsi_p [rad] at speed v ≥ 1 m/s.
+
+    The curvature command k = k_ff − e_p/L² − 2ζ·sin(dpsi_p)/L − k_int·ei becomes an angle
+    through the car's steady-state steering map; below the map's lowest speed it is read at
+    that speed with the same curvature (the car there turns kinematically: curvature, not
+    lateral acceleration, follows δ). Yaw-rate damping toward v·k with a dimensionless loop
+    gain: the plant's dδ/dκ is slope·v², slope = ∂δ/∂a_y, with the kinematic wb/v² as a floor
+    (beyond the car's grip the map is flat, and countersteer still needs a yaw-rate lever).
+    Clamped to ±max_steer.
+    """
+    k_cmd = k_ff - e_p / (lp * lp) - 2.0 * zeta * np.sin(dpsi_p) / lp - k_int * ei
+    sv, sa, tab = maps.steer_speeds, maps.steer_ay, maps.steer
+    vm = max(v, sv[0])
+    ay_cmd = vm * vm * k_cmd
+    a_abs = abs(ay_cmd)
+    delta = _steer_map(vm, a_abs, sv, sa, tab)
+    if ay_cmd < 0.0:
+        delta = -delta
+    a_lo = max(a_abs - 0.5, 0.0)
+    slope = (_steer_map(vm, a_abs + 0.5, sv, sa, tab) - _steer_map(vm, a_lo, sv, sa, tab)) / (a_abs + 0.5 - a_lo)
+    slope = max(slope, wb / (vm * vm))
+    delta += k_yaw * slope * vm * vm * (k_cmd - r / v)
+    return min(max(delta, -max_steer), max_steer)
+
+
+@njit(cache=True)
+def slip_factor(vx, vy, slip_0, slip_1):
+    """Share [0, 1] of the pedals left when the sideslip exceeds what steady cornering needs
+    (slip_0 [rad]): the rear is letting go, and easing off gives it its lateral grip back;
+    zero at slip_0 + slip_1 (slip_1 = 0: off)."""
+    if slip_1 <= 0.0:
+        return 1.0
+    over = abs(np.arctan2(vy, max(vx, 0.5))) - slip_0
+    return max(1.0 - over / slip_1, 0.0) if over > 0.0 else 1.0
+
+
+@njit(cache=True)
+def act_batch(state, dt, cols, line, maps, profile, gains, mem, out):
+    """The baseline's inputs for every car into out (B, 3): steering-wheel angle [rad], throttle, brake.
+
+    Lateral. Each car is tracked on the line (its own arc length). The lateral error e and the
+    course-angle error are predicted `G_T_PRED` seconds ahead, with the course turning at the
+    measured yaw rate (the path lags the yaw by the sideslip build-up, ~0.2 s on this car at
+    speed); the line's curvature a little ahead (`G_T_LEAD`) is the feedforward, and
+    `steer_law` closes e'' = -e/L² - 2ζe'/L with preview L = max(L_min, T·v), so the error
+    settles over about one preview length at any speed; the clamped integral of the current
+    error removes the offset understeer leaves.
+    Longitudinal. The acceleration that reaches the profile's speed one preview ahead,
+    a = (v_ref(s + Δs)² − v²)/(2Δs), turned into pedal positions by the car's pedal maps; both
+    pedals ease off when the sideslip shows the rear letting go.
+
+    state is (B, n_state) with x, y, yaw, vx, vy, r at `cols`; `mem` holds each car's place on
+    the line and its integral (a NaN place: a car not driving, which gets full brake).
+    """
+    s_line, e_int = mem.s_line, mem.e_int
     for b in range(state.shape[0]):
         x, y, yaw, vx, vy, r, ok = read_car(state, b, cols)
         if not (ok and np.isfinite(s_line[b])):
@@ -108,63 +222,34 @@ def act_batch(
             continue
         speed = np.sqrt(vx * vx + vy * vy)
         v = max(speed, 1.0)
-        s, e = project_point(cx, cy, ds, length, x, y, s_line[b] + vx * dt)
+        s, e = project_point(line.cx, line.cy, line.ds, line.length, x, y, s_line[b] + vx * dt)
         s_line[b] = s
-        dpsi = course_error(cx, cy, ds, length, s, yaw, vx, vy)
-        # lateral: curvature command in the distance domain (e'' = -e/L² - 2ζ e'/L)
+        dpsi = course_error(line, s, yaw, vx, vy)
+        # lateral: the line's curvature a little ahead, errors predicted G_T_PRED ahead
         lp = max(gains[G_L_MIN], gains[G_T_PREVIEW] * v)
-        lead = s + gains[G_T_LEAD] * v
-        k_ff = (
-            _interp_periodic(kappa, ds, length, lead - 0.25 * lp)
-            + _interp_periodic(kappa, ds, length, lead)
-            + _interp_periodic(kappa, ds, length, lead + 0.25 * lp)
-        ) / 3.0
-        ei = e_int[b] + e * v * dt / (lp * lp)
-        lim = gains[G_INT_MAX]
-        if ei > lim:
-            ei = lim
-        elif ei < -lim:
-            ei = -lim
+        k_ff = feedforward(line, s + gains[G_T_LEAD] * v, lp)
+        ei = integrate(e_int[b], e, v, dt, lp, gains[G_INT_MAX])
         e_int[b] = ei
-        # errors predicted G_T_PRED ahead: the course turns at the yaw rate, which leads the path
-        tau = gains[G_T_PRED]
-        dpsi_p = dpsi + tau * (r - v * _interp_periodic(kappa, ds, length, s))
-        e_p = e + v * tau * np.sin(0.5 * (dpsi + dpsi_p))
-        k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
-        ay_cmd = v * v * k_cmd
-        a_abs = abs(ay_cmd)
-        delta = _steer_map(v, a_abs, sv, sa, steer_tab)
-        if ay_cmd < 0.0:
-            delta = -delta
-        # yaw-rate damping with a dimensionless loop gain: the plant's dr/dδ is 1/(v·∂δ/∂a_y)
-        a_lo = max(a_abs - 0.5, 0.0)
-        slope = _steer_map(v, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(v, a_lo, sv, sa, steer_tab)
-        slope /= a_abs + 0.5 - a_lo
-        # beyond the car's capacity the map is flat; countersteer still needs a yaw-rate lever
-        slope = max(slope, gains[G_WB] / (v * v))
-        delta += gains[G_K_YAW] * v * slope * (v * k_cmd - r)
-        mx = gains[G_MAX_STEER]
-        if delta > mx:
-            delta = mx
-        elif delta < -mx:
-            delta = -mx
+        e_p, dpsi_p = predict_errors(e, dpsi, r, v, kappa_at(line, s), gains[G_T_PRED])
+        delta = steer_law(k_ff, e_p, dpsi_p, ei, r, v, lp, maps, gains[G_ZETA], gains[G_K_INT],
+                          gains[G_K_YAW], gains[G_WB], gains[G_MAX_STEER])  # fmt: skip
         out[b, 0] = delta * gains[G_RATIO]
         # longitudinal: the acceleration that reaches the profile's speed one preview ahead
         dsp = max(gains[G_T_SPEED] * v, 2.0)
-        vt = _interp_periodic(v_ref, ds, length, s + dsp)
+        vt = _interp_periodic(profile.v, line.ds, line.length, s + dsp)
         a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
-        a_cmd += gains[G_K_SPEED] * _interp_periodic(a_ref, ds, length, s + dsp)
-        thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
-        # sideslip beyond what steady cornering needs means the rear is letting go: ease off the
-        # pedals, as a driver would, to give the rear tires their lateral grip back
-        if gains[G_SLIP_1] > 0.0:
-            over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]
-            if over > 0.0:
-                f = max(1.0 - over / gains[G_SLIP_1], 0.0)
-                thr *= f
-                brk *= f
-        out[b, 1] = thr
-        out[b, 2] = brk
+        a_cmd += gains[G_K_SPEED] * _interp_periodic(profile.ax, line.ds, line.length, s + dsp)
+        thr, brk = pedals(a_cmd, speed, maps)
+        f = slip_factor(vx, vy, gains[G_SLIP_0], gains[G_SLIP_1])
+        out[b, 1] = thr * f
+        out[b, 2] = brk * f
+
+
+@njit(cache=True)
+def pedals(a_cmd, speed, maps):
+    """Throttle and brake [0, 1] that give net acceleration a_cmd at this speed (`_pedals`)."""
+    return _pedals(a_cmd, speed, maps.pedal_speeds, maps.throttle_levels, maps.a_throttle,
+                   maps.brake_levels, maps.a_brake)  # fmt: skip
 
 
 @njit(cache=True)
@@ -199,10 +284,3 @@ def _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk):
             return 0.0, prev_p + (brk_lv[j] - prev_p) * (prev_a - a_cmd) / (prev_a - aj)
         prev_a, prev_p = aj, brk_lv[j]
     return 0.0, prev_p
-
-
-@njit(cache=True)
-def locate_batch(cx, cy, ds, length, px, py, s0, out_s):
-    """Line arc length of each car from a starting guess (first call of a run)."""
-    for b in range(px.shape[0]):
-        out_s[b], _ = project_point(cx, cy, ds, length, px[b], py[b], s0[b])

@@ -1,42 +1,29 @@
-"""Compiled control law of the reference drivers, for a batch of cars.
+"""Compiled control law of the reference drivers (virtual professionals), for a batch of cars.
 
-A two-point preview steering model (Salvucci & Gray 2004) with an internal model of the car, a
-speed controller on the persona's own QSS profile, and the human elements, per car:
-
-- Perception and anticipation. Each car is tracked on the persona's line. The driver's
-  internal model first predicts where the commands already issued but not yet at the wheels
-  (delay line and lag) take the car: the road-wheel angle through the lag, the yaw rate
-  towards the change in steady yaw rate those angles make (the car's measured steering map;
-  incremental, so the model's bias, e.g. the extra yaw of a car braking into a corner,
-  cancels), heading and lateral error integrated along. From that predicted state, the far
-  point (`G_T_FAR` seconds ahead) gives the anticipatory part: the line's curvature there,
-  turned into a road-wheel angle by the steering map. The near point (L = max(L_min, T_near·v)
-  ahead) gives the compensatory part: lateral and heading error to this lap's target line,
-  predicted `G_T_PRED` further (the course turning at the felt yaw rate), closed in the
-  distance domain e'' = -e/L² - 2ζe'/L with a clamped integral; yaw-rate damping stands for
-  the vestibular cue.
-- Speed. The acceleration that reaches this lap's target one preview ahead, held within the
-  car's combined (a_x, a_y) limit at the lateral acceleration the line asks for (throttle free
-  below `G_CLAMP_R0` of the lateral limit), through the car's pedal maps; a sideslip beyond
-  what steady cornering needs eases both pedals at once (a reflex, past the rate limits).
-- This lap's targets. Per corner and lap (arrays `par[b, slot, c, field]`, drawn by the Python
-  face): a lateral apex offset (a raised-cosine bump around the apex), a brake-point and a
-  throttle-point shift and a corner speed factor. The shifts warp s piecewise linearly within
-  the corner's domain (start → brake point → apex → exit → end), so the braking curve keeps the
-  apex speed but starts earlier or later (softer or harder), and the exit curve likewise.
-- Motor output. Commands pass a throttle-rise and brake-release rate limit, signal-dependent
-  motor noise (std = floor + fraction·|command|, band-limited by an AR(1) filter), a pure delay
-  of `G_DELAY_STEPS` control steps (sensory-motor delay) and a first-order lag (neuromuscular).
-
-Corner c occupies [start_c, start_c + len_c) of the line's arc length; its lap slot at a car's
-unwrapped line progress p is (⌊(p − start_c)/L⌋ + 1) mod 2, so a corner's draw changes on the
-straight before it, never inside it.
+A human in front of the steering law of `drivers/_kernels.py`: a two-point preview model
+(Salvucci & Gray 2004) whose internal model of the car bridges its own delay, a speed controller
+within the car's combined limit, this lap's per-corner targets, and motor output with rate
+limits, signal-dependent noise, a delay line and a neuromuscular lag (`act_batch` tells how).
 """
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from promod.drivers._kernels import _interp_periodic, _pedals, _steer_map, course_error, read_car
+from promod.drivers._kernels import (
+    _interp_periodic,
+    _steer_map,
+    course_error,
+    feedforward,
+    integrate,
+    kappa_at,
+    pedals,
+    predict_errors,
+    read_car,
+    slip_factor,
+    steer_law,
+)
 from promod.track.frenet import eval_line, project_point
 
 # gains vector entries
@@ -52,11 +39,35 @@ N_GEO = 9
 F_APEX, F_BRAKE, F_THROTTLE, F_VSCALE = range(4)
 N_FIELDS = 4
 N_BUF = 64  # delay buffer length (steps): 0.32 s at 200 Hz
+#: Channels of the delay line: steering-wheel angle, throttle, brake, road-wheel angle.
+N_CHANNELS = 4
+
+
+class Corners(NamedTuple):
+    """This lap's targets per corner, as the kernel reads them (`ReferenceDriver._corner_tables`)."""
+
+    dom: np.ndarray  # (M,) int64: the corner owning each knot of the line, −1 none
+    geo: np.ndarray  # (n_corners, N_GEO) corner geometry, K_* entries
+    par: np.ndarray  # (B, 2, n_corners, N_FIELDS) per-car draws of two laps, F_* entries
+
+
+class Memory(NamedTuple):
+    """Per-car memory of the reference law (B cars)."""
+
+    s_line: np.ndarray  # (B,) arc length on the line [m]
+    prog: np.ndarray  # (B,) unwrapped progress along the line [m]
+    e_int: np.ndarray  # (B,) the lateral error's clamped integral
+    init: np.ndarray  # (B,) int64; 0: locate the car and fill its delay line at the next call
+    cmd: np.ndarray  # (B, 3) the rate-limited command
+    nz: np.ndarray  # (B, 3) the motor-noise filter's state
+    buf: np.ndarray  # (B, N_BUF, N_CHANNELS) the delay line
+    pos: np.ndarray  # (1,) int64: the delay line's write index
 
 
 @njit(cache=True)
-def _corner(s, prog, dom, ds, length, geo):
+def _corner(s, prog, line, corners):
     """Corner index c owning line position s (−1: none), its lap slot and the local u [m]."""
+    dom, geo, ds, length = corners.dom, corners.geo, line.ds, line.length
     m = dom.shape[0]
     i = int((s - length * np.floor(s / length)) / ds) % m
     c = dom[i]
@@ -84,17 +95,17 @@ def _bump(u, centre, h1, h2):
 
 
 @njit(cache=True)
-def warp(s, prog, dom, ds, length, geo, par, b):
+def warp(s, prog, line, corners, b):
     """Where on the persona's profile this lap's target at s is read, and the speed factor.
 
     Within corner c the map is piecewise linear through (0→0, brake−Δb→brake, apex→apex,
     exit−Δt→exit, len→len): Δb > 0 brakes earlier (and gentler), Δt > 0 opens the throttle
     earlier. Returns (s', factor) with factor = 1 + vscale·bump around the apex.
     """
-    c, slot, u = _corner(s, prog, dom, ds, length, geo)
+    c, slot, u = _corner(s, prog, line, corners)
     if c < 0:
         return s, 1.0
-    g = geo[c]
+    g, par = corners.geo[c], corners.par
     q1 = g[K_BRAKE] - par[b, slot, c, F_BRAKE]
     q2 = g[K_APEX]
     q3 = g[K_EXIT] - par[b, slot, c, F_THROTTLE]
@@ -112,14 +123,14 @@ def warp(s, prog, dom, ds, length, geo, par, b):
 
 
 @njit(cache=True)
-def target_offset(s, prog, dom, ds, length, geo, par, b):
+def target_offset(s, prog, line, corners, b):
     """This lap's lateral target relative to the persona's line at s [m], and its slope d/ds."""
-    c, slot, u = _corner(s, prog, dom, ds, length, geo)
+    c, slot, u = _corner(s, prog, line, corners)
     if c < 0:
         return 0.0, 0.0
-    g = geo[c]
+    g = corners.geo[c]
     w, dw = _bump(u, g[K_APEX], g[K_LAT_H1], g[K_LAT_H2])
-    a = par[b, slot, c, F_APEX]
+    a = corners.par[b, slot, c, F_APEX]
     return a * w, a * dw
 
 
@@ -181,20 +192,57 @@ def _combined_clamp(a_cmd, v, ay, env, gains):
 
 
 @njit(cache=True)
-def act_batch(
-    state, dt, cols, cx, cy, ds, length, kappa, v_ref, sv, sa, steer_tab, pv, thr_lv, a_thr,
-    brk_lv, a_brk, env, dom, geo, par, gains, noise, s_line, prog, e_int, init, cmd, nz, buf, pos, out,
-    aim,
-):  # fmt: skip
-    """Inputs for every car into out (B, 3).
+def act_batch(state, dt, cols, line, maps, v_ref, env, corners, gains, noise, mem, out, aim):
+    """Inputs for every car into out (B, 3): steering-wheel angle [rad], throttle, brake.
 
-    Per-car memory: s_line (line arc length), prog (unwrapped line progress), e_int (integral),
-    init (0: locate and fill the delay line at this call), cmd (B, 3) the rate-limited command,
-    nz (B, 3) the motor-noise filter, buf (B, N_BUF, 3) the delay line, out the lagged output;
-    pos (1,) the delay line's write index. noise (B, 3): white normals for this step.
-    aim (B, 3): where the driver aims this step, this lap's target at the car's place on the
-    line (x, y [m], speed [m/s]); NaN for a car that is not driving.
+    Per car:
+
+    - Perception and anticipation. Each car is tracked on the persona's line. The driver's
+      internal model first predicts where the commands already issued but not yet at the wheels
+      (delay line and lag) take the car: the road-wheel angle through the lag, the yaw rate
+      towards the change in steady yaw rate those angles make (the car's measured steering map;
+      incremental, so the model's bias, e.g. the extra yaw of a car braking into a corner,
+      cancels), heading and lateral error integrated along. From that predicted state, the far
+      point (`G_T_FAR` seconds ahead) gives the anticipatory part: the line's curvature there.
+      The near point (L = max(L_min, T_near·v) ahead) gives the compensatory part: lateral and
+      heading error to this lap's target line, predicted `G_T_PRED` further (the course turning
+      at the felt yaw rate), with a clamped integral. Both go through the shared `steer_law`,
+      whose yaw-rate damping (on the predicted yaw rate) stands for the vestibular cue.
+    - Speed. The acceleration that reaches this lap's target one preview ahead, held within the
+      car's combined (a_x, a_y) limit at the lateral acceleration the line asks for (throttle
+      free below `G_CLAMP_R0` of the lateral limit), through the car's pedal maps; a sideslip
+      beyond what steady cornering needs eases both pedals at once (a reflex, past the rate
+      limits).
+    - This lap's targets. Per corner and lap (`corners.par[b, slot, c, field]`, drawn by the
+      Python face): a lateral apex offset (a raised-cosine bump around the apex), a brake-point
+      and a throttle-point shift and a corner speed factor. The shifts warp s piecewise linearly
+      within the corner's domain (start → brake point → apex → exit → end), so the braking curve
+      keeps the apex speed but starts earlier or later (softer or harder), and the exit curve
+      likewise. Corner c occupies [start_c, start_c + len_c) of the line's arc length; its lap
+      slot at a car's unwrapped line progress p is (⌊(p − start_c)/L⌋ + 1) mod 2, so a corner's
+      draw changes on the straight before it, never inside it.
+    - Motor output. Commands pass a throttle-rise and brake-release rate limit, signal-dependent
+      motor noise (std = floor + fraction·|command|, band-limited by an AR(1) filter), a pure
+      delay of `G_DELAY_STEPS` control steps (sensory-motor delay; at most N_BUF − 1) and a
+      first-order lag (neuromuscular).
+
+    Parameters
+    ----------
+    state : (B, n_state), x, y, yaw, vx, vy, r at columns `cols` (int64, (6,))
+    dt : float, s, the control period
+    line : Line;  maps : Maps (`drivers/_kernels.py`)
+    v_ref : (M,), m/s, the persona's speed profile at the line's knots
+    env : (4, nv), the car's envelope rows v, ay_max, ax_max, ax_min
+    corners : Corners;  gains : (N_GAINS,), G_* entries
+    noise : (B, 3), white normals for this step
+    mem : Memory, per-car memory (its delay line `buf` is (B, N_BUF, N_CHANNELS))
+    out : (B, 3), written; also memory: the lagged output
+    aim : (B, 3), written: where the driver aims this step, this lap's target at the car's place
+        on the line (x, y [m], speed [m/s]); NaN for a car that is not driving
     """
+    s_line, prog, e_int, init, cmd, nz, buf, pos = mem
+    sv, sa, steer_tab = maps.steer_speeds, maps.steer_ay, maps.steer
+    cx, cy, ds, length = line.cx, line.cy, line.ds, line.length
     n_delay = int(gains[G_DELAY_STEPS])
     if n_delay > N_BUF - 1:
         n_delay = N_BUF - 1
@@ -228,14 +276,14 @@ def act_batch(
         s_line[b] = s
         pg = prog[b]
         # the aim: this lap's target line and speed where the car is now
-        e_aim, _ = target_offset(s, pg, dom, ds, length, geo, par, b)
+        e_aim, _ = target_offset(s, pg, line, corners, b)
         xl, yl, tlx, tly, _, _ = eval_line(cx, cy, ds, length, s)
         tl = np.sqrt(tlx * tlx + tly * tly)
         aim[b, 0] = xl - e_aim * tly / tl
         aim[b, 1] = yl + e_aim * tlx / tl
-        sw0, fac0 = warp(s, pg, dom, ds, length, geo, par, b)
+        sw0, fac0 = warp(s, pg, line, corners, b)
         aim[b, 2] = _interp_periodic(v_ref, ds, length, sw0) * fac0
-        dpsi = course_error(cx, cy, ds, length, s, yaw, vx, vy)
+        dpsi = course_error(line, s, yaw, vx, vy)
 
         # ---- steering: far point (anticipation through the internal model) + near point
         tau = gains[G_T_PRED]
@@ -256,63 +304,31 @@ def act_batch(
                 w += a_s * (buf[b, (p_w - n_delay + j) % N_BUF, 3] - w)
                 r_target = r + _yaw_of_delta(v, w, sv, sa, steer_tab) - r_ss0
                 r_p += (dt / t_yaw) * (r_target - r_p)
-                dpsi_pp += dt * (r_p - v * _interp_periodic(kappa, ds, length, s_p))
+                dpsi_pp += dt * (r_p - v * kappa_at(line, s_p))
                 e_pp += dt * v * np.sin(dpsi_pp)
                 s_p += dt * v
-        far = s_p + gains[G_T_FAR] * v
-        k_ff = (
-            _interp_periodic(kappa, ds, length, far - 0.25 * lp)
-            + _interp_periodic(kappa, ds, length, far)
-            + _interp_periodic(kappa, ds, length, far + 0.25 * lp)
-        ) / 3.0
+        k_ff = feedforward(line, s_p + gains[G_T_FAR] * v, lp)
         # errors to this lap's target line, predicted over the driver's horizon tau
-        dpsi_p = dpsi_pp + tau * (r_p - v * _interp_periodic(kappa, ds, length, s_p))
-        e_now = e_pp + v * tau * np.sin(0.5 * (dpsi_pp + dpsi_p))
-        et, det = target_offset(s_p + v * tau, pg + (s_p - s) + v * tau, dom, ds, length, geo, par, b)
+        e_now, dpsi_p = predict_errors(e_pp, dpsi_pp, r_p, v, kappa_at(line, s_p), tau)
+        et, det = target_offset(s_p + v * tau, pg + (s_p - s) + v * tau, line, corners, b)
         e_p = e_now - et
         dpsi_p -= np.arctan(det)
-        ei = e_int[b] + e_p * v * dt / (lp * lp)
-        lim = gains[G_INT_MAX]
-        if ei > lim:
-            ei = lim
-        elif ei < -lim:
-            ei = -lim
+        ei = integrate(e_int[b], e_p, v, dt, lp, gains[G_INT_MAX])
         e_int[b] = ei
-        k_cmd = k_ff - e_p / (lp * lp) - 2.0 * gains[G_ZETA] * np.sin(dpsi_p) / lp - gains[G_K_INT] * ei
-        # the curvature command through the steering map; below the map's lowest speed at
-        # that speed (same curvature: the car there turns kinematically)
-        vm = max(v, sv[0])
-        ay_cmd = vm * vm * k_cmd
-        a_abs = abs(ay_cmd)
-        delta = _steer_map(vm, a_abs, sv, sa, steer_tab)
-        if ay_cmd < 0.0:
-            delta = -delta
-        a_lo = max(a_abs - 0.5, 0.0)
-        slope = _steer_map(vm, a_abs + 0.5, sv, sa, steer_tab) - _steer_map(vm, a_lo, sv, sa, steer_tab)
-        slope /= a_abs + 0.5 - a_lo
-        slope = max(slope, gains[G_WB] / (vm * vm))
-        # yaw-rate damping with a dimensionless loop gain (∂δ/∂κ = slope·vm²)
-        delta += gains[G_K_YAW] * slope * vm * vm * (k_cmd - r_p / v)
-        if delta > mx:
-            delta = mx
-        elif delta < -mx:
-            delta = -mx
+        # the shared law; yaw-rate damping on the internal model's yaw rate (vestibular cue)
+        delta = steer_law(k_ff, e_p, dpsi_p, ei, r_p, v, lp, maps, gains[G_ZETA], gains[G_K_INT],
+                          gains[G_K_YAW], gains[G_WB], mx)  # fmt: skip
 
         # ---- speed: this lap's target one preview ahead
         dsp = max(gains[G_T_SPEED] * v, 2.0)
-        sw, fac = warp(s + dsp, pg + dsp, dom, ds, length, geo, par, b)
+        sw, fac = warp(s + dsp, pg + dsp, line, corners, b)
         vt = _interp_periodic(v_ref, ds, length, sw) * fac
         a_cmd = (vt * vt - speed * speed) / (2.0 * dsp)
         # within the car's combined limit at the lateral acceleration its path asks for now
-        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(_interp_periodic(kappa, ds, length, s)), env, gains)
-        thr, brk = _pedals(a_cmd, speed, pv, thr_lv, a_thr, brk_lv, a_brk)
-        # the rear letting go (sideslip beyond what steady cornering needs): ease both pedals,
-        # a reflex that bypasses the pedal rate limits below
-        f_slip = 1.0
-        if gains[G_SLIP_1] > 0.0:
-            over = abs(np.arctan2(vy, max(vx, 0.5))) - gains[G_SLIP_0]
-            if over > 0.0:
-                f_slip = max(1.0 - over / gains[G_SLIP_1], 0.0)
+        a_cmd = _combined_clamp(a_cmd, v, v * v * abs(kappa_at(line, s)), env, gains)
+        thr, brk = pedals(a_cmd, speed, maps)
+        # the rear letting go: ease both pedals, a reflex that bypasses the rate limits below
+        f_slip = slip_factor(vx, vy, gains[G_SLIP_0], gains[G_SLIP_1])
 
         # ---- motor output: rate limits, signal-dependent noise, delay, neuromuscular lag
         sw_cmd = delta * ratio

@@ -1,14 +1,9 @@
 """The baseline driver: tracks a driving line and its quasi-steady-state speed profile.
 
-Not a human model: a deterministic line- and speed-tracking controller that makes the pipeline
-run end to end and gives the reference lap of a line (ProMoD's drivers are measured against it).
-It follows a line given as offsets n on the circuit (default: the minimum-curvature line) with a
-predictive preview steering law plus curvature feedforward through the car's own steady-state
-steering map, and tracks the QSS speed profile of that line on a reduced envelope
-(`envelope.scaled(envelope_scale)`, with a combined limit `combine_exponent`) through the car's
-pedal maps. Both maps are identified once per car by short batched runs of its model
-(`drivers/_identify.py`). The act step is one compiled call for the whole batch
-(`drivers/_kernels.py`).
+Not a human model: a deterministic controller that makes the pipeline run end to end and gives
+the reference lap of a line. Its laws (`drivers/_kernels.py`, one compiled call per step for the
+whole batch) read the car's own pedal and steering maps, identified once per car by short runs
+of its model (`identify_car`, `drivers/_identify.py`), so it drives any `VehicleModel`.
 """
 
 from __future__ import annotations
@@ -60,6 +55,10 @@ class CarMaps:
         self.steer_ay = np.ascontiguousarray(steer_ay, dtype=float)
         self.steer = np.ascontiguousarray(steer, dtype=float)
         self.lateral_capacity = np.ascontiguousarray(lateral_capacity, dtype=float)
+        #: The maps as the compiled laws read them.
+        self.kernel = K.Maps(self.steer_speeds, self.steer_ay, self.steer, self.pedal_speeds,
+                             _identify.THROTTLE_LEVELS, self.a_throttle, _identify.BRAKE_LEVELS,
+                             self.a_brake)  # fmt: skip
 
 
 def _model_key(model: VehicleModel) -> Any:
@@ -95,6 +94,11 @@ def _default_envelope(model: VehicleModel) -> Envelope:
 
 class BaselineDriver:
     """Line- and speed-profile-tracking driver for a batch of cars (a `StartingDriver`).
+
+    It follows a line given as offsets n on the circuit (default: the minimum-curvature line)
+    with a predictive preview steering law plus curvature feedforward through the car's
+    steady-state steering map, and tracks the QSS speed profile of that line on a reduced
+    envelope (`envelope.scaled(envelope_scale)`) through the car's pedal maps.
 
     Parameters
     ----------
@@ -186,9 +190,9 @@ class BaselineDriver:
         g[K.G_SLIP_0], g[K.G_SLIP_1] = slip_release[0], slip_release[1]
         g[K.G_WB] = float(model.wheelbase)
         self._gains = g
-        self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
-        self._v_ref = np.ascontiguousarray(self.speed_profile.v, dtype=float)
-        self._a_ref = np.ascontiguousarray(self.speed_profile.ax, dtype=float)
+        self._line = K.kernel_line(self.line)
+        self._profile = K.Profile(np.ascontiguousarray(self.speed_profile.v, dtype=float),
+                                  np.ascontiguousarray(self.speed_profile.ax, dtype=float))  # fmt: skip
         self.reset(1, rng=np.random.default_rng(0))
 
     def reset(self, batch: int, *, rng: np.random.Generator) -> None:
@@ -199,14 +203,7 @@ class BaselineDriver:
         self._out = np.zeros((batch, 3))
         self._t_prev = None
         self._dt = 0.02
-        lc, m = self.line, self.maps
-        # everything the compiled law reads besides the state, packed once per run
-        self._args = (
-            self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref, self._a_ref,
-            m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
-            m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._gains, self._s_line,
-            self._e_int, self._out,
-        )  # fmt: skip
+        self._mem = K.Memory(self._s_line, self._e_int)
 
     def act(self, obs: Observation) -> FloatArray:
         """Inputs (B, 3) for every car; the returned buffer is reused at the next call."""
@@ -218,5 +215,7 @@ class BaselineDriver:
         else:
             self._dt = t - tp
         self._t_prev = t
-        K.act_batch(state, self._dt, *self._args)
+        K.act_batch(
+            state, self._dt, self._cols, self._line, self.maps.kernel, self._profile, self._gains, self._mem, self._out
+        )
         return self._out

@@ -1,24 +1,9 @@
 """Reference drivers: virtual professionals who drive the car at the limit, lap after lap.
 
 No public professional telemetry exists, so these produce the built-in demonstrations and are
-"the human" ProMoD is compared with. They are a different mechanism from ProMoD (no ProMP, no
-learned policy): a two-point preview steering model (Salvucci & Gray 2004) with an internal
-model of the car (its measured steering and pedal maps, `identify_car`) that bridges a
-sensory-motor delay and a neuromuscular lag, and signal-dependent motor noise
-(`drivers/_reference_kernels.py`), on a line and a speed profile that are the persona's own:
-
-- line: the minimum-curvature line blended with a short line (an elastic band that is mostly
-  contraction) and its corners moved along s (early or late apex) where that costs little;
-- speed: the quasi-steady-state profile on that line within the envelope of the actual car
-  (`envelope_from_vehicle(params)`), of which the persona uses a share (lateral, braking) and a
-  combined shape (trail braking, throttle while turning) of its own (`persona_envelope`);
-- practice: before its laps the persona drives a few practice laps and gives a little speed
-  away in corners where a car slid or ran wide (`respect`), as a driver learns a new track;
-- each lap: per-corner brake-point and throttle-point shifts, lateral apex offsets (smooth in s)
-  and corner and lap speed factors, drawn for every car and lap from the run's generator, and
-  now and then a mistake (an early lift, a late brake and a late throttle, a missed apex).
-Because the targets come from the car's own envelope, a setup change moves lap times the
-physical way without retuning (`Setup(downforce_scale=0.8)` is slower).
+"the human" ProMoD is compared with: a different mechanism (no ProMP, no learned policy), a
+preview steering model with human delays and noise (`drivers/_reference_kernels.py`) on a line
+and a speed profile of the persona's own, within the actual car's envelope (`ReferenceDriver`).
 """
 
 from __future__ import annotations
@@ -29,8 +14,8 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from promod._types import FloatArray
-from promod.drivers import _identify
 from promod.drivers import _reference_kernels as K
+from promod.drivers._kernels import kernel_line
 from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
 from promod.errors import ConfigError
@@ -243,7 +228,7 @@ def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[
     amp = np.full(len(corners), float(shift))
     out = n
     for attempt in range(4):
-        w = sum(a * wc for a, wc in zip(amp, windows))
+        w = sum(a * wc for a, wc in zip(amp, windows, strict=True))
         out = np.clip(np.interp(s - w, s, n, period=length), lo, hi)
         t1, k1 = _knot_times(circuit, out, envelope, persona)
         # slower by more than the allowance, or tighter anywhere (a hairpin near full lock)
@@ -270,6 +255,24 @@ def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> Floa
 
 class ReferenceDriver:
     """A virtual professional driving a batch of cars (a `StartingDriver`).
+
+    A two-point preview steering model (Salvucci & Gray 2004) with an internal model of the car
+    (its measured steering and pedal maps, `identify_car`) that bridges a sensory-motor delay
+    and a neuromuscular lag, and signal-dependent motor noise, on targets of the persona's own:
+
+    - line: the minimum-curvature line blended with a short line (an elastic band that is mostly
+      contraction) and its corners moved along s (early or late apex) where that costs little;
+    - speed: the quasi-steady-state profile on that line within the envelope of the actual car
+      (`envelope_from_vehicle(params)`), of which the persona uses a share (lateral, braking) and
+      a combined shape (trail braking, throttle while turning) of its own (`persona_envelope`);
+    - practice: before its laps the persona drives a few practice laps and gives a little speed
+      away in corners where a car slid or ran wide (`respect`), as a driver learns a new track;
+    - each lap: per-corner brake-point and throttle-point shifts, lateral apex offsets (smooth in
+      s) and corner and lap speed factors, drawn for every car and lap from the run's generator,
+      and now and then a mistake (an early lift, a late brake and a late throttle, a missed apex).
+
+    Because the targets come from the car's own envelope, a setup change moves lap times the
+    physical way without retuning (`Setup(downforce_scale=0.8)` is slower).
 
     Parameters
     ----------
@@ -335,7 +338,7 @@ class ReferenceDriver:
         fields = tuple(model.state_fields)
         self._cols = np.array([fields.index(f) for f in ("x", "y", "yaw", "vx", "vy", "r")], dtype=np.int64)
         self._gains = self._pack_gains(model)
-        self._kappa = np.ascontiguousarray(self.line.curvature, dtype=float)
+        self._line = kernel_line(self.line)
         ce = self.envelope  # the car's own limits bound the throttle at the lateral acceleration it has
         self._env = np.ascontiguousarray(np.vstack([ce.v, ce.ay_max, ce.ax_max, ce.ax_min]), dtype=float)
         self._geo, self._dom, self._amp = self._corner_tables()
@@ -428,7 +431,7 @@ class ReferenceDriver:
     def _corner_tables(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """Per-corner geometry (local coordinates), the knot → corner map and apex limits."""
         line, corners = self.line, self.corners
-        m, ds, length = line.n_points, line.ds, line.length
+        m, length = line.n_points, line.length
         nc = len(corners)
         geo = np.zeros((max(nc, 1), K.N_GEO))
         dom = np.full(m, -1, dtype=np.int64)
@@ -448,7 +451,7 @@ class ReferenceDriver:
             g[K.K_V_H1] = min(max(g[K.K_APEX] - g[K.K_BRAKE], 10.0), lo_room)
             g[K.K_V_H2] = min(max(0.5 * (g[K.K_EXIT] - a), 10.0), hi_room)  # the corner, not its straight
             # room for the apex offset: edge clearance over the bump, divided by the bump height
-            sel = (u < span)
+            sel = u < span
             d = u[sel] - a
             h = np.where(d < 0.0, g[K.K_LAT_H1], g[K.K_LAT_H2])
             w = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / h)), 0.0)
@@ -530,16 +533,12 @@ class ReferenceDriver:
         self._init = np.zeros(batch, dtype=np.int64)
         self._cmd = np.zeros((batch, 3))
         self._nz = np.zeros((batch, 3))
-        self._buf = np.zeros((batch, K.N_BUF, 4))
+        self._buf = np.zeros((batch, K.N_BUF, K.N_CHANNELS))
         self._pos = np.zeros(1, dtype=np.int64)
         self._out = np.zeros((batch, 3))
         self._t_prev = None
         self._set_dt(0.01)  # until the second call measures the control period
-        lc, m = self.line, self.maps
-        self._args_pre = (self._cols, lc.cx, lc.cy, lc.ds, lc.length, self._kappa, self._v_ref,
-                          m.steer_speeds, m.steer_ay, m.steer, m.pedal_speeds, _identify.THROTTLE_LEVELS,
-                          m.a_throttle, _identify.BRAKE_LEVELS, m.a_brake, self._env, self._dom, self._geo, self._par,
-                          self._gains)  # fmt: skip
+        self._corners = K.Corners(self._dom, self._geo, self._par)
         self._aim = np.full((batch, 3), np.nan)
         self._aim_log: list[tuple[float, FloatArray, FloatArray]] = []
         self._kick = np.zeros(batch)
@@ -549,8 +548,8 @@ class ReferenceDriver:
             self._kick_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
         if self.pedal_disturbance > 0.0:
             self._pedal_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
-        self._args_post = (self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
-                           self._pos, self._out, self._aim)  # fmt: skip
+        self._mem = K.Memory(self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
+                             self._pos)  # fmt: skip
 
     #: Keep where every car aimed and what it commanded at every step (`aims`, `commands`): the
     #: targets a demonstration lap was driven to and the driver's own inputs, what the policy
@@ -606,7 +605,8 @@ class ReferenceDriver:
             self._refill_noise()
         noise = self._noise[self._k_noise]
         self._k_noise += 1
-        K.act_batch(obs.state, self._dt, *self._args_pre, noise, *self._args_post)
+        K.act_batch(obs.state, self._dt, self._cols, self._line, self.maps.kernel, self._v_ref, self._env,
+                    self._corners, self._gains, noise, self._mem, self._out, self._aim)  # fmt: skip
         if self.record_aims:
             self._aim_log.append((float(t), self._aim.copy(), self._out.copy()))
         # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)
