@@ -1,11 +1,8 @@
 """What the baseline driver learns about its car before driving: pedal and steering maps.
 
-Both come from short batched runs of the vehicle model itself, so the driver fits any
-`VehicleModel` (its drag, gearing, brake locking, understeer) without knowing its equations:
-- pedal maps: net acceleration on a straight at each speed for a few throttle and brake levels;
-- steering map: the steady-state road-wheel angle that holds a given lateral acceleration at a
-  given speed, from a sweep of constant steering angles at held speed; the largest steady
-  lateral acceleration of the sweep is the car's lateral capacity at that speed.
+Both come from short batched runs of the vehicle model itself (net acceleration on a straight
+per pedal level and speed; the steady road-wheel angle that holds a lateral acceleration at a
+held speed), so a driver fits any `VehicleModel` without knowing its equations.
 """
 
 from __future__ import annotations

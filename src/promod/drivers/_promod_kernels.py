@@ -1,4 +1,7 @@
-"""Compiled step of the ProMoD driver: the policy's actions as commands, in one call."""
+"""Compiled step of the ProMoD driver: the policy's actions as commands, in one call.
+
+NaN actions become straight steering and no pedals, so a car in numerical trouble ends as a result.
+"""
 
 import numpy as np
 from numba import njit

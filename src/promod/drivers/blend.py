@@ -1,11 +1,9 @@
 """A learner at the wheel with an expert beside it: what DAgger records (Ross et al. 2011).
 
-A policy trained by imitation sees only the states its teacher visited; in the closed loop its
-own small errors take it to states it has never seen, and it drifts off. DAgger lets the learner
-drive, with a share of the expert's inputs blended in, and records what the expert would have
-commanded in the states the learner reached. `BlendedDriver` is that car: both drivers see every
-observation and act, the car gets ``share·expert + (1 − share)·learner``. The expert keeps its
-own record of its commands (`ReferenceDriver.record_aims`), which become the labels.
+A policy trained by imitation sees only the states its teacher visited, and in the closed loop
+its own small errors take it elsewhere. `BlendedDriver` lets the learner drive with a share of
+the expert's inputs blended in; the expert's own commands there (`ReferenceDriver.record_aims`)
+become the labels.
 """
 
 from __future__ import annotations

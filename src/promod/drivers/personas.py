@@ -1,11 +1,9 @@
 """Personas of the reference drivers: a professional's style as data.
 
-A `Persona` holds everything that makes one virtual professional differ from another: the line
-they prefer, how much of the car's envelope they use and how, their sensory-motor delays and
-motor noise, and how much their brake points, apexes and corner speeds vary from lap to lap.
-The registry `PERSONAS` ships three; `load_persona` reads more from TOML (one table of fields,
-validated like a vehicle preset). Targets are relative to the car's own envelope, so the same
-persona drives any setup without retuning.
+A `Persona` holds what makes one virtual professional differ from another (line, share of the
+envelope, delays, motor noise, lap-to-lap variation); `PERSONAS` ships three and `load_persona`
+reads more from TOML. Targets are relative to the car's own envelope, so a persona drives any
+setup without retuning.
 """
 
 from __future__ import annotations

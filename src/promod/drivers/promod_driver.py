@@ -1,10 +1,8 @@
 """The ProMoD driver: a sampled target line, local-path and perception features, a recurrent policy.
 
-Per lap each car draws its target line (with its speed profile) from the track's global target
-trajectory, a ProMP fitted on the driver's demonstrations (`TargetTrajectory`); every control
-step the features of each car against its line go through the trained network
-(`model.bundle`), which answers steering, throttle and brake. The network's hidden state runs on
-across laps, as a driver's does; only the line is drawn anew at the start line.
+Per lap each car draws its target line from the track's global target trajectory
+(`TargetTrajectory`); every control step its features against that line go through the trained
+network (`model.bundle`), whose hidden state runs on across laps as a driver's does.
 """
 
 from __future__ import annotations

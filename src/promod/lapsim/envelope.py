@@ -1,12 +1,9 @@
 """The performance envelope P (a GGV diagram): acceleration limits over speed.
 
-Per speed on a grid: the lateral limit, the net longitudinal acceleration (power- and
-traction-limited, drag included) and the net deceleration (brakes and drag), all in m/s² on a
-flat road in quasi-steady state. Combined use follows superellipses, one for braking and one
-for accelerating: (|ax|/ax_lim)^p + (|ay|/ay_lim)^p ≤ 1 with p = `exponent` when braking and
-p = `exponent_accel` when accelerating. `scaled(f)` gives the reduced envelope a cautious
-driver uses on a new track. `envelope_from_vehicle` computes P from the race-car model itself,
-calling the same compiled tire, load, aero and powertrain functions as the time-stepping kernel.
+Per speed: the lateral limit and the net forward and braking accelerations on a flat road in
+quasi-steady state, combined on superellipses (`Envelope`). `envelope_from_vehicle` computes P
+from the race-car model itself, with the same compiled tire, load, aero and powertrain functions
+as the time-stepping kernel, so a GGV and a simulated lap describe the same car.
 """
 
 from __future__ import annotations
@@ -38,6 +35,12 @@ AY_FLOOR = 1e-3
 @dataclass(frozen=True, eq=False)
 class Envelope:
     """GGV envelope tabulated on an ascending speed grid.
+
+    Per speed: the lateral limit, the net longitudinal acceleration (power- and traction-limited,
+    drag included) and the net deceleration (brakes and drag), all in m/s². Combined use follows
+    superellipses, one for braking and one for accelerating: (|ax|/ax_lim)^p + (|ay|/ay_lim)^p ≤ 1
+    with p = `exponent` when braking and p = `exponent_accel` when accelerating. `scaled(f)` gives
+    the reduced envelope a cautious driver uses on a new track.
 
     Attributes
     ----------

@@ -1,10 +1,9 @@
 """Quasi-steady-state speed profile: the lap-time estimate on a performance envelope P.
 
-The fastest speed v(s) along a path of known curvature that the envelope allows: the lateral
-limit v²|κ| = a_y,max(v) per point, a forward pass that accelerates within the combined (a_x, a_y)
-limit, a backward pass that brakes within it, and the pointwise minimum of the three (Siegler et
-al. 2000/2002, the paper's "conventional lap time estimation approach", Sec. on Track
-Generalization). Closed laps are solved periodic by starting both passes at the slowest point.
+The fastest v(s) the envelope allows along a path of known curvature: the lateral limit per point,
+a forward pass that accelerates and a backward pass that brakes within the combined limit, and
+their minimum (Siegler et al. 2000/2002, the paper's "conventional lap time estimation
+approach"). Closed laps are solved periodic by starting both passes at the slowest point.
 """
 
 from __future__ import annotations

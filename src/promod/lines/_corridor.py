@@ -1,10 +1,9 @@
 """The drivable corridor of a circuit and the line parametrisation the optimisers share.
 
-Both optimisers move the circuit's knots only along the reference normal, P_k = C_k + n_k·N_k,
-and write the offsets as a periodic cubic B-spline with control points every `step` metres,
-n = S·c. The line is smooth (C²) by construction, the unknowns are few (one per 2–4 m instead of
-one per knot) while the objective and the corridor constraints hold at every knot, so nothing has
-to be interpolated or clipped afterwards.
+Both optimisers move the knots only along the reference normal, P_k = C_k + n_k·N_k, with the
+offsets a periodic cubic B-spline n = S·c (control points every `step` m): the line is C² by
+construction and the unknowns are few, while the objective and the corridor constraints hold at
+every knot, so nothing is interpolated or clipped afterwards.
 """
 
 from __future__ import annotations

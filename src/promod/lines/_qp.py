@@ -1,16 +1,9 @@
 """A sparse primal-dual interior-point solver for the convex QPs of the line optimisers.
 
-    minimise ½ xᵀPx + qᵀx - Σ bᵢ log (G x - h)ᵢ  subject to  G x ≥ h
-
-With b = 0 this is a QP; with b > 0 it is the point at barrier weight b on the interior-point
-method's central path, which the elastic band uses as its boundary repulsion (a potential that is
-infinite at the hard margin and whose force decays as b / distance).
-
-Mehrotra predictor-corrector (Nocedal & Wright, Numerical Optimization, 2nd ed., §16.6) on the
-normal equations (P + Gᵀ S⁻¹Z G) Δx = r, one sparse LU per iteration. The line QPs are very
-ill-conditioned (a fourth-difference Hessian over thousands of nodes: condition ~1e11), which
-first-order methods such as ADMM (OSQP) cannot resolve in a few thousand iterations; an
-interior-point method with direct solves converges in 20-40 iterations regardless.
+The line QPs are very ill-conditioned (a fourth-difference Hessian over thousands of nodes), which
+first-order methods such as ADMM (OSQP) do not resolve in thousands of iterations; Mehrotra's
+predictor-corrector with sparse direct solves converges in 20-40 (`solve_qp`). A barrier weight
+b > 0 gives a point on the central path, which the elastic band uses as its edge repulsion.
 """
 
 from __future__ import annotations
@@ -44,6 +37,11 @@ def solve_qp(
 ) -> FloatArray:
     """Minimiser of ½ xᵀPx + qᵀx - Σ bᵢ log (G x - h)ᵢ subject to G x ≥ h.
 
+    With b = 0 this is a QP; with b > 0 it is the point at barrier weight b on the interior-point
+    method's central path (a potential infinite at the hard margin, whose force decays as
+    b / distance). Mehrotra predictor-corrector (Nocedal & Wright, Numerical Optimization, 2nd
+    ed., §16.6) on the normal equations (P + Gᵀ S⁻¹Z G) Δx = r, one sparse LU per iteration:
+    the line QPs have condition numbers ~1e11, and this converges in 20-40 iterations regardless.
     P is symmetric positive semi-definite and P + GᵀG positive definite. The tolerance is tight
     on purpose: the line QPs are nearly flat along long straights (a straight can pivot metres at
     the cost of ~1e-6 of curvature energy), so a loose stop leaves the line there undetermined.

@@ -1,4 +1,7 @@
-"""BuildDrivingLine: one entry point for the line optimisers, chosen by name."""
+"""BuildDrivingLine: one entry point for the line optimisers, chosen by name.
+
+`driving_line(circuit, method=...)` lets the CLI and the workflows name a line ("mincurv", "elastic").
+"""
 
 from __future__ import annotations
 

@@ -1,27 +1,9 @@
 """BuildDrivingLine: an elastic band around the closed track, from its boundaries alone.
 
-The paper (Löckel et al., "Generate Mean Driving Trajectory") starts a new track's mean line from
-an elastic band (Quinlan & Khatib 1993; Gehrig & Stein 2007): internal forces contract and
-straighten the band, external forces push it away from the track edges. Here the band's nodes are
-the circuit's knots, fixed in s and moving only along the reference normal, and its equilibrium is
-the minimiser of the band's energy, found as a few sparse convex QPs rather than by thousands of
-explicit force iterations, which the stiff bending term would need:
-
-    E(n) = contraction·∫|p'|² ds + bending·∫κ² ds - repulsion·∫ [ln d_left + ln d_right] ds
-
-p(s) = C(s) + n(s)·N(s) is the band, κ its curvature and d_left, d_right its distances [m] beyond
-the hard margin to each edge. Contraction pulls the band towards the shortest path, which clips
-the apexes; bending pulls it towards the minimum-curvature line; the logarithmic repulsion is
-infinite at the margin, so the band keeps it everywhere, and pushes with force repulsion / d.
-Bending acts on the band's curvature (its second derivative across the band), not on the
-Cartesian p'': with nodes fixed in s the along-band part of p'' only measures uneven node spacing
-(a Cartesian bending term gave up to 3x the curvature energy of the racing line).
-
-Defaults, chosen on the 23 TUMFTM circuits: with √(bending/contraction) = 100 m the band stays
-within 2.4 m RMS of TUMFTM's racelines at ≤ 1.04x the curvature energy of the minimum-curvature
-line; at 70 m (bending 5000) the oval IMS drifts 4.3 m off. The logarithmic repulsion reaches
-across the whole track and pulls long straights towards the middle, so it is kept weak
-(repulsion 0.01 already moves the band up to 4 m); the hard margin does the keeping.
+The paper starts a new track's mean line from an elastic band (Quinlan & Khatib 1993; Gehrig &
+Stein 2007): contraction straightens it, bending smooths it, the edges repel it. Its nodes are the
+circuit's knots, moving only along the reference normal, and its equilibrium is found as a few
+sparse convex QPs rather than by thousands of explicit force iterations (`elastic_band`).
 """
 
 from __future__ import annotations
@@ -59,6 +41,20 @@ def elastic_band(
     step: float = DEFAULT_STEP,
 ) -> DrivingLine:
     """The equilibrium of an elastic band on `circuit` (the paper's BuildDrivingLine).
+
+    The band minimises
+
+        E(n) = contraction·∫|p'|² ds + bending·∫κ² ds - repulsion·∫ [ln d_left + ln d_right] ds
+
+    p(s) = C(s) + n(s)·N(s) is the band, κ its curvature and d_left, d_right its distances [m]
+    beyond the hard margin to each edge. Contraction pulls the band towards the shortest path,
+    which clips the apexes; bending pulls it towards the minimum-curvature line; the logarithmic
+    repulsion is infinite at the margin, so the band keeps it everywhere, and pushes with force
+    repulsion / d. Bending acts on the band's curvature (its second derivative across the band),
+    not on the Cartesian p'': with nodes fixed in s the along-band part of p'' only measures
+    uneven node spacing. The repulsion reaches across the whole track and pulls long straights
+    towards the middle, so it is kept weak; the hard margin does the keeping. How the defaults
+    were chosen: docs/history.md.
 
     Parameters
     ----------

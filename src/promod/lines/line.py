@@ -1,4 +1,7 @@
-"""A driving line: lateral offsets n(s) on a circuit's knots, and what can be read off it."""
+"""A driving line: lateral offsets n(s) on a circuit's knots, and what can be read off it.
+
+`DrivingLine` is what every line optimiser returns, so callers never depend on which one ran.
+"""
 
 from __future__ import annotations
 

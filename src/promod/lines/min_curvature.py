@@ -1,20 +1,9 @@
 """Minimum-curvature racing line: a short sequence of box-constrained sparse QPs in the offsets.
 
 As TUM's global_racetrajectory_optimization "mincurv" (Heilmeier et al. 2019, Vehicle System
-Dynamics 58(10)): the line's curvature is linearised in the lateral offsets n, Σ κ² Δs is minimised
-subject to -w_right + margin ≤ n ≤ w_left - margin, and the linearisation is redone about the new
-line a few times (TUM's "IQP"). Two linearisations are offered:
-
-- "exact": κ and Δs are linearised completely (Gauss-Newton), with a backtracking step,
-  so the iteration converges to a true minimum of ∫κ² ds.
-- "tum": as TUM's opt_min_curv, the line's first derivative is frozen and only the second
-  derivative moves with n. This model underestimates the curvature on the inside of a corner
-  (κ·(1 - nκ) instead of κ / (1 - nκ)), so its lines hug the inside: on a ring it picks the inner
-  circle. It reproduces TUMFTM's published racelines to a few decimetres.
-
-"tum" is the default: it is the standard formulation race engineers compare against (the issue's
-bound is 1.5 m RMS to TUMFTM's lines; "exact" sits 1.1 m median, 2.9 m worst from them) and its
-∫κ² ds is within ~1 % (median; 5 % worst) of the exact minimum.
+Dynamics 58(10)): the curvature is linearised in the lateral offsets n, Σ κ² Δs minimised within
+the corridor, and the linearisation redone about the new line a few times (TUM's "IQP").
+`min_curvature_line` tells the two linearisations apart.
 """
 
 from __future__ import annotations
@@ -58,6 +47,15 @@ def min_curvature_line(
 ) -> DrivingLine:
     """The closed line of least Σ κ² Δs that keeps `margin` to both track edges.
 
+    Two linearisations are offered. "exact": κ and Δs are linearised completely (Gauss-Newton),
+    with a backtracking step, so the iteration converges to a true minimum of ∫κ² ds. "tum" (the
+    default, the standard formulation race engineers compare against): as TUM's opt_min_curv,
+    the line's first derivative is frozen and only the second derivative moves with n. This
+    model underestimates the curvature on the inside of a corner (κ·(1 - nκ) instead of
+    κ / (1 - nκ)), so its lines hug the inside (on a ring it picks the inner circle); it
+    reproduces TUMFTM's published racelines to a few decimetres, and its ∫κ² ds is within ~1 %
+    (median; 5 % worst) of the exact minimum.
+
     κ_k is the line's curvature at knot k by central differences and Δs_k its length there; the
     offsets are a periodic cubic B-spline with control points every `step` metres and satisfy
     -w_right + margin ≤ n ≤ w_left - margin at every knot.
@@ -78,7 +76,7 @@ def min_curvature_line(
         stops early once the line moves less than 1 cm or ∫κ² ds falls by less than 1e-6 of it.
     linearisation : {"exact", "tum"}
         "exact" minimises the true ∫κ² ds (Gauss-Newton); "tum" freezes the line's first
-        derivative as TUM's opt_min_curv does (see the module docstring).
+        derivative as TUM's opt_min_curv does (see above).
     step : float, m
         Control-point spacing of the B-spline offsets n(s); the line does not depend on it
         below ~4 m (the curvature lives on tens of metres), the run time does.

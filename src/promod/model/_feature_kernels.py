@@ -1,13 +1,9 @@
 """Compiled kernels of the features: local path (x_LP) and perception (x_P), per car into `out`.
 
-A batch of cars arrives packed as `car` (B, N_CAR), columns named by `CAR_FIELDS`. Lines are
-periodic cubics in the reference-line distance s with uniform knots every `ds`, stored one row
-per segment so that evaluating a segment touches one or two cache lines (B lines × 250 kB do
-not fit a cache; the track's (4, M) coefficient layout would touch eight):
-target rows (Bt, M, 12) hold the x and y coefficients (highest power first, as `Circuit.cx`),
-the line's own arc length at both segment ends and the target speed at both ends; circuit rows
-(M, 12) the circuit's coefficients and both widths at both ends. Kernels write `out` from the
-given columns, allocate nothing, never raise: a non-finite car state gives NaN features.
+One kernel for recorded laps and the live loop, so that the two give the same values. Cars arrive
+packed (B, N_CAR); lines arrive as periodic cubics in s, one row per knot interval (the layouts
+are below). Kernels write `out` from the given columns, allocate nothing and never raise: a
+non-finite car state gives NaN features.
 """
 
 import numpy as np
@@ -26,7 +22,11 @@ N_CAR = len(CAR_FIELDS)
     C_PREV_STEER, C_PREV_THROTTLE, C_PREV_BRAKE,
 ) = range(N_CAR)  # fmt: skip
 
-# segment rows: x coefficients 0..3, y coefficients 4..7, then per kind
+# Segment rows, one per knot interval, so that evaluating a segment touches one or two cache
+# lines (B lines × 250 kB do not fit a cache; the track's (4, M) coefficient layout would touch
+# eight): x coefficients 0..3 and y coefficients 4..7 (highest power first, as `Circuit.cx`),
+# then target rows (Bt, M, 12) the line's own arc length and the target speed at both segment
+# ends, circuit rows (M, 12) both widths at both ends.
 R_CX, R_CY = 0, 4
 R_ARC0, R_ARC1, R_V0, R_V1 = 8, 9, 10, 11  # target rows
 R_WL0, R_WL1, R_WR0, R_WR1 = 8, 9, 10, 11  # circuit rows

@@ -1,11 +1,8 @@
 """Compiled kernels of `NumpyPolicy.step`: one call per layer, single-threaded, no allocation.
 
-Gate pre-activations are dot products of a per-layer buffer xh = [x, h] (B, n_in + H) with
-weight rows (torch's layout, contiguous over inputs), blocked 4 cars × 3 rows so that each weight
-load serves four cars and the reductions vectorize (fastmath `reassoc`); on this 2-core Zen
-machine that beats single-threaded sgemm and never waits on BLAS threads. Float32 gates use a
-rational tanh that vectorizes (error < 3e-7); float64 gates use exp, as torch does.
-`error_model="numpy"`: a float division may not raise, or loops with one do not vectorize.
+The closed loop steps the policy every control step for a small batch of cars, where BLAS calls
+cost more than they compute: gate pre-activations are blocked dot products (4 cars × 3 weight
+rows, torch's layout) that vectorize, with a rational tanh for float32 gates (error < 3e-7).
 """
 
 from __future__ import annotations
@@ -13,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# Blocking 4 cars × 3 weight rows lets each weight load serve four cars; single-threaded, it beat
+# single-threaded sgemm on the 2-core development machine and never waits on BLAS threads.
+# `error_model="numpy"`: a float division may not raise, or loops with one do not vectorize.
 # reassoc lets the dot products vectorize (a reordered sum: round-off only); no nnan/ninf, so a
 # non-finite feature still gives non-finite actions (a failure for the simulator, not a crash).
 _FASTMATH = {"contract", "reassoc", "nsz", "arcp"}

@@ -1,11 +1,9 @@
 """The policy bundle: a trained Action Selection network as a self-describing directory.
 
-Layout of ``PATH/``: ``weights.npz`` (the `RecurrentPolicy` state dict as float32 arrays, feature
-normalization included; no pickle), ``config.json`` (`PolicyConfig`, feature names, n_features
-and the caller's ``extra``: what the driver needs to rebuild its features), ``curves.json`` and
-``curves.png`` (per-epoch losses), and ``manifest.json`` last (format version, generator, creation
-time, seeds, split, training summary, training-data manifest). Built in a hidden sibling
-``.NAME.tmp-XXXX`` and renamed into place, so an interrupted save never leaves a half bundle.
+``weights.npz`` (float32 state dict, feature normalization included; no pickle), ``config.json``
+(architecture, feature names and what the driver needs to rebuild its features), training curves
+and ``manifest.json`` last (versions, seeds, split, training data). Saved atomically, so an
+interrupted save never leaves a half bundle (`save_bundle` tells the layout).
 """
 
 from __future__ import annotations
@@ -107,6 +105,13 @@ def save_bundle(
     overwrite: bool = False,
 ) -> Path:
     """Write a trained policy as a bundle directory at `path`, atomically.
+
+    Layout of ``PATH/``: ``weights.npz`` (the `RecurrentPolicy` state dict as float32 arrays,
+    feature normalization included; no pickle), ``config.json`` (`PolicyConfig`, feature names,
+    n_features and the caller's ``extra``: what the driver needs to rebuild its features),
+    ``curves.json`` and ``curves.png`` (per-epoch losses), and ``manifest.json`` last (format
+    version, generator, creation time, seeds, split, training summary, training-data manifest).
+    Built in a hidden sibling ``.NAME.tmp-XXXX`` and renamed into place.
 
     Parameters
     ----------

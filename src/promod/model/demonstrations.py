@@ -1,11 +1,9 @@
 """From demonstration laps to what ProMoD learns: target trajectories and training sequences.
 
-Per track, the driver's completed laps give the track's global target trajectory (a ProMP over
-x, y, dt, `fit_target`). Each lap is then described as ProMoD sees it while driving: its
-features relative to the line the driver had in mind on that lap (the aim a reference driver
-records, else the lap's own ProMP reconstruction) with the driver's actions as labels. In the
-closed loop a line sampled from the same ProMP takes its place, so the network learns to follow
-a line, not one recording.
+Per track, a driver's completed laps give its global target trajectory (`fit_target`); each lap
+becomes features relative to the line the driver had in mind on it (the reference driver's
+recorded aim, else the lap's own ProMP reconstruction), labelled with its actions. In the closed
+loop a sampled line takes that place, so the network learns to follow a line, not a recording.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """A ProMoD model: one policy bundle, or an ensemble of bundles trained alike with other seeds.
 
-Closed-loop robustness of an imitation policy varies a lot from one training run to the next
-(on seven circuits, one seed completes 29 % of its laps, another 41 %, a third 43 %); the mean of
-three members' actions completed 69 %. An ensemble is a directory with `ensemble.json`
+How well an imitation policy holds the closed loop varies from one training seed to the next,
+and the mean action of a few members is steadier than any one of them (the shipped figures are
+in README.md and `model/bundles/README.md`). An ensemble is a directory with `ensemble.json`
 ({"kind": "promod.ensemble", "members": [subdirectory, ...]}) and the member bundles inside.
 """
 

@@ -1,11 +1,9 @@
 """Action Selection: the recurrent policy that maps ProMoD features to driver actions.
 
-A GRU or LSTM reads the feature sequence x = [x_LP, x_P] of one lap and emits a = [δ, g, b]:
-steering-wheel angle δ [rad] = steer_scale·tanh(·), throttle g and brake b in [0, 1] = σ(·)
-("Action Selection", Löckel et al.). `RecurrentPolicy` is the torch module that `train_policy`
-fits; `NumpyPolicy` runs the same weights step by step for a batch of cars in the closed loop.
-The feature normalization (training-lap mean and std) lives inside the module as buffers, so the
-weights alone define the policy: both classes take raw features.
+A GRU or LSTM reads the feature sequence x = [x_LP, x_P] and emits a = [δ, g, b] ("Action
+Selection", Löckel et al.): `RecurrentPolicy` is the torch module `train_policy` fits,
+`NumpyPolicy` runs the same weights step by step for a batch of cars in the closed loop. Both
+take raw features: the normalization lives inside the module, so the weights define the policy.
 """
 
 from __future__ import annotations
@@ -126,6 +124,9 @@ class PolicyConfig(BaseModel):
 
 class RecurrentPolicy(torch.nn.Module):
     """Features → actions: normalize, GRU/LSTM, linear head, squashing.
+
+    The actions: steering-wheel angle δ [rad] = steer_scale·tanh(·), throttle g and brake b in
+    [0, 1] = σ(·).
 
     Parameters
     ----------

@@ -1,12 +1,9 @@
 """Training the Action Selection network by imitation: supervised on all laps of one driver.
 
-`train_policy` splits the demonstration laps into training and validation laps (by lap, seeded),
-normalizes features by the training laps' mean and std, and fits a `RecurrentPolicy` by
-truncated back-propagation through time on windows of `seq_len` samples (MSE, steer divided by
-`steer_scale`, burn-in unscored, Adam, gradient clipping), stopping early on the validation loss
-and keeping the best weights. `out_dir` is a run directory: `out_dir/checkpoint.pt` is written
-after every epoch, and a later call with the same data and config resumes from it. Saving the
-result as a model bundle is the caller's next step (`promod.model.bundle.save_bundle`).
+`train_policy` fits a `RecurrentPolicy` on windows of the demonstration laps (split by lap,
+seeded; truncated back-propagation through time, early stopping on the validation laps), and
+checkpoints every epoch into its run directory, so an interrupted training resumes. Saving the
+result as a bundle is the caller's step (`promod.model.bundle.save_bundle`).
 """
 
 from __future__ import annotations
@@ -102,6 +99,12 @@ def train_policy(
     progress: Progress | None = None,
 ) -> TrainResult:
     """Fit the recurrent policy to demonstration laps; resume from `out_dir` if interrupted.
+
+    The laps are split into training and validation laps (by lap, seeded); features are
+    normalized by the training laps' mean and std; the policy is fitted by truncated
+    back-propagation through time on windows of `seq_len` samples (MSE, steer divided by
+    `steer_scale`, burn-in unscored, Adam, gradient clipping), stopping early on the validation
+    loss and keeping the best weights.
 
     Parameters
     ----------

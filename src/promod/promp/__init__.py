@@ -1,4 +1,7 @@
-"""ProMP math: Gaussian RBF basis over s, weight distribution fit, sampling, conditioning, taper."""
+"""ProMP math: Gaussian RBF basis over s, weight distribution fit, sampling, conditioning, taper.
+
+Plain numpy, independent of tracks and cars: the model package builds the target trajectory on it.
+"""
 
 from promod.promp.basis import Basis
 from promod.promp.promp import ProMP, ridge_weights

@@ -1,10 +1,9 @@
 """Covariance taper: the factor matrix F_k that masks long-range weight correlations (Eq. (13)).
 
 Conditioning one corner should not move distant corners, so every n_basis × n_basis block of Σ_w
-is multiplied element-wise by F_k (Löckel et al., "Feature Adaptation"). F_k is a compactly
-supported positive-definite function of the distance between basis centres, so by the Schur
-product theorem the masked Σ_w stays positive semi-definite and keeps its diagonal; a hard 0/1
-band does not (it has negative eigenvalues). On a periodic basis the distance is the chordal one.
+is multiplied element-wise by F_k (Löckel et al., "Feature Adaptation"): a compactly supported
+positive-definite function of the distance between basis centres (chordal on a periodic basis),
+so by the Schur product theorem Σ_w stays PSD and keeps its diagonal; a hard 0/1 band does not.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""Closed-loop simulation: drivers acting on a batch of cars, lap results and failures."""
+"""Closed-loop simulation: drivers acting on a batch of cars, lap results and failures.
+
+One loop for every driver and vehicle model, so that their laps are measured the same way.
+"""
 
 from promod.sim.checks import check_driver
 from promod.sim.driver import Driver, Observation, StartingDriver

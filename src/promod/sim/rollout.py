@@ -1,10 +1,9 @@
 """Closed-loop rollouts: B cars, one driver, one circuit, a number of flying laps.
 
-The driver acts at control rate (50–100 Hz); between its actions the vehicle model sub-steps at
-its own rate (1 kHz). Each car starts on the start line (s = 0) at the driver's line offset,
-aligned with the line and at the speed its speed profile has there, so lap 1 is a flying lap.
-A car that fails (off track, spin, stall, non-finite state, timeout) stops; its later laps are
-reported as `Failure.NOT_STARTED`.
+The driver acts at control rate (50–100 Hz), the vehicle model sub-steps in between (1 kHz). Each
+car starts on the start line at the driver's line offset and at its profile's speed there, so lap
+1 is a flying lap; a car that fails (off track, spin, stall, non-finite state, timeout) stops, and
+its later laps are reported as `Failure.NOT_STARTED`.
 """
 
 from __future__ import annotations

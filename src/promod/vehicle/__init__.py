@@ -1,4 +1,7 @@
-"""Race-car models: parameters and presets, compiled dynamics, the `VehicleModel` protocol."""
+"""Race-car models: parameters and presets, compiled dynamics, the `VehicleModel` protocol.
+
+Drivers and the simulator see a car only through that protocol, so any model that keeps it fits.
+"""
 
 from promod.vehicle.checks import check_vehicle_model
 from promod.vehicle.layout import (

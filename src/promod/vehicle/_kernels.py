@@ -1,15 +1,9 @@
 """Time-stepping kernels of the dynamic single-track model with four tires (two-track loads).
 
-Integrator, per 1 ms substep (documented in `vehicle/model.py`):
-1. loads from the last substep's accelerations (quasi-static transfer), forces at the current
-   state with low-speed regularised slips (denominator max(|vx|, v_low));
-2. body: semi-implicit (symplectic) Euler, velocities first, then pose with the new velocities;
-3. wheels: linearly implicit Euler on the slip velocity (the tire slip stiffness and the
-   traction control's slope in the Jacobian, the wheel-centre acceleration as slow forcing),
-   brakes as Coulomb friction that cannot reverse a wheel.
-
-State is read into locals once per call and written back once; nothing allocates, prints or
-raises: trouble shows as a non-finite state.
+Per 1 ms substep (the why is in `SingleTrack`): loads from the last substep's accelerations, tire
+forces with low-speed regularised slips; the body by semi-implicit Euler; each wheel by linearly
+implicit Euler on its slip velocity, brakes as Coulomb friction that cannot reverse it. State is
+read into locals once per call and written back once; nothing allocates, prints or raises.
 """
 
 import numpy as np

@@ -1,14 +1,9 @@
 """Standard closed-loop manoeuvres that measure a car's limits by driving its model.
 
-Open loop: constant-speed steer ramp (ISO 4138, slowly increasing steer), braking from speed
-with the best constant pedal, a full-throttle top-speed run. Path following (`follow_path`: a
-steering controller that holds a reference path, a pedal controller that holds its reference
-speed with all the power and brake the car has): the steady cornering limit on a tightening
-spiral at held speed (`cornering_limit`), the speed a car holds on a circle at full power
-(`full_throttle_circle`), and a corner entry braking at given lateral and longitudinal
-accelerations (`braking_in_turn`). They work on any `VehicleModel` whose state names "vx",
-"vy", "ax", "ay" and check the envelope (`promod.lapsim.envelope`) against the time-stepping
-model.
+Open loop: a constant-speed steer ramp (ISO 4138), braking at the best constant pedal, a top-speed
+run; path following (`follow_path`): the cornering limit on a tightening spiral, the speed held
+on a circle at full power, braking in a turn. They work on any `VehicleModel` that names "vx",
+"vy", "ax", "ay", and check the envelope (`promod.lapsim.envelope`) against the time-stepping model.
 """
 
 from __future__ import annotations

@@ -1,25 +1,9 @@
 """The default race-car model: dynamic single-track with four tires (two-track loads).
 
-Planar body (vx, vy, r) with a tire at each corner, each with its own vertical load from weight,
-front/rear downforce and quasi-static longitudinal and lateral load transfer; MF-simple tires
-with load sensitivity and combined slip; engine curve, automatic sequential gearbox, open rear
-differential; brakes with a fixed bias and no ABS; traction control the only assist.
-
-Integrator (1 kHz substeps inside compiled code). The stiff part is wheel spin: the slip
-stiffness seen by a wheel, R²·∂Fx/∂κ/(I·v), reaches ~10⁴ 1/s near standstill, beyond explicit
-Euler at 1 ms. So (a) slips use the denominator max(|vx|, v_low) with v_low = 2 m/s, which turns
-the tire into a bounded linear damper at rest (no 0/0; at most ~400 1/s on the body);
-(b) each wheel advances by linearly implicit Euler on its slip velocity Rω − v, with the slip
-stiffness and the traction control's slope in the Jacobian (stable for that mode at any speed)
-and the wheel-centre acceleration as forcing: implicit in the slip rather than in ω, the
-quasi-steady state is exact (implicit-in-ω Euler would add a "numerical inertia" dt·|J| that
-made a 1 ms launch 15 % slow); brakes act as Coulomb friction that stops but never reverses
-a wheel, so locking is exact; (c) the body advances by semi-implicit Euler (velocities, then
-pose with the new velocities). Its remaining modes (yaw, sideslip, body-slip, |λ| ≲ 400 1/s)
-give |λ·dt| < 0.5 at 1 ms. Against a 0.125 ms reference, positions after 4 s of launch, slalom
-and braked cornering agree to < 0.5 % of the distance driven (tests/vehicle). RK4 would cost
-four evaluations of four combined-slip tires per substep (the tires are ~80 % of the kernel
-time) for no stability gain.
+Planar body (vx, vy, r) with a tire at each corner, each with its own load from weight, downforce
+and quasi-static load transfer; MF-simple tires with load sensitivity and combined slip; engine,
+sequential gearbox, open rear differential; brakes with a fixed bias and no ABS; traction control
+the only assist. Stable from standstill at 1 kHz (`SingleTrack` tells the integrator's why).
 """
 
 from __future__ import annotations
@@ -53,6 +37,22 @@ def _as_batch(a: FloatArray, width: int, name: str) -> FloatArray:
 
 class SingleTrack:
     """Dynamic single-track race car with left/right tires per axle (the default `VehicleModel`).
+
+    Integrator (1 kHz substeps inside compiled code). The stiff part is wheel spin: the slip
+    stiffness seen by a wheel, R²·∂Fx/∂κ/(I·v), reaches ~10⁴ 1/s near standstill, beyond explicit
+    Euler at 1 ms. So (a) slips use the denominator max(|vx|, v_low) with v_low = 2 m/s, which
+    turns the tire into a bounded linear damper at rest (no 0/0; at most ~400 1/s on the body);
+    (b) each wheel advances by linearly implicit Euler on its slip velocity Rω − v, with the slip
+    stiffness and the traction control's slope in the Jacobian (stable for that mode at any
+    speed) and the wheel-centre acceleration as forcing: implicit in the slip rather than in ω,
+    the quasi-steady state is exact (implicit-in-ω Euler adds a "numerical inertia" dt·|J|);
+    brakes act as Coulomb friction that stops but never reverses a wheel, so locking is exact;
+    (c) the body advances by semi-implicit Euler (velocities, then pose with the new
+    velocities). Its remaining modes (yaw, sideslip, body-slip, |λ| ≲ 400 1/s) give |λ·dt| < 0.5
+    at 1 ms. Against a 0.125 ms reference, positions after 4 s of launch, slalom and braked
+    cornering agree to < 0.5 % of the distance driven (tests/vehicle). RK4 would cost four
+    evaluations of four combined-slip tires per substep (the tires are ~80 % of the kernel time)
+    for no stability gain.
 
     Parameters
     ----------

@@ -1,14 +1,9 @@
 """Component models of the race car as small compiled functions: tires, loads, aero, powertrain.
 
-These are the one implementation of each formula. The time-stepping kernel
-(`vehicle/_kernels.py`) and the steady-state envelope (`lapsim/envelope.py`) both call them, so
-a GGV and a simulated lap always describe the same car. Arguments are floats and the packed
-parameter array `p` (`layout.PARAM_FIELDS`); nothing allocates, prints or raises.
-
-Sources: MF-simple (Pacejka, *Tire and Vehicle Dynamics*, 3rd ed., §4.3) with a linear load
-sensitivity of the peak factor; combined slip by the normalised-slip similarity method
-(Pacejka §4.3.2): both pure-slip curves are evaluated at the magnitude of the slip vector
-normalised by reference slips, and the force points along that normalised vector.
+The one implementation of each formula: the time-stepping kernel (`vehicle/_kernels.py`) and the
+steady-state envelope (`lapsim/envelope.py`) both call them, so a GGV and a simulated lap describe
+the same car. Floats and the packed parameters `p` in; nothing allocates, prints or raises.
+Sources: MF-simple (Pacejka, *Tire and Vehicle Dynamics*, 3rd ed., §4.3; combined slip §4.3.2).
 """
 
 import numpy as np
@@ -57,6 +52,11 @@ def peak_mu(fz, d, eps, fz0):
 @njit(cache=True)
 def tire_forces(kappa, tan_alpha, fz, p):
     """Combined-slip MF-simple forces of one tire in its wheel frame.
+
+    MF-simple with a linear load sensitivity of the peak factor; combined slip by the
+    normalised-slip similarity method (Pacejka §4.3.2): both pure-slip curves are evaluated at
+    the magnitude of the slip vector normalised by reference slips, and the force points along
+    that normalised vector.
 
     Parameters
     ----------
