@@ -231,10 +231,11 @@ def demos_import(
 def laptime(
     track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
     preset: PresetOpt = "av21",
-    method: Annotated[str, typer.Option(help="Line: mincurv or elastic.")] = "mincurv",
+    method: Annotated[str, typer.Option(help="Line: centreline, mincurv or elastic.")] = "mincurv",
     as_json: JsonOpt = False,
 ) -> None:
-    """Quasi-steady-state lap-time estimate on the racing line with the full envelope."""
+    """Quasi-steady-state lap-time estimate on a line (the racing line, or the circuit's
+    centreline) with the full envelope."""
     from promod.workflows.runs import lap_time_summary
     from promod.track import load_track
     from promod.vehicle import load_preset
@@ -485,6 +486,64 @@ def models_experience(
                                       tracks=_names(tracks) or None, track_files=track_file,
                                       envelope=vehicle_envelope(load_preset(preset)))  # fmt: skip
     _emit(result, as_json, "experience")
+
+
+# --- circuits from driven laps, target trajectories from real laps (issue 14) ---------------
+
+target_app = typer.Typer(no_args_is_help=True, help="Target trajectories fitted on a driver's laps.")
+app.add_typer(target_app, name="target")
+
+
+@track_app.command("from-laps")
+def track_from_laps(
+    dataset: Annotated[Path, typer.Argument(help="Dataset of completed laps of one circuit.")],
+    out: Annotated[Path, typer.Option(help="TUMFTM CSV to write.")],
+    width_m: Annotated[float | None, typer.Option(min=0.5, help="Track width (default: the laps' spread plus a margin).")] = None,
+    margin_m: Annotated[float, typer.Option(min=0.0, help="Margin each side of the estimated width.")] = 2.0,
+    track: Annotated[str, typer.Option(help="Which circuit of the dataset (default: its only one).")] = "",
+    as_json: JsonOpt = False,
+) -> None:
+    """Build a circuit from driven laps: their mean path is the reference line (the line
+    driven, not the middle of the road), the width given or from their spread."""
+    from promod.data.circuit_from_laps import write_circuit_from_laps
+
+    with _user_errors():
+        res = write_circuit_from_laps(dataset, out, track=track or None, width_m=width_m, margin_m=margin_m)
+        _emit(res, as_json, f"circuit from {dataset}")
+
+
+@target_app.command("fit")
+def target_fit(
+    demos: Annotated[Path, typer.Option(help="Dataset of the driver's laps.")],
+    track: Annotated[str, typer.Option(help="Built-in circuit name or TUMFTM CSV path.")],
+    out: Annotated[Path, typer.Option(help="Target file to write (.npz; a .laps.json beside it).")],
+    driver: Annotated[str, typer.Option(help="Driver (default: the only one on the track).")] = "",
+    holdout_laps: Annotated[int, typer.Option(min=0, help="Leave out the last K laps (for target check).")] = 0,
+    driven: Annotated[bool, typer.Option(help="Fit on the paths driven even where laps recorded an aim.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Fit a driver's Global Target Trajectory on its completed laps of a circuit."""
+    from promod.evaluate.target_check import fit_target_file
+
+    with _user_errors():
+        res = fit_target_file(demos, track, out, driver=driver or None, holdout_laps=holdout_laps, driven=driven)
+        _emit(res, as_json, f"target on {res['track']}")
+
+
+@target_app.command("check")
+def target_check_cmd(
+    file: Annotated[Path, typer.Argument(help="Target file written by promod target fit.")],
+    demos: Annotated[Path, typer.Option(help="Dataset holding the held-out laps.")],
+    holdout_laps: Annotated[int, typer.Option(min=1, help="Score the last K completed laps (not fitted on).")],
+    track: Annotated[str, typer.Option(help="Circuit CSV when the track is not built in.")] = "",
+    as_json: JsonOpt = False,
+) -> None:
+    """Share of held-out laps' points inside the target's 2σ corridor, and the corridor's σ."""
+    from promod.evaluate.target_check import check_target
+
+    with _user_errors():
+        res = check_target(file, demos, holdout_laps=holdout_laps, track=track or None)
+        _emit(res, as_json, f"target check on {res['track']}")
 
 
 # --- circuits from driven laps, target trajectories from real laps (issue 14) ---------------
