@@ -275,8 +275,9 @@ def drive(
     warmup_laps: Annotated[int, typer.Option(
         min=1, help="Most warm-up laps of promod when it generalizes first.")] = 12,
     target: Annotated[Path | None, typer.Option(
-        help="ProMoD drives this target (a `promod generalize` directory) instead of generalizing.")] = None,
-    model: Annotated[str, typer.Option(help="ProMoD model: bundle, ensemble or shipped name.")] = "",
+        help="ProMoD drives this target: a `promod generalize` directory (with --driver promod), "
+             "a target .npz or a `promod adapt` directory.")] = None,
+    model: Annotated[str, typer.Option(help="ProMoD model with --target: bundle or shipped name.")] = "",
     as_json: JsonOpt = False,
 ) -> None:
     """Drive laps in closed loop and report lap times and failures."""
@@ -305,10 +306,18 @@ def drive(
             if vehicle_fmu is None or fmu_mapping is None:
                 raise ConfigError("--vehicle-fmu and --fmu-mapping go together: give both")
             vehicle = FmuVehicle(vehicle_fmu, fmu_mapping)
-        _, result = drive_laps(
-            load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
-            seed=seed, vehicle=vehicle,
-        )
+        if target is not None:
+            from promod.adapt.run import drive_target
+            from promod.model.library import resolve_model
+
+            driver = "promod"
+            result = drive_target(load_track(track), target, model=resolve_model(model or None),
+                                  params=load_preset(preset), laps=laps, batch=batch, seed=seed)  # fmt: skip
+        else:
+            _, result = drive_laps(
+                load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
+                seed=seed, vehicle=vehicle,
+            )
         summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
         if as_json:
             _emit(summary, True)
@@ -372,6 +381,8 @@ def evaluate(
     report: Annotated[Path | None, typer.Option(help="Directory for report.html.")] = None,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
+    target: Annotated[list[Path], typer.Option(
+        help="Adapted or saved target of a track (.npz or `promod adapt` directory); repeat per track.")] = [],  # noqa: B006
     generalize: Annotated[bool, typer.Option(
         "--generalize", help="Held out: targets from track generalization, the demonstrations only score.")] = False,
     as_json: JsonOpt = False,
@@ -388,7 +399,8 @@ def evaluate(
                                           seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
         else:
             result = evaluate_model(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
-                                    seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
+                                    seed=seed, preset=preset, track_files=track_file, report=report,
+                                    targets=target)  # fmt: skip
     if as_json:
         _emit(result, True)
     else:
@@ -428,6 +440,53 @@ def demo(
         _out.print(f"report: {out / 'report.html'}")
         _out.print(f"summary: {out / 'summary.json'}  (lap times: "
                    f"{', '.join(f'{t:.3f} s' for t in summary['lap_times_s'] if t == t)})")
+
+
+# --------------------------------------------------------------- track generalization (Algorithm 1)
+
+
+@app.command()
+def adapt(
+    track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
+    out: Annotated[Path, typer.Option(help="Adaptation artifact directory to write.")],
+    iterations: Annotated[int, typer.Option(min=1, help="Laps (iterations) to adapt at most.")] = 10,
+    model: Annotated[str, typer.Option(help="Bundle directory or shipped model name.")] = "",
+    target: Annotated[Path | None, typer.Option(
+        help="Start target: a target .npz or an adaptation directory (resumed).")] = None,
+    demos: Annotated[Path | None, typer.Option(
+        help="Start from the target fitted on these demonstrations of the model's driver.")] = None,
+    preset: PresetOpt = "av21",
+    seed: SeedOpt = 0,
+    report: Annotated[Path | None, typer.Option(help="Directory for the adaptation report.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Feature adaptation (Algorithm 2): adapt the target lap by lap until ProMoD completes
+    laps, then faster (without --target/--demos the start is track generalization)."""
+    from promod.adapt.run import run_adaptation
+    from promod.model.library import resolve_model
+    from promod.track import load_track
+
+    with _user_errors(), _progress(as_json) as bar:
+        task = bar.add_task("adaptation", total=iterations)
+
+        def step(i: int, rec) -> None:
+            what = "completed" if rec.completed else f"{rec.failure} at {rec.failure_s_m or 0:.0f} m"
+            bar.update(task, advance=1, description=f"iteration {i}: {what}")
+
+        result = run_adaptation(load_track(track), model=resolve_model(model or None), out=out,
+                                iterations=iterations, preset=preset, target=target, demos=demos, seed=seed,
+                                track_spec=track, progress=step)  # fmt: skip
+        if report is not None:
+            from promod.evaluate.adaptation import write_adaptation_report
+
+            write_adaptation_report(report, [out])
+    if as_json:
+        _emit(result, True)
+    else:
+        _emit([{k: v for k, v in r.items() if k != "observations"}
+               | {"observations": [f"{o['kind']}@{o['s_m']:.0f}" for o in r["observations"]]}
+               for r in result["iterations"]], False, f"adaptation on {track}")  # fmt: skip
+        _emit({k: v for k, v in result.items() if k != "iterations"}, False)
 
 
 # --------------------------------------------------------------- track generalization (Algorithm 1)

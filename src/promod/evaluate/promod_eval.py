@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from promod._io import write_json
+from promod.adapt.artifact import load_target
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
@@ -75,8 +76,13 @@ def evaluate_model(
     driver: str | None = None,
     track_files: Sequence[str] = (),
     report: str | Path | None = None,
+    targets: Sequence[str | Path] = (),
 ) -> dict[str, Any]:
     """ProMoD `model` on each of `tracks`, against the reference driver's demonstrations.
+
+    `targets`: saved or adapted targets (a target .npz or a `promod adapt` directory) that ProMoD
+    samples its lines from on their tracks instead of the one fitted on the demonstrations
+    (which then only give the yardsticks: e.g. the reference driver's laps with a changed car).
 
     Returns
     -------
@@ -95,11 +101,13 @@ def evaluate_model(
     car = SingleTrack(load_preset(preset))
     seeds = np.random.SeedSequence(seed).spawn(len(tracks))
     trained = set(bundle.extra.get("tracks", []))
+    given = {t.track: t for t in (load_target(p) for p in targets)}
     results: dict[str, Any] = {}
     shown: dict[str, tuple] = {}
     for i, track in enumerate(tracks):
         circuit = circuits[track]
         demo_laps, target = demonstrated_target(dataset, driver, circuit)
+        target = given.get(track, target)
         pm = ProModDriver(members, target, circuit)
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=np.random.default_rng(seeds[i]))
