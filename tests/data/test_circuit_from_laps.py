@@ -88,3 +88,49 @@ def test_bad_input(track, rng, tmp_path):
     with one_line_error(r"no laps on 'nowhere'"):
         write_circuit_from_laps(tmp_path / "ds", tmp_path / "c.csv", track="nowhere")
     assert Dataset.open(tmp_path / "ds").tracks == ["halvorsund", "other"]
+
+
+def test_cli_from_laps_then_laptime_on_it(track, rng, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from promod.cli import app
+
+    runner = CliRunner()
+    write_dataset(tmp_path / "ds", make_laps(track, rng, k=3), {})
+    out = tmp_path / "built.csv"
+    res = runner.invoke(app, ["track", "from-laps", str(tmp_path / "ds"), "--out", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert {"length_m", "n_points", "laps_used", "line_spread_m"} <= set(doc) and doc["laps_used"] == 3
+    res = runner.invoke(app, ["laptime", str(out), "--method", "centreline", "--json"])
+    assert res.exit_code == 0, res.output
+    lap = json.loads(res.stdout)
+    assert lap["line"] == "centreline" and lap["line_length_m"] == pytest.approx(doc["length_m"], rel=2e-3)
+
+
+@pytest.mark.slow
+def test_reference_laps_on_a_shared_circuit(shared_tracks, tmp_path):
+    """The reference driver's laps on Spa, built back: the line is the laps' mean path (the
+    racing line, not the circuit's centreline) within 1 m rms, its length within 0.5 %."""
+    from typer.testing import CliRunner
+
+    from promod.cli import app
+
+    spa = next(p for p in shared_tracks if p.stem == "Spa")
+    res = CliRunner().invoke(app, ["demos", "generate", "--drivers", "smooth", "--tracks", str(spa),
+                                   "--laps", "3", "--out", str(tmp_path / "spa")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    laps = Dataset.open(tmp_path / "spa").laps(completed=True)
+    built, fig = circuit_from_laps(laps, name="built")
+    true = load_csv(spa)
+    n_mean = np.mean([np.interp(true.s, np.sort(lap.s), lap.n[np.argsort(lap.s)], period=true.length)
+                      for lap in laps], axis=0)  # fmt: skip
+    s, n = to_frenet(true, built.x, built.y)
+    err = n - np.interp(s, true.s, n_mean, period=true.length)
+    assert np.sqrt(np.mean(err**2)) < 1.0
+    px, py, _ = true.to_cartesian(true.s, n_mean)
+    mean_len = np.sum(np.hypot(np.diff(np.r_[px, px[0]]), np.diff(np.r_[py, py[0]])))
+    assert fig["length_m"] == pytest.approx(mean_len, rel=5e-3)
+    assert fig["length_m"] < true.length  # the racing line cuts the corners of the centreline
