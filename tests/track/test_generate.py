@@ -94,7 +94,7 @@ def test_corner_mix(generated):
         big = [q for q in found if abs(q["turn"]) > np.deg2rad(20)]
         chicane = any(
             np.sign(a["turn"]) != np.sign(b["turn"]) and 0.0 <= b["start"] - a["end"] <= 60.0
-            for a, b in zip(big, big[1:])
+            for a, b in zip(big, big[1:], strict=False)
         )
         assert chicane
         # right and left corners; the longest straight is a real one

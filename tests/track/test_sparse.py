@@ -181,7 +181,7 @@ def test_crossings_through_vertices_count_once(seed, k):
     inserts: dict[int, list] = {}
     for i, j in pairs:
         point, _ = crossing_point(pts, i, pts, j)
-        for seg, other in ((i, j), (j, i)):
+        for seg in (i, j):
             a = pts[seg]
             inserts.setdefault(int(seg), []).append((float(np.linalg.norm(point - a)), point))
     rows = []

@@ -242,7 +242,7 @@ def star_circuits(draw):
     w_right = draw(st.floats(2.0, 8.0))
     w_left = draw(st.floats(2.0, 8.0))
     th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    r = radius * (1 + sum(ak * np.cos(k * th + p) for ak, k, p in zip(a, (2, 3, 4), phase)))
+    r = radius * (1 + sum(ak * np.cos(k * th + p) for ak, k, p in zip(a, (2, 3, 4), phase, strict=True)))
     return r * np.cos(th), r * np.sin(th), np.full(n, w_right), np.full(n, w_left)
 
 

@@ -58,9 +58,10 @@ def to_frenet(
     path keeps to its own level through a crossover (Suzuka's bridge), where the nearest point
     of the line may lie on the other level (unless that point is more than PATH_OFF_TRACK off
     the track, and on it elsewhere: two places of the lap side by side, not one path). A point
-    further from its predecessor (or the first) starts a path from its nearest knot (a k-d tree), which is on the right leg of a hairpin for
-    any point on the track; where another part of the lap is about as near (a crossover), the
-    path starts on the part that keeps its next BRANCH_LOOKAHEAD metres nearest the line.
+    further from its predecessor (or the first) starts a path from its nearest knot (a k-d
+    tree), which is on the right leg of a hairpin for any point on the track; where another
+    part of the lap is about as near (a crossover), the path starts on the part that keeps its
+    next BRANCH_LOOKAHEAD metres nearest the line.
 
     Parameters
     ----------

@@ -240,7 +240,7 @@ def _draft(rng: np.random.Generator, length_range: tuple[float, float]) -> Float
         return None
     # assemble the points every ~_POINT_SPACING along each element
     pieces, start = [], np.zeros(2)
-    for e, path in zip(elements, paths):
+    for e, path in zip(elements, paths, strict=True):
         if path is None:
             d = np.array([np.cos(directions[e[1]]), np.sin(directions[e[1]])])
             n = max(int(np.ceil(lengths[e[1]] / _POINT_SPACING)), 1)

@@ -80,7 +80,7 @@ def read_csv(path: str | os.PathLike[str]) -> Centerline:
                 f"({','.join(COLUMNS)}), got {len(fields)}"
             )
         values = []
-        for column, field in zip(COLUMNS, fields):
+        for column, field in zip(COLUMNS, fields, strict=True):
             try:
                 values.append(float(field))
             except ValueError:
@@ -132,7 +132,7 @@ def validate_centerline(
     ------
     TrackError
     """
-    cols = {c: np.asarray(v, dtype=float) for c, v in zip(COLUMNS, (x, y, w_right, w_left))}
+    cols = {c: np.asarray(v, dtype=float) for c, v in zip(COLUMNS, (x, y, w_right, w_left), strict=True)}
     shapes = {v.shape for v in cols.values()}
     if len(shapes) != 1 or next(iter(shapes)) == () or len(next(iter(shapes))) != 1:
         got = ", ".join(str(v.shape) for v in cols.values())

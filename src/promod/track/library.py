@@ -8,10 +8,11 @@ cached for the life of the process (they are immutable: frozen, read-only arrays
 from __future__ import annotations
 
 import os
-from functools import lru_cache
+from collections.abc import Mapping
+from functools import cache
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,7 @@ def builtin_names() -> list[str]:
     return list(BUILTIN_CIRCUITS)
 
 
-@lru_cache(maxsize=None)
+@cache
 def builtin(name: str) -> Circuit:
     """The built-in circuit `name` (generated from its seed once, then cached)."""
     try:
