@@ -74,9 +74,9 @@ def action_traces(
                      label="target profile")
     for i, lap in enumerate(laps):
         label = labels[i] if labels is not None else f"lap {i + 1}"
-        for ax, (key, _, scale) in zip(axes, rows):
+        for ax, (key, _, scale) in zip(axes, rows, strict=True):
             ax.plot(lap["s"], scale * np.asarray(lap[key]), lw=0.9, label=label if key == "v" else None)
-    for ax, (_, name, _) in zip(axes, rows):
+    for ax, (_, name, _) in zip(axes, rows, strict=True):
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="lower right", fontsize=8, ncol=4)
@@ -128,6 +128,35 @@ def corner_centres(circuit: Circuit, *, count: int = 6, min_gap: float = 150.0) 
     return np.sort(np.array(chosen))
 
 
+#: Marker of each failure kind on the driving-line map (`promod.sim.Failure` names, lower-case).
+FAILURE_MARKERS = {"off_track": "X", "spin": "P", "stall": "s", "numerical": "D", "timeout": "v"}
+
+
+def failure_windows(
+    circuit: Circuit, failures: Sequence[tuple[str, float, float, float]], corners: FloatArray,
+    *, zoom: float, count: int = 4,
+) -> FloatArray:
+    """s [m] of up to `count` places where laps failed that no corner window (`zoom` m around
+    a corner centre) shows: the failures' clusters along s, most failures first."""
+    s = np.sort(np.array([f[1] for f in failures if np.isfinite(f[1])], dtype=float))
+    if s.size == 0:
+        return np.zeros(0)
+    breaks = np.flatnonzero(np.diff(s) > zoom) + 1
+    clusters = np.split(s, breaks)
+    if len(clusters) > 1 and s[0] + circuit.length - s[-1] <= zoom:  # one cluster across s = 0
+        clusters = [np.concatenate([clusters[-1] - circuit.length, clusters[0]]), *clusters[1:-1]]
+    clusters.sort(key=len, reverse=True)
+    cx, cy, _ = circuit.to_cartesian(corners, np.zeros_like(corners))
+    out: list[float] = []
+    for cl in clusters:
+        centre = float(np.median(cl)) % circuit.length
+        x, y, _ = circuit.to_cartesian(centre, 0.0)
+        if np.all(np.hypot(cx - x, cy - y) > 0.8 * zoom) and len(out) < count:
+            out.append(centre)
+            cx, cy = np.append(cx, x), np.append(cy, y)
+    return np.array(out)
+
+
 def driving_line_map(
     circuit: Circuit,
     paths: Sequence[FloatArray],
@@ -136,20 +165,26 @@ def driving_line_map(
     corners: FloatArray | None = None,
     zoom: float = 90.0,
     title: str | None = None,
+    failures: Sequence[tuple[str, float, float, float]] = (),
 ) -> Figure:
     """Track edges with a set of driven lines: the whole lap, then a zoom on each corner.
 
     paths : each an (K, 2) array of x, y [m]; corners : s [m] of the corners to zoom on
-    (default: the sharpest six); zoom : half-width of each corner window [m].
+    (default: the sharpest six); zoom : half-width of each corner window [m]; failures : where
+    laps ended, (kind, s [m], x [m], y [m]) each, kind as `promod.sim.Failure` names it in
+    lower case: marked on every panel, with a zoom on each place no corner window shows.
     """
     corners = corner_centres(circuit) if corners is None else np.asarray(corners, dtype=float)
+    extra = failure_windows(circuit, failures, corners, zoom=zoom)
+    windows = np.concatenate([corners, extra])
     cols = 4
-    rows = int(np.ceil(len(corners) / cols))  # rows of corner zooms under the overview
+    rows = int(np.ceil(len(windows) / cols))  # rows of zooms under the overview
     fig = Figure(figsize=(13, 6.5 + 3.2 * rows))
     grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.0] + [1.0] * rows)
     overview = fig.add_subplot(grid[0, :])
-    zooms = [fig.add_subplot(grid[1 + i // cols, i % cols]) for i in range(len(corners))]
-    cx, cy, _ = circuit.to_cartesian(corners, np.zeros_like(corners))
+    zooms = [fig.add_subplot(grid[1 + i // cols, i % cols]) for i in range(len(windows))]
+    cx, cy, _ = circuit.to_cartesian(windows, np.zeros_like(windows))
+    kinds = sorted({f[0] for f in failures})
     for ax in [overview, *zooms]:
         for edge in (circuit.left_boundary, circuit.right_boundary):
             closed = np.vstack([edge, edge[:1]])
@@ -157,14 +192,22 @@ def driving_line_map(
         for i, xy in enumerate(paths):
             ax.plot(xy[:, 0], xy[:, 1], lw=0.7, alpha=0.8,
                     label=(labels[i] if labels is not None else None) if ax is overview else None)
+        for kind in kinds:
+            xy = np.array([(f[2], f[3]) for f in failures if f[0] == kind], dtype=float)
+            ax.plot(xy[:, 0], xy[:, 1], ls="none", marker=FAILURE_MARKERS.get(kind, "o"),
+                    ms=9 if ax is overview else 7, mfc="tab:red", mec="k", mew=0.6, alpha=0.85,
+                    zorder=5, label=f"failed: {kind} ({len(xy)})" if ax is overview else None)
         ax.set_aspect("equal")
-    for i, (ax, x, y) in enumerate(zip(zooms, cx, cy)):
+    for i, (ax, x, y) in enumerate(zip(zooms, cx, cy, strict=True)):
         ax.set_xlim(x - zoom, x + zoom)
         ax.set_ylim(y - zoom, y + zoom)
-        ax.set_title(f"corner {i + 1} (s ≈ {corners[i]:.0f} m)", fontsize=9)
+        if i < len(corners):
+            ax.set_title(f"corner {i + 1} (s ≈ {windows[i]:.0f} m)", fontsize=9)
+            overview.annotate(str(i + 1), (x, y), fontsize=9, color="tab:red", weight="bold")
+        else:
+            ax.set_title(f"failures near s ≈ {windows[i]:.0f} m", fontsize=9, color="tab:red")
         ax.tick_params(labelsize=7)
-        overview.annotate(str(i + 1), (x, y), fontsize=9, color="tab:red", weight="bold")
     overview.set_title(title or f"driving lines on {circuit.name}")
-    if labels is not None:
+    if labels is not None or kinds:
         overview.legend(loc="best", fontsize=7, ncol=2)
     return fig

@@ -26,11 +26,11 @@ from promod.evaluate.report import Report
 from promod.model.demonstrations import dataset_circuits, demonstrated_target
 from promod.model.ensemble import load_model
 from promod.sim import simulate_laps
-from promod.sim.results import LapResult
+from promod.sim.results import Failure, LapResult
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, load_preset
 
-__all__ = ["evaluate_model", "line_offsets"]
+__all__ = ["evaluate_model", "lap_failures", "line_offsets"]
 
 ACTIONS = ("steer", "throttle", "brake")
 
@@ -39,6 +39,43 @@ def line_offsets(circuit: Circuit, s: np.ndarray, n: np.ndarray) -> np.ndarray:
     """A lap's lateral offset n [m] at the circuit's knots (periodic interpolation over s)."""
     order = np.argsort(s)
     return np.interp(circuit.s, s[order], n[order], period=circuit.length)
+
+
+def lap_failures(laps: Sequence[LapResult]) -> list[dict[str, Any]]:
+    """Where and why the laps that did not complete ended, in the order of `laps`.
+
+    Each is {"kind": the `Failure` name in lower case ("off_track", "spin", ...), "s_m": the
+    car's s on the reference line there [m], or None if unknown}; laps never started (the car
+    had failed before) are left out.
+    """
+    out = []
+    for lap in laps:
+        if lap.completed or lap.failure is None or lap.failure == Failure.NOT_STARTED:
+            continue
+        s = float(lap.failure_s)
+        out.append({"kind": lap.failure.name.lower(), "s_m": s if np.isfinite(s) else None})
+    return out
+
+
+def _failure_marks(laps: Sequence[LapResult]) -> list[tuple[str, float, float, float]]:
+    """(kind, s, x, y) of each failed lap's last sample, for the driving-line map."""
+    marks = []
+    for lap, f in zip((lap for lap in laps if not lap.completed and lap.failure is not None
+                       and lap.failure != Failure.NOT_STARTED), lap_failures(laps), strict=True):  # fmt: skip
+        if len(lap.trace):
+            s = f["s_m"] if f["s_m"] is not None else float(lap.trace.s[-1])
+            marks.append((f["kind"], s, float(lap.trace.x[-1]), float(lap.trace.y[-1])))
+    return marks
+
+
+def _failure_summary(failures: list[dict[str, Any]]) -> str:
+    """'off_track ×15 at s ≈ 2579–4935 m' per kind, for the report's table."""
+    parts = []
+    for kind in sorted({f["kind"] for f in failures}):
+        s = [f["s_m"] for f in failures if f["kind"] == kind and f["s_m"] is not None]
+        where = f" at s ≈ {min(s):.0f}–{max(s):.0f} m" if len(s) > 1 else (f" at s ≈ {s[0]:.0f} m" if s else "")
+        parts.append(f"{kind} ×{sum(f['kind'] == kind for f in failures)}{where}")
+    return "; ".join(parts) or "–"
 
 
 def _profile(circuit: Circuit, s: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -89,7 +126,8 @@ def evaluate_model(
     dict
         Keyed by track: {"completed_pct", "lap_time_median_s", "reference_median_s",
         "lap_time_ratio", "line_rms_m", "line_std_ratio", "action_similarity": {"steer",
-        "throttle", "brake"}, "laps", "trained_on", "real_time_factor"}.
+        "throttle", "brake"}, "laps", "trained_on", "real_time_factor", "failures": [{"kind",
+        "s_m"}] of the laps that did not complete (`lap_failures`)}.
     """
     members = load_model(model)
     bundle = members[0]
@@ -126,6 +164,7 @@ def evaluate_model(
             "laps": laps,
             "trained_on": track in trained,
             "real_time_factor": driven_s / wall if wall > 0 else None,
+            "failures": lap_failures([carl[0] for carl in res.laps]),
         }  # fmt: skip
         if done:
             mine = _stats(circuit, done)
@@ -168,13 +207,14 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
     rep.paragraph("Each track: the reference driver's demonstrations give the target trajectory "
                   "ProMoD samples its lines from, and the yardsticks below.")
     header = ["track", "trained on", "completed %", "median [s]", "reference [s]", "ratio",
-              "line RMS [m]", "spread ratio", "steer sim.", "throttle sim.", "brake sim."]  # fmt: skip
+              "line RMS [m]", "spread ratio", "steer sim.", "throttle sim.", "brake sim.", "failures"]  # fmt: skip
     rows = []
     for track, r in results.items():
         sim = r["action_similarity"]
         rows.append([track, "yes" if r["trained_on"] else "no", r["completed_pct"], r["lap_time_median_s"] or "–",
                      r["reference_median_s"], r["lap_time_ratio"] or "–", r["line_rms_m"] or "–",
-                     r["line_std_ratio"] or "–", *(sim[a] if sim[a] is not None else "–" for a in ACTIONS)])  # fmt: skip
+                     r["line_std_ratio"] or "–", *(sim[a] if sim[a] is not None else "–" for a in ACTIONS),
+                     _failure_summary(r["failures"])])  # fmt: skip
     rep.table(header, rows)
     rep.figure(_box_plot(results, shown), alt="lap-time box plots")
     for track, (circuit, demo_laps, res, _) in shown.items():
@@ -184,7 +224,9 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         paths = [np.column_stack([lap.x, lap.y]) for lap in refs] + [
             np.column_stack([lap.trace.x, lap.trace.y]) for lap in pm]
         labels = [f"reference lap {lap.lap}" for lap in refs] + [f"ProMoD {k + 1}" for k in range(len(pm))]
-        rep.figure(driving_line_map(circuit, paths, labels=labels), alt=f"driving lines on {track}")
+        marks = _failure_marks([carl[0] for carl in res.laps])
+        rep.figure(driving_line_map(circuit, paths, labels=labels, failures=marks),
+                   alt=f"driving lines on {track}, failure places marked")  # fmt: skip
         traces = [{"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake,
                    "steer": lap.steer} for lap in refs] + [
             {"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle, "brake": lap.trace.brake,
