@@ -169,18 +169,16 @@ def project_path(
     """
     s_prev = 0.0
     for k in range(px.shape[0]):
-        s, n = project_point(cx, cy, ds, length, px[k], py[k], s0[k])
-        if not (start[k] or k == 0):
+        if start[k] or k == 0:
+            s, n = project_point(cx, cy, ds, length, px[k], py[k], s0[k])
+        else:
             step = np.sqrt((px[k] - px[k - 1]) ** 2 + (py[k] - py[k - 1]) ** 2)
             window = base_window + 2.0 * step
-            s_w, n_w, inside = nearest_in_window(
-                cx, cy, ds, length, px[k], py[k], s_prev, window
-            )
-            if inside and (
-                _on_track(w_left, w_right, margin, ds, length, s_w, n_w)
-                or not _on_track(w_left, w_right, margin, ds, length, s, n)
-            ):
-                s, n = s_w, n_w
+            s, n, inside = nearest_in_window(cx, cy, ds, length, px[k], py[k], s_prev, window)
+            if not (inside and _on_track(w_left, w_right, margin, ds, length, s, n)):
+                s_g, n_g = project_point(cx, cy, ds, length, px[k], py[k], s0[k])
+                if not inside or _on_track(w_left, w_right, margin, ds, length, s_g, n_g):
+                    s, n = s_g, n_g
         out_s[k] = s
         out_n[k] = n
         s_prev = s

@@ -38,7 +38,9 @@ def offset_polylines(
 def polyline_crossings(a: FloatArray, b: FloatArray | None = None) -> IntArray:
     """Crossing segment pairs of closed polylines.
 
-    Segment i of a polyline joins point i to point (i + 1) mod K. With `b` omitted, the
+    Segment i of a polyline joins point i to point (i + 1) mod K, without its end point (the
+    next segment's start), so that a crossing through a vertex of either line counts once (a
+    figure-eight whose passes share a point: one pair, not four). With `b` omitted, the
     self-crossings of `a` (neighbouring segments, which share a point, do not count) as pairs
     i < j; otherwise pairs (i, j) of segment i of `a` crossing segment j of `b`.
 
