@@ -39,16 +39,18 @@ def car(tau, info, circuit, synthetic_lap):
 
 
 def test_adaptation_completes_a_failing_lap_and_logs_every_iteration(target, circuit, info, car, tmp_path):
-    config = AdaptConfig(envelope_limit=False)
+    config = AdaptConfig(envelope_limit=False, samples=2)
     state = start_state(target)
+    samples = lambda t, size, rng: [car(t, rng) for _ in range(size)]  # noqa: E731 - the same car, deterministic
     adapt(state, [], circuit, load_preset("av21"), iterations=10, rng=np.random.default_rng(0), config=config,
-          lap_fn=car)
+          lap_fn=car, sample_fn=samples)
     its = state.iterations
     assert not its[0].completed and its[0].failure == "off_track"
     first = next(r.i for r in its if r.completed)
     assert first <= 6
     per_corner = {c: sum(1 for r in its if r.corner == c) for c in SLOW_CORNERS}
     assert all(1 <= n <= 3 for n in per_corner.values()), per_corner
+    assert its[first].samples == 2 and its[first].samples_completed == 2
     for r in its[:first]:
         assert r.slip and any(o.kind == "speed" for o in r.observations)
         assert r.failure_s_m is not None and 0 < r.distance_m < circuit.length
@@ -72,7 +74,7 @@ def test_adaptation_completes_a_failing_lap_and_logs_every_iteration(target, cir
     assert back.attempts == state.attempts and back.best_iteration == state.best_iteration
     assert np.allclose(back.target.promp.mean, state.target.promp.mean)
     adapt(back, [], circuit, load_preset("av21"), iterations=2, rng=np.random.default_rng(1), config=config,
-          lap_fn=car)
+          lap_fn=car, sample_fn=samples)
     assert back.iterations[len(its)].i == len(its) and back.iterations[-1].completed
     assert not list(tmp_path.glob(".*"))  # no temporaries left behind
 

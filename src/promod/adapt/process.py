@@ -71,6 +71,10 @@ class AdaptConfig:
         At most this many checkInEnvelope observations per completed lap.
     envelope_tries : int
         At most this many checkInEnvelope observations per corner in all.
+    samples : int
+        After a completed lap on the mean, this many laps on lines sampled from the target (the
+        distribution ProMoD drives from); a corner where one of them fails is adapted as a
+        failure of the mean is, and nothing is sped up while any fails. 0: the mean alone.
     stop_when_settled : bool
         End early once a completed lap leads to no change (every later lap would be the same).
     """
@@ -82,6 +86,7 @@ class AdaptConfig:
     scale_max: float = SCALE_MAX
     envelope_points: int = 1
     envelope_tries: int = 2
+    samples: int = 4
     stop_when_settled: bool = True
 
     def to_json(self) -> dict[str, Any]:
@@ -112,7 +117,11 @@ class IterationLog:
         Corners whose envelope fix, or whose straight's scaling, after the last completed lap
         this lap's failure took back.
     wall_s : float, s
-        Time of the iteration: lap, analysis, conditioning.
+        Time of the iteration: lap(s), analysis, conditioning.
+    samples, samples_completed : int
+        Laps driven on sampled lines after a completed lap on the mean, and how many completed.
+    sample_failures : list of dict
+        {"corner", "failure", "s_m"} of each sampled lap that failed.
     """
 
     i: int
@@ -126,6 +135,9 @@ class IterationLog:
     observations: list[Observation] = field(default_factory=list)
     reverted: list[int] = field(default_factory=list)
     wall_s: float = 0.0
+    samples: int = 0
+    samples_completed: int | None = None
+    sample_failures: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self, full: bool = True) -> dict[str, Any]:
         """The issue's per-iteration record; `full` adds what the log keeps besides."""
@@ -134,14 +146,17 @@ class IterationLog:
                "observations": [o.to_json() if full else {"kind": o.kind, "s_m": o.s_ref}
                                 for o in self.observations]}  # fmt: skip
         if full:
-            out |= {"corner": self.corner, "slip": self.slip, "reverted": self.reverted, "wall_s": self.wall_s}
+            out |= {"corner": self.corner, "slip": self.slip, "reverted": self.reverted, "wall_s": self.wall_s,
+                    "samples": self.samples, "samples_completed": self.samples_completed,
+                    "sample_failures": self.sample_failures}  # fmt: skip
         return out
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> IterationLog:
         return cls(d["i"], d["completed"], d["failure"], d["failure_s_m"], d["lap_time_s"], d["distance_m"],
                    d.get("corner"), d.get("slip"), [Observation.from_json(o) for o in d["observations"]],
-                   list(d.get("reverted", [])), float(d.get("wall_s", 0.0)))  # fmt: skip
+                   list(d.get("reverted", [])), float(d.get("wall_s", 0.0)), int(d.get("samples", 0)),
+                   d.get("samples_completed"), list(d.get("sample_failures", [])))  # fmt: skip
 
 
 @dataclass
@@ -156,7 +171,8 @@ class AdaptState:
     target : TargetTrajectory
         The target the next iteration drives.
     best : TargetTrajectory or None
-        The target of the fastest completed lap (what `promod drive --target` drives).
+        The target of the completed lap with the most sampled laps completed, of those the
+        fastest (what `promod drive --target` drives).
     best_iteration : int or None
     iterations : list of IterationLog
     attempts : dict corner index → failures there so far
@@ -196,6 +212,31 @@ def simulate(target: TargetTrajectory, members: Sequence[Bundle], circuit: Circu
     """simulate: one flying lap of ProMoD on the target's mean line (the network unchanged)."""
     driver = ProModDriver(list(members), target, circuit, sample_lines=False)
     return simulate_laps(car, driver, circuit, batch=1, laps=1, rng=rng)[0][0]
+
+
+def simulate_samples(target: TargetTrajectory, members: Sequence[Bundle], circuit: Circuit, car: SingleTrack,
+                     size: int, *, rng: np.random.Generator) -> list[LapResult]:  # fmt: skip
+    """`size` flying laps of ProMoD, each on a line sampled from the target (one batch)."""
+    driver = ProModDriver(list(members), target, circuit, sample_lines=True)
+    return [car_laps[0] for car_laps in simulate_laps(car, driver, circuit, batch=size, laps=1, rng=rng)]
+
+
+def _worst_sample(laps: Sequence[LapResult], info: TrackInfo) -> LapResult | None:
+    """The failed sampled lap to adapt after: one at the corner most of them failed in (the
+    earliest such failure); None when all completed."""
+    failed = [lap for lap in laps if not lap.completed and np.isfinite(lap.failure_s)]
+    if not failed:
+        return None
+    corners = [failed_corner(lap, info) for lap in failed]
+    counts: dict[int, int] = {}
+    for c in corners:
+        if c is not None:
+            counts[c.index] = counts.get(c.index, 0) + 1
+    if not counts:
+        return failed[0]
+    top = max(counts, key=lambda k: counts[k])
+    return min((lap for lap, c in zip(failed, corners, strict=True) if c is not None and c.index == top),
+               key=lambda lap: float(lap.failure_s))  # fmt: skip
 
 
 def _distance(lap: LapResult, length: float) -> float:
@@ -249,6 +290,7 @@ def adapt(
     config: AdaptConfig | None = None,
     progress: Callable[[int, IterationLog], None] | None = None,
     lap_fn: Callable[[TargetTrajectory, np.random.Generator], LapResult] | None = None,
+    sample_fn: Callable[[TargetTrajectory, int, np.random.Generator], list[LapResult]] | None = None,
 ) -> AdaptState:
     """Run `iterations` more iterations of Algorithm 2 on `state` (changed in place, returned).
 
@@ -270,8 +312,9 @@ def adapt(
     progress : callable(i, IterationLog), optional
         Called after each iteration.
     lap_fn : callable(target, rng) -> LapResult, optional
-        Drives the lap instead of `simulate` (ProMoD on the mean line): a test's synthetic car,
-        or a driver that samples lines.
+        Drives the lap instead of `simulate` (ProMoD on the mean line): a test's synthetic car.
+    sample_fn : callable(target, size, rng) -> list of LapResult, optional
+        Drives the sampled laps instead of `simulate_samples`.
     """
     config = config or AdaptConfig()
     if iterations < 1:
@@ -294,12 +337,30 @@ def adapt(
                            float(lap.failure_s) if np.isfinite(lap.failure_s) else None,
                            float(lap.lap_time) if lap.completed else None, _distance(lap, circuit.length))  # fmt: skip
         state.history.append(_record(lap, tau, params))
+        samples: list[LapResult] = []
+        if lap.completed and config.samples > 0:
+            srng = np.random.default_rng(seeds[k].integers(2**63))
+            samples = simulate_samples(target, members, circuit, car, config.samples, rng=srng) \
+                if sample_fn is None else sample_fn(target, config.samples, srng)  # fmt: skip
+            rec.samples, rec.samples_completed = len(samples), sum(s.completed for s in samples)
+            for s in samples:
+                if not s.completed and s.failure is not None:
+                    c = failed_corner(s, info)
+                    rec.sample_failures.append({"corner": None if c is None else c.index,
+                                                "failure": s.failure.name.lower(),
+                                                "s_m": float(s.failure_s) if np.isfinite(s.failure_s) else None})
+        if lap.completed:
+            mine = (rec.samples_completed or 0, -lap.lap_time)
+            if state.best_iteration is None or mine > _best_key(state.iterations[state.best_iteration]):
+                state.best, state.best_iteration = target, i
+        fail_lap = lap if not lap.completed else _worst_sample(samples, info)
         pending, state.pending = state.pending, None
-        corner = failed_corner(lap, info)
-        rec.corner = None if corner is None else corner.index
+        corner = failed_corner(fail_lap, info) if fail_lap is not None else None
+        if not lap.completed:
+            rec.corner = None if corner is None else corner.index
         blamed_s: list[int] = []
         blamed_e: list[int] = []
-        if pending is not None and corner is not None and not lap.completed:
+        if pending is not None and corner is not None:
             n_c = len(info.corners)
             blamed_s = [c for c in pending["corners"] if corner.index in (c, (c + 1) % n_c)]
             blamed_e = [c for c in pending.get("envelope", []) if corner.index in ((c - 1) % n_c, c, (c + 1) % n_c)]
@@ -311,23 +372,21 @@ def adapt(
             for c in blamed_e:
                 state.envelope_tries[c] = config.envelope_tries
             rec.reverted = sorted(set(blamed_s) | set(blamed_e))
-        elif not lap.completed:
+        elif fail_lap is not None:
             if corner is not None:
                 state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
-                line = analyse_driving_line(lap, info, corridor, target, tau, circuit)
+                line = analyse_driving_line(fail_lap, info, corridor, target, tau, circuit)
                 if line is not None:
                     target = cond(target, [line])
                     rec.observations.append(line)
-                rec.slip = slip_check(lap, params)
+                rec.slip = slip_check(fail_lap, params)
                 if line is None or rec.slip:
                     tau = calc_mean_trajectory(target, circuit)
                     f = _speed_factor(config, state.attempts[corner.index], tau, info, corner, envelope)
-                    obs = adapt_speed(target, tau, info, corner, float(lap.failure_s), f)
+                    obs = adapt_speed(target, tau, info, corner, float(fail_lap.failure_s), f)
                     target = cond(target, [obs])
                     rec.observations.append(obs)
         else:
-            if state.best_iteration is None or lap.lap_time < state.iterations[state.best_iteration].lap_time_s:
-                state.best, state.best_iteration = target, i
             before = target
             env = [o for o in check_in_envelope(lap, info, corridor, target, tau, circuit, max_points=len(info.corners))
                    if state.envelope_tries.get(o.info["corner"], 0) < config.envelope_tries][: config.envelope_points]
@@ -353,9 +412,14 @@ def adapt(
         state.iterations.append(rec)
         if progress is not None:
             progress(i, rec)
-        if config.stop_when_settled and lap.completed and not rec.observations:
+        if config.stop_when_settled and lap.completed and not rec.observations and fail_lap is None:
             break
     return state
+
+
+def _best_key(rec: IterationLog) -> tuple[int, float]:
+    """Which completed lap's target is the result: most sampled laps completed, then fastest."""
+    return (rec.samples_completed or 0, -(rec.lap_time_s or np.inf))
 
 
 def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
@@ -363,19 +427,20 @@ def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
     scaling_gain_s, time_s}.
 
     first_complete_iteration is the first iteration whose lap completed (0: the first lap did),
-    None if none did. final_lap_time_s is the lap time of the fastest completed lap (its target
-    is the result). scaling_gain_s is the lap time of the last completed lap before any
-    scaling that was kept minus final_lap_time_s (0.0 when nothing was scaled; None without a
-    completed lap).
+    None if none did. final_lap_time_s is the lap time on the mean of the result's target (the
+    completed lap with the most sampled laps completed, of those the fastest). scaling_gain_s is
+    the lap time of the last completed lap before the first speed scaling minus
+    final_lap_time_s when the result comes after that scaling, else 0.0 (nothing scaled is
+    kept); None without a completed lap.
     """
     its = state.iterations
     first = next((r.i for r in its if r.completed), None)
-    final = None if state.best_iteration is None else its[state.best_iteration - its[0].i].lap_time_s
+    final = None if state.best_iteration is None else its[state.best_iteration].lap_time_s
     gain = None
     if final is not None:
         gain = 0.0
         scaled_at = [r.i for r in its if any(o.kind == "scaling" for o in r.observations)]
-        if scaled_at:
+        if scaled_at and state.best_iteration > scaled_at[0]:
             before = [r.lap_time_s for r in its if r.completed and r.i <= scaled_at[0]]
             if before:
                 gain = before[-1] - final

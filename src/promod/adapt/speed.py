@@ -16,6 +16,7 @@ import numpy as np
 from promod._types import FloatArray
 from promod.adapt.track_analysis import Corner, MeanTrajectory, TrackInfo
 from promod.adapt.variance import Observation, observation_variance
+from promod.errors import ConfigError
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim.results import LapResult
 
@@ -87,7 +88,7 @@ def adapt_speed(
         kind "speed", at least three control points, s_ref the braking point.
     """
     if not 0.0 < factor < 1.0:
-        raise ValueError(f"adapt_speed: factor must be in (0, 1), got {factor}")
+        raise ConfigError(f"adapt_speed: factor must be in (0, 1), got {factor}")
     start = corner.brake_s - RAMP_IN
     to_fail = info.ahead(start, failure_s)
     end = max(info.ahead(start, corner.exit_s), to_fail if to_fail < 0.5 * info.length else 0.0)
