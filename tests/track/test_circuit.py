@@ -96,8 +96,16 @@ def test_arrays_are_read_only(circle):
 def test_circuit_checks_its_shapes(circle):
     with pytest.raises(TrackError, match="w_left must have shape"):
         Circuit(
-            "bad", circle.s, circle.x, circle.y, circle.heading, circle.curvature,
-            circle.w_left[:-1], circle.w_right, circle.cx, circle.cy,
+            "bad",
+            circle.s,
+            circle.x,
+            circle.y,
+            circle.heading,
+            circle.curvature,
+            circle.w_left[:-1],
+            circle.w_right,
+            circle.cx,
+            circle.cy,
         )
     assert "length=628.3 m" in repr(circle)
 

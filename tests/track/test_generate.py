@@ -84,9 +84,7 @@ def test_corner_mix(generated):
         found = corners(c.curvature, c.ds)
         hairpins = [q for q in found if q["min_radius"] < 30.0 and abs(q["turn"]) > np.deg2rad(120)]
         slow = [q for q in found if q["min_radius"] < 60.0 and abs(q["turn"]) > np.deg2rad(60)]
-        sweepers = [
-            q for q in found if q["min_radius"] > 140.0 and abs(q["turn"]) > np.deg2rad(20)
-        ]
+        sweepers = [q for q in found if q["min_radius"] > 140.0 and abs(q["turn"]) > np.deg2rad(20)]
         assert len(hairpins) >= 1
         assert len(slow) >= 2
         assert len(sweepers) >= 2

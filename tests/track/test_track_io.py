@@ -54,9 +54,7 @@ def test_header_is_optional_and_comments_are_skipped(tmp_path, oval_rows):
     bare = write_rows(tmp_path / "bare.csv", oval_rows, header="x_m,y_m,w_tr_right_m,w_tr_left_m")
     none = write_rows(tmp_path / "none.csv", oval_rows, header=None)
     commented = tmp_path / "c.csv"
-    commented.write_text(
-        HEADER + "\n# a comment\n\n" + "\n".join(",".join(map(str, r)) for r in oval_rows)
-    )
+    commented.write_text(HEADER + "\n# a comment\n\n" + "\n".join(",".join(map(str, r)) for r in oval_rows))
     for p in (bare, none, commented):
         assert read_csv(p).x.size == len(oval_rows)
 
@@ -70,9 +68,7 @@ def test_line_numbers_count_every_line(tmp_path, oval_rows):
 def test_non_positive_width_names_file_line_and_field(tmp_path, oval_rows):
     oval_rows[39][3] = -1.2  # data row 40 is file line 41 (after the header)
     p = write_rows(tmp_path / "monza.csv", oval_rows)
-    with pytest.raises(
-        TrackError, match=r"^monza\.csv line 41: w_tr_left_m must be > 0, got -1\.2$"
-    ):
+    with pytest.raises(TrackError, match=r"^monza\.csv line 41: w_tr_left_m must be > 0, got -1\.2$"):
         load_csv(p)
     oval_rows[39][3] = 5.0
     oval_rows[9][2] = 0.0
@@ -121,9 +117,10 @@ def test_centreline_that_does_not_close(tmp_path):
     w = np.full(100, 5.0)
     rows = np.column_stack([100 * np.cos(th), 100 * np.sin(th), w, w])
     with pytest.raises(
-        TrackError, match=r"^arc\.csv line 101: the centreline does not close: its last point is "
+        TrackError,
+        match=r"^arc\.csv line 101: the centreline does not close: its last point is "
         r"100\.0 m from the first, more than 1\.5 times its longest segment \(5\.29 m\) and 3 "
-        r"times its median point spacing \(5\.29 m\)$"
+        r"times its median point spacing \(5\.29 m\)$",
     ):
         load_csv(write_rows(tmp_path / "arc.csv", rows))
 
@@ -218,8 +215,7 @@ finite = dict(allow_nan=False, allow_infinity=False)
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[FIXTURE])
 @given(
-    data=arrays(np.float64, st.tuples(st.integers(1, 40), st.just(4)),
-                elements=st.floats(-1e5, 1e5, **finite)),
+    data=arrays(np.float64, st.tuples(st.integers(1, 40), st.just(4)), elements=st.floats(-1e5, 1e5, **finite)),
 )
 def test_write_read_round_trip(tmp_path, data):
     """Parser round trip: what write_centerline writes, read_csv reads, to 6 decimals."""

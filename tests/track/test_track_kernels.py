@@ -30,8 +30,7 @@ print(json.dumps({"x": x.tolist(), "s2": s2.tolist(), "n2": n2.tolist(),
 
 def _run(env_extra):
     env = {**os.environ, **env_extra}
-    out = subprocess.run([sys.executable, "-c", TWIN], env=env, capture_output=True, text=True,
-                         check=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", TWIN], env=env, capture_output=True, text=True, check=True, timeout=120)
     return json.loads(out.stdout)
 
 

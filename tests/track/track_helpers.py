@@ -15,9 +15,7 @@ def brute_force_crossings(a: np.ndarray, b: np.ndarray | None = None, chunk: int
     q0, q1 = b, np.roll(b, -1, axis=0)
 
     def orient(o, d, pts):  # o, d: (n, 1, 2) segment start/end; pts: (1, m, 2)
-        return (d[..., 0] - o[..., 0]) * (pts[..., 1] - o[..., 1]) - (d[..., 1] - o[..., 1]) * (
-            pts[..., 0] - o[..., 0]
-        )
+        return (d[..., 0] - o[..., 0]) * (pts[..., 1] - o[..., 1]) - (d[..., 1] - o[..., 1]) * (pts[..., 0] - o[..., 0])
 
     count = 0
     m = q0.shape[0]

@@ -67,11 +67,14 @@ def action_traces(
     """
     fig = Figure(figsize=(11, 8))
     axes = fig.subplots(4, 1, sharex=True)
-    rows = (("v", "speed [km/h]", 3.6), ("throttle", "throttle [-]", 1.0),
-            ("brake", "brake [-]", 1.0), ("steer", "steering wheel [deg]", 180 / np.pi))
+    rows = (
+        ("v", "speed [km/h]", 3.6),
+        ("throttle", "throttle [-]", 1.0),
+        ("brake", "brake [-]", 1.0),
+        ("steer", "steering wheel [deg]", 180 / np.pi),
+    )
     if reference is not None:
-        axes[0].plot(reference["s"], 3.6 * reference["v"], color="0.5", lw=1.0, ls="--",
-                     label="target profile")
+        axes[0].plot(reference["s"], 3.6 * reference["v"], color="0.5", lw=1.0, ls="--", label="target profile")
     for i, lap in enumerate(laps):
         label = labels[i] if labels is not None else f"lap {i + 1}"
         for ax, (key, _, scale) in zip(axes, rows, strict=True):
@@ -86,9 +89,7 @@ def action_traces(
     return fig
 
 
-def gg_diagram(
-    laps: Sequence[tuple[FloatArray, FloatArray]], envelope, *, speed: float
-) -> Figure:
+def gg_diagram(laps: Sequence[tuple[FloatArray, FloatArray]], envelope, *, speed: float) -> Figure:
     """Driven (ay, ax) samples of each lap over the envelope's combined limit at one speed.
 
     laps : (ax, ay) pairs of arrays [m/s²]; envelope : `promod.lapsim.Envelope`; speed [m/s].
@@ -97,12 +98,10 @@ def gg_diagram(
     fig = Figure(figsize=(6, 6))
     ax = fig.add_subplot()
     for i, (a_x, a_y) in enumerate(laps):
-        ax.plot(np.asarray(a_y) / g, np.asarray(a_x) / g, ".", ms=1.5, alpha=0.5,
-                label=f"lap {i + 1}")
+        ax.plot(np.asarray(a_y) / g, np.asarray(a_x) / g, ".", ms=1.5, alpha=0.5, label=f"lap {i + 1}")
     ay_lim = float(envelope.lateral(speed))
     ay = np.linspace(-ay_lim, ay_lim, 201)
-    ax.plot(ay / g, envelope.accel(speed, ay) / g, color="k", lw=1.0,
-            label=f"envelope at {3.6 * speed:.0f} km/h")
+    ax.plot(ay / g, envelope.accel(speed, ay) / g, color="k", lw=1.0, label=f"envelope at {3.6 * speed:.0f} km/h")
     ax.plot(ay / g, -envelope.decel(speed, ay) / g, color="k", lw=1.0)
     ax.set_xlabel("lateral acceleration [g]")
     ax.set_ylabel("longitudinal acceleration [g]")
@@ -114,13 +113,15 @@ def gg_diagram(
 
 def corner_centres(circuit: Circuit, *, count: int = 6, min_gap: float = 150.0) -> FloatArray:
     """Distances s [m] of the `count` sharpest corners, at least `min_gap` apart, in lap order."""
-    k = np.abs(np.convolve(np.r_[circuit.curvature[-25:], circuit.curvature, circuit.curvature[:25]],
-                           np.ones(51) / 51, mode="valid"))  # a 50 m running mean, periodic
+    k = np.abs(
+        np.convolve(
+            np.r_[circuit.curvature[-25:], circuit.curvature, circuit.curvature[:25]], np.ones(51) / 51, mode="valid"
+        )
+    )  # a 50 m running mean, periodic
     chosen: list[float] = []
     for i in np.argsort(k)[::-1]:
         s = float(circuit.s[i])
-        gaps = np.abs((np.array(chosen) - s + 0.5 * circuit.length) % circuit.length
-                      - 0.5 * circuit.length)
+        gaps = np.abs((np.array(chosen) - s + 0.5 * circuit.length) % circuit.length - 0.5 * circuit.length)
         if not chosen or gaps.min() >= min_gap:
             chosen.append(s)
         if len(chosen) == count:
@@ -133,8 +134,12 @@ FAILURE_MARKERS = {"off_track": "X", "spin": "P", "stall": "s", "numerical": "D"
 
 
 def failure_windows(
-    circuit: Circuit, failures: Sequence[tuple[str, float, float, float]], corners: FloatArray,
-    *, zoom: float, count: int = 4,
+    circuit: Circuit,
+    failures: Sequence[tuple[str, float, float, float]],
+    corners: FloatArray,
+    *,
+    zoom: float,
+    count: int = 4,
 ) -> FloatArray:
     """s [m] of up to `count` places where laps failed that no corner window (`zoom` m around
     a corner centre) shows: the failures' clusters along s, most failures first."""
@@ -190,13 +195,28 @@ def driving_line_map(
             closed = np.vstack([edge, edge[:1]])
             ax.plot(closed[:, 0], closed[:, 1], color="0.25", lw=0.8)
         for i, xy in enumerate(paths):
-            ax.plot(xy[:, 0], xy[:, 1], lw=0.7, alpha=0.8,
-                    label=(labels[i] if labels is not None else None) if ax is overview else None)
+            ax.plot(
+                xy[:, 0],
+                xy[:, 1],
+                lw=0.7,
+                alpha=0.8,
+                label=(labels[i] if labels is not None else None) if ax is overview else None,
+            )
         for kind in kinds:
             xy = np.array([(f[2], f[3]) for f in failures if f[0] == kind], dtype=float)
-            ax.plot(xy[:, 0], xy[:, 1], ls="none", marker=FAILURE_MARKERS.get(kind, "o"),
-                    ms=9 if ax is overview else 7, mfc="tab:red", mec="k", mew=0.6, alpha=0.85,
-                    zorder=5, label=f"failed: {kind} ({len(xy)})" if ax is overview else None)
+            ax.plot(
+                xy[:, 0],
+                xy[:, 1],
+                ls="none",
+                marker=FAILURE_MARKERS.get(kind, "o"),
+                ms=9 if ax is overview else 7,
+                mfc="tab:red",
+                mec="k",
+                mew=0.6,
+                alpha=0.85,
+                zorder=5,
+                label=f"failed: {kind} ({len(xy)})" if ax is overview else None,
+            )
         ax.set_aspect("equal")
     for i, (ax, x, y) in enumerate(zip(zooms, cx, cy, strict=True)):
         ax.set_xlim(x - zoom, x + zoom)

@@ -204,8 +204,10 @@ def _box_plot(results: dict[str, Any], shown: dict[str, tuple]) -> Figure:
 
 def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Path) -> None:
     rep = Report(f"ProMoD ({model.name}) against reference driver '{driver}'")
-    rep.paragraph("Each track: the reference driver's demonstrations give the target trajectory "
-                  "ProMoD samples its lines from, and the yardsticks below.")
+    rep.paragraph(
+        "Each track: the reference driver's demonstrations give the target trajectory "
+        "ProMoD samples its lines from, and the yardsticks below."
+    )
     header = ["track", "trained on", "completed %", "median [s]", "reference [s]", "ratio",
               "line RMS [m]", "spread ratio", "steer sim.", "throttle sim.", "brake sim.", "failures"]  # fmt: skip
     rows = []
@@ -222,7 +224,8 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         pm = [carl[0] for carl in res.laps if len(carl[0].trace)][:6]
         refs = demo_laps[:3]
         paths = [np.column_stack([lap.x, lap.y]) for lap in refs] + [
-            np.column_stack([lap.trace.x, lap.trace.y]) for lap in pm]
+            np.column_stack([lap.trace.x, lap.trace.y]) for lap in pm
+        ]
         labels = [f"reference lap {lap.lap}" for lap in refs] + [f"ProMoD {k + 1}" for k in range(len(pm))]
         marks = _failure_marks([carl[0] for carl in res.laps])
         rep.figure(driving_line_map(circuit, paths, labels=labels, failures=marks),

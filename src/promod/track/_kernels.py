@@ -148,9 +148,7 @@ def project_batch(cx, cy, ds, length, px, py, s0, out_s, out_n):
 
 @njit(cache=True)
 def _on_track(w_left, w_right, margin, ds, length, s, n):
-    return -(interp_knots(w_right, ds, length, s) + margin) <= n <= (
-        interp_knots(w_left, ds, length, s) + margin
-    )
+    return -(interp_knots(w_right, ds, length, s) + margin) <= n <= (interp_knots(w_left, ds, length, s) + margin)
 
 
 @njit(cache=True)
@@ -232,9 +230,7 @@ def segments_cross(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
     d2 = _orient(q0x, q0y, q1x, q1y, p1x, p1y)
     d3 = _orient(p0x, p0y, p1x, p1y, q0x, q0y)
     d4 = _orient(p0x, p0y, p1x, p1y, q1x, q1y)
-    if ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and (
-        (d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)
-    ):
+    if ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and ((d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)):
         return True
     if d1 == 0.0 and d2 == 0.0:  # collinear: an overlap of positive length, or a start inside
         if p0x != p1x:
@@ -292,17 +288,13 @@ def closed_polyline_crossings(ax, ay, bx, by, same, out):
                 if j - i <= 1 or (i == 0 and j == p - 1):
                     continue
                 i1, j1 = (i + 1) % p, (j + 1) % p
-                hit = segments_cross(
-                    ax[i], ay[i], ax[i1], ay[i1], ax[j], ay[j], ax[j1], ay[j1]
-                )
+                hit = segments_cross(ax[i], ay[i], ax[i1], ay[i1], ax[j], ay[j], ax[j1], ay[j1])
             else:
                 if (e < p) == (f < p):
                     continue
                 i, j = (e, f - p) if e < p else (f, e - p)
                 i1, j1 = (i + 1) % p, (j + 1) % q
-                hit = segments_cross(
-                    ax[i], ay[i], ax[i1], ay[i1], bx[j], by[j], bx[j1], by[j1]
-                )
+                hit = segments_cross(ax[i], ay[i], ax[i1], ay[i1], bx[j], by[j], bx[j1], by[j1])
             if hit:
                 if count < out.shape[0]:
                     out[count, 0] = i

@@ -75,19 +75,13 @@ class Circuit:
     def __post_init__(self) -> None:
         m = self.s.shape[0] if self.s.ndim == 1 else -1
         if m < 8:
-            raise TrackError(
-                f"{self.name}: a circuit needs at least 8 knots, got shape {self.s.shape}"
-            )
+            raise TrackError(f"{self.name}: a circuit needs at least 8 knots, got shape {self.s.shape}")
         for key in ("x", "y", "heading", "curvature", "w_left", "w_right"):
             if getattr(self, key).shape != (m,):
-                raise TrackError(
-                    f"{self.name}: {key} must have shape ({m},), got {getattr(self, key).shape}"
-                )
+                raise TrackError(f"{self.name}: {key} must have shape ({m},), got {getattr(self, key).shape}")
         for key in ("cx", "cy"):
             if getattr(self, key).shape != (4, m):
-                raise TrackError(
-                    f"{self.name}: {key} must have shape (4, {m}), got {getattr(self, key).shape}"
-                )
+                raise TrackError(f"{self.name}: {key} must have shape (4, {m}), got {getattr(self, key).shape}")
         if not (np.all(self.w_left > 0) and np.all(self.w_right > 0)):
             raise TrackError(f"{self.name}: widths must be > 0")
 
@@ -179,9 +173,7 @@ class Circuit:
         centre, normal = np.stack([x, y], axis=-1), self.normal_at(s)
         return centre + w_left[..., None] * normal, centre - w_right[..., None] * normal
 
-    def to_cartesian(
-        self, s: FloatArray, n: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def to_cartesian(self, s: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Points n metres left of the reference line at s, and its heading; see `frenet`."""
         return frenet.to_cartesian(self, s, n)
 
@@ -292,7 +284,8 @@ def from_centerline(
             tol, weights = smoothing, None
         dense, _ = smooth_closed_line(pts, tolerance=tol, spacing=min(ds, 1.0), weights=weights)
         line = CubicSpline(
-            np.linspace(0.0, u[-1], dense.shape[0] + 1), np.vstack([dense, dense[:1]]),
+            np.linspace(0.0, u[-1], dense.shape[0] + 1),
+            np.vstack([dense, dense[:1]]),
             bc_type="periodic",
         )
     else:
@@ -311,8 +304,15 @@ def from_centerline(
     s_guess = np.interp(u[:-1], u_nodes, s_nodes)
     s_pts, n_pts = np.empty(pts.shape[0]), np.empty(pts.shape[0])
     _kernels.project_batch(
-        cx, cy, knot_ds, length, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
-        s_guess, s_pts, n_pts,
+        cx,
+        cy,
+        knot_ds,
+        length,
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        s_guess,
+        s_pts,
+        n_pts,
     )
     if sparse:
         _check_line_follows(name, given, lines, cx, cy, knot_ds, length, u_nodes, s_nodes,
@@ -338,9 +338,18 @@ def from_centerline(
 
 
 def _check_line_follows(
-    name: str, given: FloatArray, lines: IntArray | None, cx: FloatArray, cy: FloatArray,
-    ds: float, length: float, u_nodes: FloatArray, s_nodes: FloatArray,
-    x: FloatArray, y: FloatArray, tolerance: float,
+    name: str,
+    given: FloatArray,
+    lines: IntArray | None,
+    cx: FloatArray,
+    cy: FloatArray,
+    ds: float,
+    length: float,
+    u_nodes: FloatArray,
+    s_nodes: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    tolerance: float,
 ) -> None:
     """Raise a `TrackError` where the reference line is further than `tolerance` from the given
     polyline (K, 2), or the polyline from the line, naming the worst place.
@@ -384,8 +393,14 @@ def _readonly(a: FloatArray) -> FloatArray:
 
 
 def _limit_inside_widths(
-    name: str, x: FloatArray, y: FloatArray, heading: FloatArray, curvature: FloatArray,
-    w_left: FloatArray, w_right: FloatArray, ds: float,
+    name: str,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    curvature: FloatArray,
+    w_left: FloatArray,
+    w_right: FloatArray,
+    ds: float,
 ) -> tuple[FloatArray, FloatArray]:
     """Narrow the inside width where normals of the reference line cross inside the track.
 
@@ -400,8 +415,16 @@ def _limit_inside_widths(
     reach_left, reach_right = np.empty_like(x), np.empty_like(x)
     window = max(int(np.ceil(INSIDE_WINDOW / ds)), 1)
     _kernels.normal_reach(
-        x, y, -np.sin(heading), np.cos(heading), w_left, w_right, window, MAX_INSIDE_RATIO,
-        reach_left, reach_right,
+        x,
+        y,
+        -np.sin(heading),
+        np.cos(heading),
+        w_left,
+        w_right,
+        window,
+        MAX_INSIDE_RATIO,
+        reach_left,
+        reach_right,
     )
     radius = 1.0 / np.maximum(np.abs(curvature), 1e-12)  # neighbours' limit, exactly at knots
     reach_left = np.minimum(reach_left, np.where(curvature > 0, radius, np.inf))
@@ -474,21 +497,15 @@ def _invert_arc(spl: CubicSpline, arc: FloatArray, targets: FloatArray) -> Float
     return par
 
 
-def circle_circuit(
-    radius: float = 100.0, width: float = 12.0, *, ds: float = DEFAULT_DS
-) -> Circuit:
+def circle_circuit(radius: float = 100.0, width: float = 12.0, *, ds: float = DEFAULT_DS) -> Circuit:
     """A counter-clockwise circle centred at the origin, starting at (radius, 0): s = R·θ."""
     k = max(int(2 * np.pi * radius / 2.0), 32)
     th = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
     half = np.full(k, width / 2)
-    return from_centerline(
-        "circle", radius * np.cos(th), radius * np.sin(th), half, half, ds=ds, smoothing=0.0
-    )
+    return from_centerline("circle", radius * np.cos(th), radius * np.sin(th), half, half, ds=ds, smoothing=0.0)
 
 
-def figure_eight_circuit(
-    radius: float = 60.0, width: float = 12.0, *, ds: float = DEFAULT_DS
-) -> Circuit:
+def figure_eight_circuit(radius: float = 60.0, width: float = 12.0, *, ds: float = DEFAULT_DS) -> Circuit:
     """A figure-eight: two circles of `radius` joined by two straights that cross at right angles.
 
     The circles' centres are at (±√2·R, 0); the straights run along y = ±x, tangent to both,
@@ -516,6 +533,4 @@ def figure_eight_circuit(
         arc(-d, -q, -7 * q), line((-d / 2, d / 2), (d / 2, -d / 2)), arc(d, -3 * q, 0.0),
     ])  # fmt: skip
     half = np.full(pts.shape[0], width / 2)
-    return from_centerline(
-        "figure-eight", pts[:, 0], pts[:, 1], half, half, ds=ds, smoothing=0.0
-    )
+    return from_centerline("figure-eight", pts[:, 0], pts[:, 1], half, half, ds=ds, smoothing=0.0)

@@ -22,7 +22,12 @@ from promod.track import _kernels
 from promod.track._kernels import PROJECT_WINDOW, eval_line, interp_knots, project_point
 
 __all__ = [
-    "PROJECT_WINDOW", "eval_line", "interp_knots", "project_point", "to_cartesian", "to_frenet",
+    "PROJECT_WINDOW",
+    "eval_line",
+    "interp_knots",
+    "project_point",
+    "to_cartesian",
+    "to_frenet",
 ]
 
 if TYPE_CHECKING:
@@ -110,7 +115,11 @@ def _wrap(ds: FloatArray, length: float) -> FloatArray:
 
 
 def _resolve_branches(
-    circuit: Circuit, pts: FloatArray, dist: FloatArray, s0: FloatArray, start: np.ndarray,
+    circuit: Circuit,
+    pts: FloatArray,
+    dist: FloatArray,
+    s0: FloatArray,
+    start: np.ndarray,
     step: FloatArray,
 ) -> None:
     """Where a path of several points starts on two parts of the lap (a crossover), set its s0
@@ -154,9 +163,7 @@ def _resolve_branches(
             s0[a] = options[int(np.argmin(cost))]
 
 
-def to_cartesian(
-    circuit: Circuit, s: FloatArray, n: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+def to_cartesian(circuit: Circuit, s: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Points n metres left of the reference line at distance s, and the line heading there.
 
     Parameters

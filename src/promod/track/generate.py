@@ -120,7 +120,10 @@ def _chicane(rng: np.random.Generator) -> tuple[_Corner, _Corner]:
 
 
 def _solve_straights(
-    directions: FloatArray, desired: FloatArray, lower: FloatArray, upper: FloatArray,
+    directions: FloatArray,
+    desired: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
     rhs: FloatArray,
 ) -> FloatArray | None:
     """Lengths lower ≤ L ≤ upper nearest to `desired` (relative squares) with Σ L_k u_k = rhs.
@@ -326,13 +329,10 @@ def generate_circuit(
             w_right, w_left = w_left, w_right
         with warnings.catch_warnings(record=True) as narrowed:
             warnings.simplefilter("always", TrackWarning)
-            circuit = from_centerline(
-                name, points[:, 0], points[:, 1], w_right, w_left, smoothing=0.0
-            )
+            circuit = from_centerline(name, points[:, 0], points[:, 1], w_right, w_left, smoothing=0.0)
         if narrowed or not lo <= circuit.length <= hi or _problems(circuit):
             continue
         return circuit
     raise TrackError(
-        f"{name}: no valid circuit in {MAX_ATTEMPTS} drafts for length_range {length_range}; "
-        "widen the range"
+        f"{name}: no valid circuit in {MAX_ATTEMPTS} drafts for length_range {length_range}; widen the range"
     )

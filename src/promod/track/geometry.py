@@ -27,9 +27,7 @@ def polyline_normals(points: FloatArray) -> FloatArray:
     return np.column_stack([-t[:, 1], t[:, 0]])
 
 
-def offset_polylines(
-    points: FloatArray, w_right: FloatArray, w_left: FloatArray
-) -> tuple[FloatArray, FloatArray]:
+def offset_polylines(points: FloatArray, w_right: FloatArray, w_left: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Left and right edges of a closed centreline (K, 2) with widths (K,) [m], each (K, 2)."""
     normal = polyline_normals(points)
     return points + w_left[:, None] * normal, points - w_right[:, None] * normal

@@ -84,9 +84,7 @@ def read_csv(path: str | os.PathLike[str]) -> Centerline:
             try:
                 values.append(float(field))
             except ValueError:
-                raise TrackError(
-                    f"{path.name} line {number}: {column} is not a number: {field!r}"
-                ) from None
+                raise TrackError(f"{path.name} line {number}: {column} is not a number: {field!r}") from None
         rows.append(values)
         lines.append(number)
     data = np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
@@ -174,9 +172,7 @@ def validate_centerline(
     _check_edges(pts[:m], cols["w_tr_right_m"][:m], cols["w_tr_left_m"][:m], name, at)
 
 
-def _check_edges(
-    pts: FloatArray, w_right: FloatArray, w_left: FloatArray, name: str, at: Callable[[int], str]
-) -> None:
+def _check_edges(pts: FloatArray, w_right: FloatArray, w_left: FloatArray, name: str, at: Callable[[int], str]) -> None:
     """Raise if the edges cross themselves or each other, away from crossovers of the line.
 
     `at(i)` names point i in messages ("line 41" or "point 40").
@@ -216,9 +212,7 @@ def _check_edges(
             )
 
 
-def load_csv(
-    path: str | os.PathLike[str], *, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING
-) -> Circuit:
+def load_csv(path: str | os.PathLike[str], *, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING) -> Circuit:
     """Read, validate and build a circuit from a TUMFTM CSV file; its name is the file stem.
 
     Parameters
@@ -233,9 +227,7 @@ def load_csv(
     validate_centerline(cl.name, cl.x, cl.y, cl.w_right, cl.w_left, lines=cl.lines)
     stem = Path(path).stem
     try:
-        return from_centerline(
-            stem, cl.x, cl.y, cl.w_right, cl.w_left, ds=ds, smoothing=smoothing, lines=cl.lines
-        )
+        return from_centerline(stem, cl.x, cl.y, cl.w_right, cl.w_left, ds=ds, smoothing=smoothing, lines=cl.lines)
     except TrackError as exc:  # name the file, as validation does
         msg = str(exc)
         raise TrackError(cl.name + msg[len(stem) :] if msg.startswith(stem) else msg) from exc

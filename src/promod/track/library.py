@@ -52,9 +52,7 @@ def builtin(name: str) -> Circuit:
     try:
         seed = BUILTIN_CIRCUITS[name]
     except KeyError:
-        raise TrackError(
-            f"no built-in circuit {name!r}; built-in circuits: {', '.join(BUILTIN_CIRCUITS)}"
-        ) from None
+        raise TrackError(f"no built-in circuit {name!r}; built-in circuits: {', '.join(BUILTIN_CIRCUITS)}") from None
     return generate_circuit(seed, name=name)
 
 

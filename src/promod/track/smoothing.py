@@ -101,9 +101,7 @@ def smooth_closed_line(
     return line, deviation
 
 
-def densify(
-    points: FloatArray, values: FloatArray, spacing: float
-) -> tuple[FloatArray, FloatArray, IntArray]:
+def densify(points: FloatArray, values: FloatArray, spacing: float) -> tuple[FloatArray, FloatArray, IntArray]:
     """Points added along the segments of a closed polyline longer than `spacing`.
 
     Survey exports (GPS, OpenStreetMap) give a straight by its two ends, 500 m apart; a smooth
