@@ -58,3 +58,26 @@ def test_braking_and_top_speed_agree_with_the_envelope(model, env):
     top = top_speed_run(model)
     assert 215.0 <= top * 3.6 <= 245.0
     assert env.top_speed == pytest.approx(top, rel=0.01)
+
+
+@pytest.mark.slow
+def test_qss_on_a_circuit_built_from_its_own_laps(tmp_path):
+    """The reference driver's cup-car laps on kestrevale, the circuit built back from them: the
+    QSS lap time on the line driven lies 1-5 % under the laps' median (a driver is a little
+    slower than the quasi-steady limit)."""
+    from typer.testing import CliRunner
+
+    from promod.cli import app
+    from promod.data import Dataset
+    from promod.data.circuit_from_laps import write_circuit_from_laps
+    from promod.track import load_csv
+    from promod.workflows.runs import lap_time_summary
+
+    res = CliRunner().invoke(app, ["demos", "generate", "--drivers", "smooth", "--preset", "cup_car",
+                                   "--tracks", "kestrevale", "--laps", "3", "--out", str(tmp_path / "d")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    times = [lap.lap_time for lap in Dataset.open(tmp_path / "d").laps(completed=True)]
+    assert len(times) == 3
+    write_circuit_from_laps(tmp_path / "d", tmp_path / "k.csv")
+    qss = lap_time_summary(load_csv(tmp_path / "k.csv"), load_preset("cup_car"), method="centreline")
+    assert 0.95 * np.median(times) < qss["lap_time_s"] < 0.99 * np.median(times)
