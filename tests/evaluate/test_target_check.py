@@ -86,3 +86,20 @@ def test_cli_json(demos, tmp_path):
     assert {"coverage_2sigma_pct", "line_std_m", "laps_fit", "laps_held_out"} <= set(doc)
     res = runner.invoke(app, ["target", "check", str(out), "--demos", str(demos), "--holdout-laps", "5"])
     assert res.exit_code == 2 and "held-out laps [12] were fitted on" in res.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("driven", [True, False])
+def test_reference_laps_held_out(tmp_path_factory, driven):
+    """20 laps of the smooth reference driver, the last 5 held out: ≥ 85 % inside 2σ, fitted on
+    the paths driven (as real laps) or on the aims (scored on the held-out aims)."""
+    path = tmp_path_factory.getbasetemp() / "ref20"
+    if not path.exists():
+        res = runner.invoke(app, ["demos", "generate", "--drivers", "smooth", "--tracks", TRACK,
+                                  "--laps", "20", "--out", str(path)])  # fmt: skip
+        assert res.exit_code == 0, res.output
+    out = tmp_path_factory.mktemp("fit") / "t.npz"
+    fit_target_file(path, TRACK, out, holdout_laps=5, driven=driven)
+    res = check_target(out, path, holdout_laps=5)
+    assert res["points"] == ("paths" if driven else "aims")
+    assert res["coverage_2sigma_pct"] >= 85.0, res
