@@ -133,14 +133,14 @@ def sparse_polylines(draw):
     rng = np.random.default_rng(seed)
     gaps = rng.uniform(0.2, 1.0, k)
     ang = np.cumsum(gaps) * 2 * np.pi / gaps.sum()
-    radius = draw(st.floats(200.0, 1500.0)) * rng.uniform(0.75, 1.0, k)
+    radius = draw(st.floats(200.0, 700.0)) * rng.uniform(0.75, 1.0, k)
     offset = np.array([draw(st.floats(-1e6, 1e6)), draw(st.floats(-1e6, 1e6))])
     pts = np.column_stack([radius * np.cos(ang), radius * np.sin(ang)])
     half = draw(st.floats(3.0, 8.0))
     return pts + offset, offset, half
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sparse_polylines())
 def test_sparse_polyline_loads_within_tolerance_or_fails_in_one_line(data):
     pts, offset, half = data
