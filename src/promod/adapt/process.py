@@ -171,8 +171,8 @@ class AdaptState:
     target : TargetTrajectory
         The target the next iteration drives.
     best : TargetTrajectory or None
-        The target of the completed lap with the most sampled laps completed, of those the
-        fastest (what `promod drive --target` drives).
+        The result (what `promod drive --target` drives): the target of the latest completed
+        lap whose sampled laps all completed too (see `_best_key`).
     best_iteration : int or None
     iterations : list of IterationLog
     attempts : dict corner index → failures there so far
@@ -350,8 +350,8 @@ def adapt(
                                                 "failure": s.failure.name.lower(),
                                                 "s_m": float(s.failure_s) if np.isfinite(s.failure_s) else None})
         if lap.completed:
-            mine = (rec.samples_completed or 0, -lap.lap_time)
-            if state.best_iteration is None or mine > _best_key(state.iterations[state.best_iteration]):
+            rec.lap_time_s = float(lap.lap_time)
+            if state.best_iteration is None or _best_key(rec) > _best_key(state.iterations[state.best_iteration]):
                 state.best, state.best_iteration = target, i
         fail_lap = lap if not lap.completed else _worst_sample(samples, info)
         pending, state.pending = state.pending, None
@@ -417,9 +417,12 @@ def adapt(
     return state
 
 
-def _best_key(rec: IterationLog) -> tuple[int, float]:
-    """Which completed lap's target is the result: most sampled laps completed, then fastest."""
-    return (rec.samples_completed or 0, -(rec.lap_time_s or np.inf))
+def _best_key(rec: IterationLog) -> tuple[bool, int, float]:
+    """Which completed lap's target is the result: the latest whose sampled laps all completed
+    (the most adapted target that held; each is driven once, so a faster one from before a fix
+    is no better evidenced), else the most sampled laps completed, then the fastest."""
+    clean = rec.samples_completed is not None and rec.samples_completed == rec.samples
+    return (clean, rec.i if clean else (rec.samples_completed or 0), 0.0 if clean else -(rec.lap_time_s or np.inf))
 
 
 def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
@@ -428,21 +431,19 @@ def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
 
     first_complete_iteration is the first iteration whose lap completed (0: the first lap did),
     None if none did. final_lap_time_s is the lap time on the mean of the result's target (the
-    completed lap with the most sampled laps completed, of those the fastest). scaling_gain_s is
-    the lap time of the last completed lap before the first speed scaling minus
-    final_lap_time_s when the result comes after that scaling, else 0.0 (nothing scaled is
-    kept); None without a completed lap.
+    latest completed lap whose sampled laps completed too, `_best_key`). scaling_gain_s is what
+    the kept speed scalings gained: the sum, over the laps after a completed lap that scaled
+    (and that completed and took nothing back), of the lap time before less the lap time after;
+    0.0 when nothing was scaled, None without a completed lap.
     """
     its = state.iterations
     first = next((r.i for r in its if r.completed), None)
     final = None if state.best_iteration is None else its[state.best_iteration].lap_time_s
     gain = None
-    if final is not None:
+    if first is not None:
         gain = 0.0
-        scaled_at = [r.i for r in its if any(o.kind == "scaling" for o in r.observations)]
-        if scaled_at and state.best_iteration > scaled_at[0]:
-            before = [r.lap_time_s for r in its if r.completed and r.i <= scaled_at[0]]
-            if before:
-                gain = before[-1] - final
+        for a, b in zip(its, its[1:], strict=False):
+            if any(o.kind == "scaling" for o in a.observations) and b.completed and not b.reverted:
+                gain += a.lap_time_s - b.lap_time_s
     return {"track": track, "iterations": [r.to_json(full=False) for r in its], "first_complete_iteration": first,
             "final_lap_time_s": final, "scaling_gain_s": gain, "time_s": time_s}  # fmt: skip
