@@ -225,3 +225,23 @@ def test_both_drivers_share_one_steering_law():
     assert "_steer_map(" not in inspect.getsource(R.act_batch.py_func)
     for kernel in (K.act_batch, R.act_batch):
         assert len(inspect.signature(kernel.py_func).parameters) <= 13
+
+
+def test_a_state_of_another_layout_gives_the_same_inputs(car, small_circuit, ostravel_driver):
+    """The kernel's entry point is taken for C-ordered float64 states; others go through numba's
+    dispatcher (`Specialised`), with the same inputs."""
+    from promod.sim import Observation
+
+    drv = ostravel_driver
+    s = np.array([10.0, 200.0, 400.0])
+    n = np.interp(s, small_circuit.s, drv.line_n)
+    x, y, psi = small_circuit.to_cartesian(s, n)
+    state = car.initial_state(np.array([30.0, 50.0, 70.0]), x=x, y=y, yaw=psi)
+    lap, live = np.zeros(3, dtype=np.int64), np.ones(3, bool)
+    out = []
+    for st in (state, np.asfortranarray(state)):
+        drv.reset(3, rng=np.random.default_rng(0))
+        for t in (0.0, 0.01):
+            act = drv.act(Observation(st, s, n, t, small_circuit, lap, s, live)).copy()
+        out.append(act)
+    assert_allclose(out[1], out[0], rtol=0, atol=0)

@@ -9,7 +9,7 @@ and named tuples of them (`Line`, `Maps`, `Memory`); nothing allocates or raises
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof
 
 from promod.track.frenet import eval_line, project_point
 from promod.track.frenet import interp_knots as _interp_periodic
@@ -57,6 +57,34 @@ class Memory(NamedTuple):
 
     s_line: np.ndarray  # arc length on the line [m]; NaN: locate the car first
     e_int: np.ndarray  # the lateral error's clamped integral
+
+
+class Specialised:
+    """A compiled kernel called without dispatch, for the argument types of its first call.
+
+    A numba dispatcher types every argument at every call, and a named tuple costs it ~5 µs (an
+    array a fraction of that): for one car, more than the control law itself. The first call
+    compiles (or loads) the kernel for its arguments' types; later calls go to that entry point
+    when the state (the one argument from outside the driver) is a C-ordered float64 matrix, as
+    the simulator's is, and through the dispatcher otherwise. Under NUMBA_DISABLE_JIT: the function.
+    """
+
+    def __init__(self, kernel) -> None:
+        self.kernel = kernel
+        self._entry = None
+
+    def __call__(self, state, *args):
+        if not (state.dtype == np.float64 and state.ndim == 2 and state.flags.c_contiguous):
+            return self.kernel(state, *args)
+        if self._entry is None:
+            kernel = self.kernel
+            if not hasattr(kernel, "overloads"):  # NUMBA_DISABLE_JIT: a plain function
+                self._entry = kernel
+            else:
+                sig = tuple(typeof(a) for a in (state, *args))
+                kernel.compile(sig)
+                self._entry = kernel.overloads[sig].entry_point
+        return self._entry(state, *args)
 
 
 def kernel_line(line) -> Line:

@@ -204,6 +204,7 @@ class BaselineDriver:
         self._t_prev = None
         self._dt = 0.02
         self._mem = K.Memory(self._s_line, self._e_int)
+        self._act = K.Specialised(K.act_batch)
 
     def act(self, obs: Observation) -> FloatArray:
         """Inputs (B, 3) for every car; the returned buffer is reused at the next call."""
@@ -215,7 +216,7 @@ class BaselineDriver:
         else:
             self._dt = t - tp
         self._t_prev = t
-        K.act_batch(
+        self._act(
             state, self._dt, self._cols, self._line, self.maps.kernel, self._profile, self._gains, self._mem, self._out
         )
         return self._out

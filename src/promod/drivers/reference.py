@@ -15,7 +15,7 @@ from scipy.signal import find_peaks
 
 from promod._types import FloatArray
 from promod.drivers import _reference_kernels as K
-from promod.drivers._kernels import kernel_line
+from promod.drivers._kernels import Specialised, kernel_line
 from promod.drivers.baseline import identify_car
 from promod.drivers.personas import Persona, get_persona
 from promod.errors import ConfigError
@@ -539,6 +539,7 @@ class ReferenceDriver:
         self._t_prev = None
         self._set_dt(0.01)  # until the second call measures the control period
         self._corners = K.Corners(self._dom, self._geo, self._par)
+        self._act = Specialised(K.act_batch)
         self._aim = np.full((batch, 3), np.nan)
         self._aim_log: list[tuple[float, FloatArray, FloatArray]] = []
         self._kick = np.zeros(batch)
@@ -605,8 +606,8 @@ class ReferenceDriver:
             self._refill_noise()
         noise = self._noise[self._k_noise]
         self._k_noise += 1
-        K.act_batch(obs.state, self._dt, self._cols, self._line, self.maps.kernel, self._v_ref, self._env,
-                    self._corners, self._gains, noise, self._mem, self._out, self._aim)  # fmt: skip
+        self._act(obs.state, self._dt, self._cols, self._line, self.maps.kernel, self._v_ref, self._env,
+                  self._corners, self._gains, noise, self._mem, self._out, self._aim)  # fmt: skip
         if self.record_aims:
             self._aim_log.append((float(t), self._aim.copy(), self._out.copy()))
         # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)
