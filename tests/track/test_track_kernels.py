@@ -20,10 +20,14 @@ rng = np.random.default_rng(5)
 s, n = rng.uniform(0, c.length, 50), rng.uniform(-5, 5, 50)
 x, y, psi = c.to_cartesian(s, n)
 s2, n2 = c.to_frenet(x, y)
+px, py, _ = c.to_cartesian(np.linspace(-20.0, 60.0, 200), 3.0)  # a path across s = 0
+sp, np_ = c.to_frenet(px, py)
+sh, nh = c.to_frenet(x, y, s_hint=s + 50.0)  # hints beyond the window: its nearest point
 t = np.linspace(0, 4 * np.pi, 300, endpoint=False)
 r = 100 + 20 * np.sin(1.5 * t)
 pairs = polyline_crossings(np.column_stack([r * np.cos(t), r * np.sin(t)]))
-print(json.dumps({"x": x.tolist(), "s2": s2.tolist(), "n2": n2.tolist(),
+print(json.dumps({"x": x.tolist(), "s2": s2.tolist(), "n2": n2.tolist(), "sp": sp.tolist(),
+                  "np": np_.tolist(), "sh": sh.tolist(), "nh": nh.tolist(),
                   "w": c.w_left.tolist(), "pairs": sorted(map(sorted, pairs.tolist()))}))
 """
 
@@ -36,7 +40,7 @@ def _run(env_extra):
 
 def test_kernels_run_without_jit():
     jit, plain = _run({}), _run({"NUMBA_DISABLE_JIT": "1"})
-    for key in ("x", "s2", "n2", "w"):
+    for key in ("x", "s2", "n2", "sp", "np", "sh", "nh", "w"):
         np.testing.assert_allclose(plain[key], jit[key], rtol=0, atol=1e-9)
     assert plain["pairs"] == jit["pairs"] and len(jit["pairs"]) == 3
 
