@@ -6,7 +6,6 @@ the figures come as a table. Errors a user can cause are one line on stderr and 
 
 from __future__ import annotations
 
-import json
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,10 +14,42 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 from rich.table import Table
+from typer.core import TyperGroup
 
-from promod.errors import PromodError
+try:  # typer ≥ 0.23 vendors click
+    from typer._click import exceptions as _click_errors
+except ImportError:  # pragma: no cover - typer on click
+    from click import exceptions as _click_errors
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0])
+from promod._io import dumps_json, terminate_as_interrupt
+from promod.errors import ConfigError, PromodError
+
+
+class _PromodGroup(TyperGroup):
+    """The top command: SIGTERM runs the same cleanup as Ctrl-C, and an option error (bad value,
+    missing or unknown option) is one line ``promod: error: ...`` on stderr, exit code 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            with terminate_as_interrupt():
+                code = super().main(args, prog_name, complete_var, False, **extra)
+        except _click_errors.NoArgsIsHelpError as exc:
+            exc.show()  # the help text, as promod with no command has always printed
+            sys.exit(exc.exit_code)
+        except _click_errors.ClickException as exc:
+            where = exc.ctx.command_path if getattr(exc, "ctx", None) else "promod"
+            message = " ".join(exc.format_message().split())
+            sys.stderr.write(f"promod: error: {message} (see '{where} --help')\n")
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            sys.stderr.write("promod: aborted\n")
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0], cls=_PromodGroup)
 track_app = typer.Typer(no_args_is_help=True, help="Circuits: the built-in library and CSV files.")
 vehicle_app = typer.Typer(no_args_is_help=True, help="Vehicle presets and their envelope.")
 demos_app = typer.Typer(no_args_is_help=True, help="Demonstration datasets: import and inspect.")
@@ -33,7 +64,20 @@ _err = Console(stderr=True)
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON document instead of a table.")]
 PresetOpt = Annotated[str, typer.Option(help="Vehicle preset name.")]
-SeedOpt = Annotated[int, typer.Option(help="Seed of the run's random generator.")]
+SeedOpt = Annotated[int, typer.Option(min=0, help="Seed of the run's random generator.")]
+
+# library wording → the flag a CLI user has (library messages name library arguments)
+_FLAG_WORDS = {
+    "pass overwrite=True": "pass --overwrite",
+    "; lower the margin": "; the command keeps the lines' default margin to each edge: use a wider circuit "
+    "(the library's margin= argument goes lower)",
+}
+
+
+def _as_cli_message(text: str) -> str:
+    for lib, flag in _FLAG_WORDS.items():
+        text = text.replace(lib, flag)
+    return " ".join(text.split())  # one line, always
 
 
 @contextmanager
@@ -42,7 +86,7 @@ def _user_errors():
     try:
         yield
     except PromodError as exc:
-        _err.print(f"promod: error: {exc}", markup=False, highlight=False, soft_wrap=True)
+        _err.print(f"promod: error: {_as_cli_message(str(exc))}", markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
 
 
@@ -56,7 +100,7 @@ def _progress(as_json: bool):
 
 def _emit(data: Any, as_json: bool, title: str = "") -> None:
     if as_json:
-        sys.stdout.write(json.dumps(data, indent=2) + "\n")
+        sys.stdout.write(dumps_json(data, indent=2) + "\n")  # strict: NaN is null
         return
     _out.print(_as_table(data, title))
 
@@ -144,10 +188,12 @@ def demos_generate(
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
     built-in circuits)."""
     from promod.drivers.personas import persona_names
+    from promod.data.store import check_target
     from promod.workflows.record_demos import generate_demonstrations
     from promod.track import builtin_names
 
     with _user_errors(), _progress(as_json) as bar:
+        check_target(out, overwrite)  # refuse before any simulation
         task = bar.add_task("demonstrations", total=1.0)
         result = generate_demonstrations(
             out,
@@ -162,6 +208,16 @@ def demos_generate(
 
 def _names(csv: str) -> list[str]:
     return [x.strip() for x in csv.split(",") if x.strip()]
+
+
+MAX_DRIVE_LAPS = 1000  # one run keeps every lap's trace in memory: about 1.5 MB a lap at 50 Hz
+
+
+def _check_drive_size(laps: int, batch: int) -> None:
+    if laps * batch > MAX_DRIVE_LAPS:
+        raise ConfigError(f"--laps {laps} × --batch {batch} = {laps * batch} laps is more than the {MAX_DRIVE_LAPS} "
+                          f"one run keeps in memory (about 1.5 MB of trace a lap); drive at most {MAX_DRIVE_LAPS} "
+                          "laps a run and run several")  # fmt: skip
 
 
 @demos_app.command("dagger")
@@ -182,10 +238,12 @@ def demos_dagger(
     """Record DAgger laps: a trained model drives, its reference driver's commands in the
     states it reaches are the labels (add them to training with a second --demos)."""
     from promod.data import Dataset
+    from promod.data.store import check_target
     from promod.workflows.dagger import generate_dagger
     from promod.model.library import resolve_model
 
     with _user_errors(), _progress(as_json) as bar:
+        check_target(out, overwrite)  # refuse before any simulation
         task = bar.add_task("DAgger laps", total=1.0)
         result = generate_dagger(
             out, model=resolve_model(model or None), demos=demos,
@@ -219,9 +277,11 @@ def demos_import(
 ) -> None:
     """Import a real telemetry log into a demonstration dataset."""
     from promod.data import import_log
+    from promod.data.store import check_target
     from promod.track import load_track
 
     with _user_errors():
+        check_target(out, overwrite)  # refuse before reading the log
         circuit = load_track(track) if track else None
         result = import_log(file, mapping, out, track=circuit, overwrite=overwrite)
         _emit(result, as_json, f"imported {file.name}")
@@ -267,7 +327,8 @@ def drive(
     laps: Annotated[int, typer.Option(min=1, help="Laps per car.")] = 3,
     batch: Annotated[int, typer.Option(min=1, help="Cars driven at once.")] = 1,
     preset: PresetOpt = "av21",
-    seed: SeedOpt = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the run's random generator ("
+                                      "the baseline driver is deterministic: the seed changes nothing there).")] = 0,
     vehicle_fmu: Annotated[Path | None, typer.Option(
         help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping).")] = None,
     fmu_mapping: Annotated[Path | None, typer.Option(
@@ -286,6 +347,7 @@ def drive(
     from promod.vehicle import load_preset
 
     with _user_errors():
+        _check_drive_size(laps, batch)
         if driver == "promod" and (target is None or (target / "generalization.json").is_file()):
             from promod.workflows.promod_drive import drive_promod
 
@@ -337,15 +399,17 @@ def train(
     config: Annotated[Path | None, typer.Option(help="TOML with PolicyConfig fields.")] = None,
     max_epochs: Annotated[int | None, typer.Option(min=1, help="Epoch limit.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Training time limit [s].")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the split, weights and windows.")] = None,
+    seed: Annotated[int | None, typer.Option(min=0, help="Seed of the split, weights and windows.")] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing bundle.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Train a driver's ProMoD policy on demonstrations (resumes an interrupted run)."""
+    from promod.model.bundle import check_bundle_target
     from promod.model.policy import PolicyConfig
     from promod.workflows.training import train_driver
 
     with _user_errors():
+        check_bundle_target(out, overwrite)  # refuse before any training
         cfg = PolicyConfig.from_toml(config) if config is not None else PolicyConfig()
         limits = {k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit), ("seed", seed))
                   if v is not None}  # fmt: skip

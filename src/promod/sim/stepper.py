@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from promod._types import FloatArray
+from promod.errors import ConfigError
 from promod.sim import _kernels as K
 from promod.sim.driver import Observation
 from promod.sim.results import Failure
@@ -41,9 +42,9 @@ class Stepper:
                  control_hz: float = 100.0, off_track_margin: float = 1.0,
                  criteria: FailureCriteria | None = None) -> None:  # fmt: skip
         if batch < 1 or laps < 1:
-            raise ValueError(f"batch and laps must be ≥ 1, got batch={batch}, laps={laps}")
+            raise ConfigError(f"batch and laps must be ≥ 1, got batch={batch}, laps={laps}")
         if not (np.isfinite(off_track_margin) and off_track_margin >= 0.0):
-            raise ValueError(f"off_track_margin must be ≥ 0 m, got {off_track_margin}")
+            raise ConfigError(f"off_track_margin must be ≥ 0 m, got {off_track_margin}")
         criteria = criteria or FailureCriteria()
         self.model, self.circuit, self.batch, self.laps = model, circuit, int(batch), int(laps)
         self._idx = _state_index(model)
@@ -62,7 +63,8 @@ class Stepper:
         """Start from `state` (B, n_state) at t = 0; the first observation."""
         state = np.asarray(state, dtype=float)
         if state.shape != (self.batch, len(self.model.state_fields)):
-            raise ValueError(f"state must have shape ({self.batch}, {len(self.model.state_fields)}), got {state.shape}")
+            n_state = len(self.model.state_fields)
+            raise ConfigError(f"state must have shape ({self.batch}, {n_state}), got {state.shape}")
         b, c = self.batch, self.circuit
         self.state = np.ascontiguousarray(state.copy())
         self._new = np.empty_like(self.state)
