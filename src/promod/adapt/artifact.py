@@ -1,18 +1,8 @@
-"""The adapted target as an artifact: a directory `promod drive --target`, `promod evaluate
---target` and `promod adapt --target` read, and that adaptation resumes from.
+"""The adapted target as an artifact directory, read by `--target` of drive, evaluate and adapt.
 
-Layout (written to a hidden temporary directory beside it and renamed into place, so an
-interrupted run leaves the previous artifact or the new one, never half of one):
-
-    manifest.json         kind "promod.adaptation", version, track, model, preset, start, seed
-    target.npz            the adapted target to drive: that of the last completed lap (else the
-                          latest, when no lap completed yet); `TargetTrajectory.save`
-    next.npz              the target the next iteration drives (adaptation resumes from it)
-    prior.npz             the start target after processVariance (corridor, "before" pictures)
-    before_scaling.npz    only while the last lap's speed scaling awaits the next lap's verdict
-    log.json              every iteration: lap result, failure kind and place, lap time, what
-                          was conditioned where with which observation and variance; the state
-    history.npz           per iteration the driven trace and the mean target driven (report)
+It is written to a hidden temporary directory beside it and renamed into place, so an
+interrupted run leaves the previous artifact or the new one, never half of one; its files are
+listed at `save_adaptation`.
 """
 
 from __future__ import annotations
@@ -65,6 +55,18 @@ def _json(data: Any) -> str:
 def save_adaptation(path: str | os.PathLike[str], state: AdaptState, *, manifest: dict[str, Any],
                     config: AdaptConfig, time_s: float = 0.0) -> Path:  # fmt: skip
     """Write the adaptation `state` as an artifact directory at `path` (atomically).
+
+    Files::
+
+        manifest.json       kind "promod.adaptation", version, track, model, preset, start, seed
+        target.npz          the result to drive (`AdaptState.best`; the latest target while no lap
+                            completed), `TargetTrajectory.save`
+        next.npz            the target the next iteration drives (adaptation resumes from it)
+        prior.npz           the start target after processVariance (corridor, "before" pictures)
+        before_scaling.npz  while the last lap's changes await the next lap's verdict
+        log.json            every iteration: lap result, failure kind and place, lap time, what
+                            was conditioned where with which observation and variance; the state
+        history.npz         per iteration the driven trace and the mean target driven (report)
 
     Parameters
     ----------

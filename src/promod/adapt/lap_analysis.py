@@ -1,12 +1,8 @@
 """isCompleted, analyseDL, slipCheck and checkInEnvelope: what went wrong on a driven lap.
 
-A lap is judged against the permissible corridor: the band of the driving lines the target
-was built from (the prior distribution's ±2σ, a stand-in for "the envelope of all
-demonstrations", also available for a generalized target) inside the track borders less the
-car's half width. When the car left the track, the line is fixed where the car first strayed
-from that corridor before the apex (the turn-in, the phase drivers name as the most important);
-the target is moved the other way by as much as the car strayed, so that ProMoD, following
-it, stays inside. Extreme slip before the failure says the corner was too fast for any line.
+A lap is judged against the permissible corridor (`corridor_of`): where the car strayed from it
+before the apex, the target line moves the other way; extreme slip before a failure says the
+corner was too fast for any line.
 """
 
 from __future__ import annotations
@@ -78,7 +74,11 @@ class Corridor:
 
 def corridor_of(prior: TargetTrajectory, circuit: Circuit) -> Corridor:
     """The permissible corridor of a prior target: its ±`BAND_K`σ band widened to at least
-    `BAND_FLOOR` beyond the mean, inside the borders less `CAR_MARGIN`."""
+    `BAND_FLOOR` beyond the mean, inside the borders less `CAR_MARGIN`.
+
+    The band of the driving lines the target was built from stands in for the paper's "envelope
+    of all demonstrations" (a generalized target has one too); the borders bound it.
+    """
     n_mean, lo, hi = prior.corridor(circuit, k=BAND_K)
     lo = np.minimum(lo, n_mean - BAND_FLOOR)
     hi = np.maximum(hi, n_mean + BAND_FLOOR)

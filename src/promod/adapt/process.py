@@ -1,14 +1,7 @@
 """Algorithm 2, the adaptation process: drive a lap, find what went wrong, condition the target.
 
-Per iteration ProMoD drives one flying lap on the mean of the current target (`simulate`); the
-policy network is never retrained or changed, only the target trajectory it follows. A failed
-lap gives a line observation before the failed corner's apex (`analyse_driving_line`) and,
-when none is found or the car slid (`slip_check`), a lower target speed into that corner
-(`adapt_speed`; each further failure there lowers it more). A completed lap gives line
-observations for smaller corridor excursions (`check_in_envelope`) and more target speed on
-under-used straights (`speed_scaling`); a straight whose scaling made the next lap fail is taken
-back and not scaled again. Every iteration is logged (`IterationLog`), and `AdaptState` holds
-everything adaptation resumes from (`promod.adapt.artifact` writes it).
+The policy network is never retrained or changed, only the target trajectory it follows; every
+iteration is logged (`IterationLog`) and `AdaptState` holds what adaptation resumes from.
 """
 
 from __future__ import annotations
@@ -293,6 +286,15 @@ def adapt(
     sample_fn: Callable[[TargetTrajectory, int, np.random.Generator], list[LapResult]] | None = None,
 ) -> AdaptState:
     """Run `iterations` more iterations of Algorithm 2 on `state` (changed in place, returned).
+
+    Per iteration ProMoD drives one flying lap on the mean of the current target (`simulate`). A
+    failed lap gives a line observation before the failed corner's apex (`analyse_driving_line`)
+    and, when none is found or the car slid (`slip_check`), a lower target speed into that corner
+    (`adapt_speed`; each further failure there lowers it more). A completed lap is followed by
+    `config.samples` laps on sampled lines, whose failures are treated alike; when all complete,
+    smaller corridor excursions become line observations (`check_in_envelope`) and under-used
+    straights get more target speed (`speed_scaling`). What a completed lap led to is taken back
+    when the next lap fails at those corners or after those straights.
 
     Parameters
     ----------

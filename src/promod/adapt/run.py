@@ -1,11 +1,6 @@
-"""One adaptation run as `promod adapt` starts it: where the target comes from, the loop, the
-artifact.
+"""One adaptation run as `promod adapt` starts it, and ProMoD laps on a saved target.
 
-Three starts: a saved target or a previous adaptation (`target`: resumed where it ended), the
-reference driver's demonstrations on a known circuit (`demos`: the target fitted on them, e.g.
-with the original car while a changed car drives), or neither: the circuit is new and the
-target comes from track generalization (Algorithm 1, `promod.generalize`) with the model's
-corner experience. The reference driver's laps with the car driven are never an input.
+The reference driver's laps with the car driven are never an input (`start_target`).
 """
 
 from __future__ import annotations
@@ -47,7 +42,12 @@ def generalized_target(circuit: Circuit, model: str | os.PathLike[str], params: 
 def start_target(circuit: Circuit, model: str | os.PathLike[str], params: VehicleParams, *, driver: str,
                  target: str | os.PathLike[str] | None = None, demos: str | os.PathLike[str] | None = None,
                  rng: np.random.Generator) -> tuple[TargetTrajectory, dict[str, Any]]:  # fmt: skip
-    """The target an adaptation starts from, and how it was got (for the manifest)."""
+    """The target an adaptation starts from, and how it was got (for the manifest).
+
+    A saved target (`target`); the target fitted on the model's driver's demonstrations on a
+    known circuit (`demos`, e.g. with the original car while a changed car drives); or, with
+    neither, track generalization (Algorithm 1) with the model's corner experience.
+    """
     if target is not None and demos is not None:
         raise ConfigError("pass either --target or --demos, not both")
     if target is not None:

@@ -1,12 +1,7 @@
-"""adaptSpeed and speedScaling: the target speed profile lowered before a failure, raised on
-straights the driver did not use in full.
+"""adaptSpeed and speedScaling: target speed lowered before a failure, raised on straights.
 
-Both change the step time dt of the target ProMP over a window by a smooth factor profile f(s)
-(dt* = dt / f: f < 1 slower, f > 1 faster) observed at control points one basis spacing apart,
-so the profile's shape is kept: the peak before a corner and the corner's minimum move down
-together, the braking point moves earlier. The line (x, y) is observed at the same points where
-it is, because the demonstrations correlate line and speed and a speed change alone would drag
-the line along.
+Both observe the step time dt over a window at control points one basis spacing apart, with a
+smooth factor profile, so the profile keeps its shape (see `factor_profile`, `adapt_speed`).
 """
 
 from __future__ import annotations
@@ -44,7 +39,13 @@ LIFT_M = 50.0
 
 
 def factor_profile(offset: FloatArray, total: float, ramp_in: float, ramp_out: float, factor: float) -> FloatArray:
-    """f over a window of `total` m: 1 at both ends, `factor` in between, raised-cosine ramps."""
+    """f over a window of `total` m: 1 at both ends, `factor` in between, raised-cosine ramps.
+
+    dt* = dt / f (f < 1 slower, f > 1 faster): the peak before a corner and the corner's minimum
+    move together, so the braking point moves earlier and the profile keeps its shape. The line
+    (x, y) is observed where it is at the same points, because the demonstrations correlate line
+    and speed and a speed change alone would drag the line along.
+    """
     a = np.clip(offset / max(ramp_in, 1e-9), 0.0, 1.0)  # ≤ 0 before the window: f = 1
     b = np.clip((total - offset) / max(ramp_out, 1e-9), 0.0, 1.0)
     w = np.minimum(0.5 - 0.5 * np.cos(np.pi * a), 0.5 - 0.5 * np.cos(np.pi * b))

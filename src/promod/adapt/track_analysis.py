@@ -1,10 +1,7 @@
 """calcMeanTrajectory and analyseTrack: the mean target line and where its corners are.
 
-Algorithm 2 reasons about a failed lap in terms of the track's features: which corner the car
-left the track in, where that corner's braking zone began, where its apex and exit are, and
-which straights follow it. They come from the mean target trajectory (not the reference line):
-its speed profile dips at every corner, and its curvature says where the corner begins and
-ends. s is the reference-line distance, periodic at the lap length; n > 0 left.
+Algorithm 2 reasons in corners (braking point, entry, apex, exit) and straights, found on the
+mean target (its speed dips at every corner), not on the reference line.
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
 """Local conditioning of the target trajectory: processVariance and cond (Algorithm 2).
 
-Conditioning the ProMP with its raw weight covariance moves distant corners too: the handful
-of demonstrations correlates weights across the whole lap (Löckel et al., Fig. 8 (a)). The
-covariance is masked once with a PSD taper F_k (`promod.promp.taper`), so that an observation
-at one corner reaches at most k metres (plus a basis width) along the lap, and every
-observation of the adaptation is then applied one after the other (`cond`).
+The raw covariance of a few demonstrations correlates weights across the whole lap; masked
+once with a PSD taper F_k, an observation at one corner reaches only k metres along the lap.
 """
 
 from __future__ import annotations

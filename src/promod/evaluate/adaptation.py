@@ -1,11 +1,8 @@
-"""The feature-adaptation report: what `promod adapt --report` shows, from adaptation artifacts.
+"""The feature-adaptation report (`promod adapt --report`), from adaptation artifacts alone.
 
-Pictures of the paper's evaluation (Löckel et al., "Feature Adaptation"): the prior and the
-posterior target line at an adapted corner with the paths driven before and after (Fig. 11);
-target speed, speed, actions and balance over that corner before and after (Fig. 12); the
-throttle on straights before and after speed scaling; the adaptation's progress per iteration,
-distance covered and lap time (Fig. 13). Everything comes from the artifacts (their log and
-history), so a report can be written again without driving.
+The paper's pictures: prior and posterior line at an adapted corner with the driven paths
+(Fig. 11), speed, actions and balance there (Fig. 12), throttle before and after speed scaling,
+and the progress per iteration (Fig. 13).
 """
 
 from __future__ import annotations
@@ -267,9 +264,10 @@ def write_adaptation_report(report: str | Path, artifacts: Sequence[str | Path],
         label = f"{man['track']} ({man.get('preset', '?')}, start: {man.get('start', {}).get('kind', '?')})"
         runs.append((label, log, circuit.length))
         s = log["summary"]
-        rows.append([man["track"], man.get("preset", "?"), man.get("start", {}).get("kind", "?"), len(log["iterations"]),
-                     "–" if s["first_complete_iteration"] is None else s["first_complete_iteration"],
-                     s["final_lap_time_s"] or "–", "–" if s["scaling_gain_s"] is None else s["scaling_gain_s"]])  # fmt: skip
+        first, gain = s["first_complete_iteration"], s["scaling_gain_s"]
+        rows.append([man["track"], man.get("preset", "?"), man.get("start", {}).get("kind", "?"),
+                     len(log["iterations"]), "–" if first is None else first, s["final_lap_time_s"] or "–",
+                     "–" if gain is None else gain])  # fmt: skip
     rep.paragraph("Each iteration ProMoD drives one lap on the mean of the current target; the policy is never "
                   "changed. After a failure the target line moves back into the corridor before the apex and the "
                   "target speed drops into the corner; after a completed lap smaller corridor excursions are "
