@@ -25,6 +25,8 @@ table { border-collapse: collapse; margin: 0.8em 0; }
 td, th { border: 1px solid #ccc; padding: 0.25em 0.7em; text-align: right; }
 th { background: #f3f3f3; } td:first-child, th:first-child { text-align: left; }
 img { max-width: 100%; } p.note { color: #555; }
+figure { margin: 1em 0 1.6em 0; } figcaption, p.caption { color: #333; font-size: 0.92em; margin-top: 0.3em;
+  border-left: 3px solid #b33; padding-left: 0.6em; }
 """
 
 
@@ -49,11 +51,20 @@ class Report:
         )
         self._parts.append(f"<table><tr>{head}</tr>{body}</table>")
 
-    def figure(self, fig: Figure, *, alt: str, dpi: int = 110) -> None:
+    def figure(self, fig: Figure, *, alt: str, dpi: int = 110, caption: str | None = None) -> None:
+        """The figure as an embedded PNG; `caption` says what to look at (below the image)."""
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         data = base64.b64encode(buf.getvalue()).decode("ascii")
-        self._parts.append(f"<img alt='{html.escape(alt)}' src='data:image/png;base64,{data}'>")
+        img = f"<img alt='{html.escape(alt)}' src='data:image/png;base64,{data}'>"
+        if caption is None:
+            self._parts.append(img)
+        else:
+            self._parts.append(f"<figure>{img}<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    def caption(self, text: str) -> None:
+        """A caption for the figure just added (what to look at in it)."""
+        self._parts.append(f"<p class='caption'>{html.escape(text)}</p>")
 
     def to_html(self) -> str:
         title = html.escape(self.title)
