@@ -99,16 +99,19 @@ def test_drive_contract():
     assert all(lap["completed"] for lap in res["laps"])
 
 
+@pytest.mark.slow
 def test_demo_writes_report_and_summary(tmp_path):
     out = tmp_path / "demo"
-    res = runner.invoke(app, ["demo", "--out", str(out), "--laps", "2"])
+    res = runner.invoke(app, ["demo", "--out", str(out), "--track", "ostravel", "--laps", "2", "--iterations", "2",
+                              "--json"])  # fmt: skip
     assert res.exit_code == 0, res.output
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["inputs"]["laps"] == 2 and len(summary["laps"]) == 2
-    assert all(lap["completed"] for lap in summary["laps"])
-    assert summary["reference_driver"]["laps"]  # a virtual professional's laps are shown too
+    assert json.loads(res.stdout)["story"] == summary["story"]
+    assert summary["story"]["track"] == "ostravel" and summary["story"]["in_training"] is False
+    assert summary["inputs"]["final_laps"] == 2 and len(summary["promod_final"]["laps_detail"]) == 2
+    assert summary["reference_driver"]["laps_detail"]  # the yardstick's laps
     html = (out / "report.html").read_text()
-    assert html.count("<img") >= 5 and "track map" in html and "driving lines per corner" in html
+    assert html.count("<img") >= 8 and "delta time over distance" in html and "Appendix" in html
 
 
 # ---- sealed boundaries: option errors, limits, refusals before work, strict JSON ------------

@@ -490,20 +490,32 @@ def demo(
     out: Annotated[Path, typer.Option(help="Directory for report.html and summary.json.")] = Path(
         "demo_out"
     ),
-    track: Annotated[str, typer.Option(help="Built-in circuit name or CSV path.")] = "",
+    track: Annotated[str, typer.Option(help="Built-in circuit name or CSV path (default: one the shipped "
+                                       "model never trained on).")] = "",
     preset: PresetOpt = "av21",
-    laps: Annotated[int, typer.Option(min=1, help="Laps to drive.")] = 3,
+    laps: Annotated[int, typer.Option(min=1, max=64, help="ProMoD's final laps (and as many before adaptation).")] = 12,
+    iterations: Annotated[int, typer.Option(min=1, help="Most adaptation iterations.")] = 10,
     seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
 ) -> None:
-    """The main job: racing line, lap-time estimate and laps driven, as an HTML report."""
+    """The main job: ProMoD meets a circuit it has never seen (shipped model), predicts its line,
+    warms up, adapts lap by lap and races against the reference driver; an HTML report."""
     from promod.workflows.demo import run_demo
 
     with _user_errors():
-        summary = run_demo(out, track=track or None, preset=preset, laps=laps, seed=seed,
-                           console=_err)
-        _out.print(f"report: {out / 'report.html'}")
-        _out.print(f"summary: {out / 'summary.json'}  (lap times: "
-                   f"{', '.join(f'{t:.3f} s' for t in summary['lap_times_s'] if t == t)})")
+        summary = run_demo(out, track=track or None, preset=preset, laps=laps, iterations=iterations, seed=seed,
+                           console=_err, quiet=as_json)  # fmt: skip
+    if as_json:
+        _emit(summary, True)
+        return
+    st = summary["story"]
+    ratio = st["final_lap_time_ratio"]
+    _out.print(f"report: {out / 'report.html'}")
+    _out.print(f"summary: {out / 'summary.json'}")
+    _out.print(f"{st['track']} ({'in' if st['in_training'] else 'not in'} training): {st['warmup_laps']} warm-up laps, "
+               f"first complete adaptation iteration {st['first_complete_iteration']}, final laps completed "
+               f"{st['final_completed_pct']:.0f} %, median / reference median "
+               f"{'–' if ratio is None else f'{ratio:.4f}'}")  # fmt: skip
 
 
 # --------------------------------------------------------------- track generalization (Algorithm 1)
