@@ -12,7 +12,7 @@ LAYERS = {
     "track": 1, "vehicle": 1,
     "lines": 2, "lapsim": 2,
     "data": 3, "promp": 4, "model": 5, "sim": 6, "drivers": 7,
-    "generalize": 8, "adapt": 8, "evaluate": 9, "gym": 9, "workflows": 10, "cli": 11,
+    "generalize": 8, "adapt": 8, "evaluate": 9, "gym": 9, "workflows": 10, "sweep": 10, "cli": 11,
 }
 
 

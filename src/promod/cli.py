@@ -681,5 +681,40 @@ def target_check_cmd(
         _emit(res, as_json, f"target check on {res['track']}")
 
 
+@app.command()
+def sweep(
+    setups: Annotated[Path, typer.Option(help="TOML of setups: a base preset plus overrides, and/or a grid.")],
+    out: Annotated[Path, typer.Option(help="Sweep directory (results.parquet, plots); a rerun resumes it.")],
+    track: Annotated[str, typer.Option(help="Built-in circuit name or TUMFTM CSV path.")],
+    model: Annotated[str, typer.Option(help="ProMoD model: bundle, ensemble or shipped name.")] = "",
+    laps: Annotated[int, typer.Option(min=1, help="Laps driven per setup.")] = 5,
+    adapt: Annotated[int, typer.Option(min=0, help="Feature-adaptation iterations per setup first.")] = 0,
+    demos: Annotated[Path | None, typer.Option(
+        help="Demonstrations on the track for the target (default: generalize the track).")] = None,
+    target: Annotated[Path | None, typer.Option(
+        help="A stored target instead (.npz, `promod adapt` or `promod generalize` directory).")] = None,
+    address: Annotated[str | None, typer.Option(
+        help="Ray cluster address (auto, HOST:PORT, ray://HOST:10001); default: a local process pool.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        min=0, help="Pool processes (default: CPU count; 0: this process); with Ray, tasks in flight.")] = None,
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Drive every setup with ProMoD (on a pool or a Ray cluster) and plot lap time against setup."""
+    from promod.sweep import load_setups, run_sweep, sweep_tasks
+
+    with _user_errors(), _progress(as_json) as bar:
+        spec = load_setups(setups)
+        tasks = sweep_tasks(spec, model=model or None, track=track, laps=laps, adapt=adapt, seed=seed, demos=demos,
+                            target=target)  # fmt: skip
+        task = bar.add_task("setups", total=len(tasks))
+        result = run_sweep(tasks, out, swept=spec.swept, address=address, workers=workers,
+                           progress=lambda k, n: bar.update(task, completed=k, total=n))  # fmt: skip
+    if as_json:
+        _emit(result, True)
+    else:
+        _emit(result["ranking"], False, f"setups on {track} ({result['run']} run, {result['skipped']} skipped)")
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
