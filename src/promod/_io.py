@@ -269,9 +269,7 @@ def dumps_json(data: Any, **kw: Any) -> str:
 # -------------------------------------------------------------------------------- TOML files
 
 
-def read_toml(
-    path: str | os.PathLike[str], *, what: str = "config", error: type[PromodError] = ConfigError
-) -> dict:
+def read_toml(path: str | os.PathLike[str], *, what: str = "config", error: type[PromodError] = ConfigError) -> dict:
     """The TOML file at `path` as a dict; `error` naming the file for an unreadable or bad file."""
     path = Path(path)
     try:

@@ -55,8 +55,7 @@ DAMAGE = {
 
 @pytest.fixture(params=list(DAMAGE))
 def damaged(request, tmp_path):
-    path = write_dataset(tmp_path / "ds", [make_lap(1), make_lap(2), make_lap(1, driver="bob")],
-                         {"seeds": []})
+    path = write_dataset(tmp_path / "ds", [make_lap(1), make_lap(2), make_lap(1, driver="bob")], {"seeds": []})
     damage, match = DAMAGE[request.param]
     damage(path / "driver=bob" / "track=circle" / "part-0.parquet")
     return path, match
@@ -84,8 +83,10 @@ def test_demos_info_is_one_line(damaged):
 
 def test_train_is_one_line(damaged, tmp_path):
     path, match = damaged
-    res = runner.invoke(app, ["train", "--demos", str(path), "--driver", "alice",
-                              "--out", str(tmp_path / "bundle"), "--max-epochs", "1"])
+    res = runner.invoke(
+        app,
+        ["train", "--demos", str(path), "--driver", "alice", "--out", str(tmp_path / "bundle"), "--max-epochs", "1"],
+    )
     _one_line_exit_2(res, match)
     assert not (tmp_path / "bundle").exists()
 

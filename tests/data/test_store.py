@@ -55,10 +55,16 @@ def laps(draw) -> list[LapRecord]:
         done = draw(st.booleans())
         out.append(
             LapRecord(
-                session=draw(names), driver=draw(names), track=draw(names), vehicle=draw(names),
-                setup_id=draw(names), lap=k, completed=done,
+                session=draw(names),
+                driver=draw(names),
+                track=draw(names),
+                vehicle=draw(names),
+                setup_id=draw(names),
+                lap=k,
+                completed=done,
                 lap_time=draw(st.floats(1.0, 1e4)) if done else np.nan,
-                track_length=draw(st.one_of(st.floats(1.0, 1e5), st.just(np.nan))), samples=samples,
+                track_length=draw(st.one_of(st.floats(1.0, 1e5), st.just(np.nan))),
+                samples=samples,
             )  # fmt: skip
         )
     return out
@@ -237,7 +243,7 @@ def test_bad_records():
 )
 def test_bad_values(tmp_path, change, match):
     base = make_lap(1)
-    (name, value), = change.items()
+    ((name, value),) = change.items()
     samples = dict(base.samples)
     samples[name] = np.where(np.arange(len(base)) == 5, value, samples[name])
     with pytest.raises(DataError, match=match):

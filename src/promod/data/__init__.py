@@ -1,8 +1,8 @@
 """Demonstration data: the schema, the Parquet store, the simulator adapter and log importers.
 
 A dataset is a directory of hive-partitioned Parquet (driver, track) with a manifest, written
-atomically (`write_dataset`; `fsync_tree` and `replace_dir` publish any artifact directory) and read by selection (`Dataset.open(path).laps(...)`); the schema
-(one row per sample at control rate, SI units) is documented in `SCHEMA.md`.
+atomically (`write_dataset`, through `promod._io`) and read by selection (`Dataset.open(path)
+.laps(...)`); the schema (one row per sample at control rate, SI units) is in `SCHEMA.md`.
 """
 
 from promod._io import fsync_tree, replace_dir

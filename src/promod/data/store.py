@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote, unquote
@@ -25,7 +25,8 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from promod import __version__
-from promod._io import atomic_dir, check_target as _check_target, dumps_json
+from promod._io import atomic_dir, dumps_json
+from promod._io import check_target as _check_target
 from promod.data.records import LapData, LapRecord
 from promod.data.schema import (
     FORMAT_VERSION,
@@ -40,9 +41,7 @@ from promod.errors import DataError
 __all__ = ["MANIFEST_NAME", "Dataset", "check_target", "dataset_info", "write_dataset"]
 
 MANIFEST_NAME = "manifest.json"
-_PARTITIONING = pads.partitioning(
-    pa.schema([("driver", pa.string()), ("track", pa.string())]), flavor="hive"
-)
+_PARTITIONING = pads.partitioning(pa.schema([("driver", pa.string()), ("track", pa.string())]), flavor="hive")
 _COMPUTED = ("format_version", "generator", "created_utc", "drivers", "tracks", "laps")
 _MAX_SEGMENT = 200  # bytes of an encoded partition directory name (file systems allow 255)
 
@@ -153,6 +152,7 @@ class Dataset:
             raise DataError(f"{path}: unreadable dataset: {_first_line(exc)}") from None
         _check_parts(path, mpath, manifest, arrow.files)
         return cls(path, manifest, arrow)
+
     def __repr__(self) -> str:
         return f"Dataset({str(self.path)!r}, drivers={self.drivers}, tracks={self.tracks})"
 
@@ -363,9 +363,7 @@ def _check_laps(table: pa.Table) -> None:
     if bad.size:
         row = table.slice(int(bad[0]), 1).to_pylist()[0]
         key = tuple(row[k] for k in LAP_KEYS)
-        raise DataError(
-            f"lap {key}: t is not strictly increasing at t = {row['t']} s (or duplicate lap)"
-        )
+        raise DataError(f"lap {key}: t is not strictly increasing at t = {row['t']} s (or duplicate lap)")
     for name in ("completed", "lap_time", "track_length"):
         a = table.column(name).to_numpy(zero_copy_only=False)
         differs = (a[1:] != a[:-1]) & ~(_isnan(a[1:]) & _isnan(a[:-1]))
@@ -393,7 +391,7 @@ def _full_manifest(table: pa.Table, manifest: dict[str, Any], path: Path) -> dic
     full.update(
         format_version=FORMAT_VERSION,
         generator={"name": "promod", "version": __version__},
-        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        created_utc=datetime.now(UTC).isoformat(timespec="seconds"),
         drivers=sorted(set(drv)),
         tracks=sorted(set(trk)),
         laps={"total": int(bounds.size), "completed": int(done.sum()), "by_driver_track": by},
