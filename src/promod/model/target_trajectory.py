@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from promod._io import atomic_file, dumps_json
 from promod._types import FloatArray
 from promod.data.records import LapData
 from promod.errors import DataError, ModelError
@@ -338,17 +338,8 @@ class TargetTrajectory:
             "basis": {"length": b.length, "n_basis": b.n_basis, "width": b.width,
                       "periodic": b.periodic},
         }  # fmt: skip
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(
-                    fh, mean=self.promp.mean, cov=self.promp.cov, s=self.s,
-                    meta=np.array(json.dumps(meta)),
-                )  # fmt: skip
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_file(path, "wb") as fh:
+            np.savez(fh, mean=self.promp.mean, cov=self.promp.cov, s=self.s, meta=np.array(dumps_json(meta)))
         return path
 
     @classmethod

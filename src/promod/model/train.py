@@ -12,7 +12,6 @@ import hashlib
 import math
 import os
 import time
-import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from promod._io import atomic_file
 from promod.errors import DataError, ModelError
 from promod.model.policy import PolicyConfig, RecurrentPolicy
 
@@ -436,13 +436,8 @@ def _save_checkpoint(
         "rng": {"seed": config.seed, "note": "windows of epoch e drawn from (seed, 2, e)"},
         **state,
     }
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:12]}")
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "wb") as fh:
+        torch.save(payload, fh)
 
 
 def _resume(
