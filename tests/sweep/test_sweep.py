@@ -83,3 +83,16 @@ def test_cli_sweep_json_and_errors(tmp_path, stored_target):
     p.write_text('[[setups]]\nname = "bad"\nparameters = { brake_bias = 2.0 }\n')
     res = CliRunner().invoke(app, [str(a) for a in args])
     assert res.exit_code == 2 and "setup 'bad'" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_adapt_iterations_run_before_the_laps(tmp_path, setups, stored_target):
+    """--adapt 2: feature adaptation on the setup first (a new key, and the laps drive its target)."""
+    plain = sweep_tasks(setups, model=None, track=TRACK, laps=1, target=stored_target)[:1]
+    adapted = sweep_tasks(setups, model=None, track=TRACK, laps=1, adapt=2, target=stored_target)[:1]
+    assert plain[0].key != adapted[0].key
+    run_sweep(plain, tmp_path / "plain", workers=0, plots=False)
+    run_sweep(adapted, tmp_path / "adapted", workers=0, plots=False)
+    manifest = json.loads((tmp_path / "adapted" / "manifest.json").read_text())
+    assert manifest["adapt"] == 2
+    assert _rows(tmp_path / "plain") != _rows(tmp_path / "adapted")

@@ -200,6 +200,7 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "line_s_per_circuit": statistics.median(line_times["mincurv"]),
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),
         "line_circuits": names,
+        **sweep_figures(quick=quick),
     }
 
 
@@ -271,6 +272,26 @@ def fmu_step_overhead(model: SingleTrack, *, steps: int, repeat: int) -> dict:
     t_native = per_step(model)
     return {"fmu_step_overhead_ratio": t_fmu / t_native, "fmu_us_per_step_b1": t_fmu,
             "native_us_per_step_b1": t_native}  # fmt: skip
+
+
+def sweep_figures(*, quick: bool) -> dict:
+    """`promod sweep` throughput: laps per second with two workers on the local pool and on a
+    local Ray cluster (2 CPUs, started here; left out with --quick, as starting it takes ~20 s),
+    and each engine's speed-up from one to two workers (`sweep.throughput`)."""
+    from promod.sweep.throughput import local_ray_cluster, sweep_throughput
+
+    size = {"setups": 2, "laps": 1} if quick else {"setups": 4, "laps": 2}
+    pool = sweep_throughput(workers=(1, 2), **size)
+    out = {"sweep_laps_per_s_pool": pool["laps_per_s"]["2"], "sweep_speedup_1_to_2_pool": pool["speedup"],
+           "sweep_laps_per_s_ray": None, "sweep_speedup_1_to_2_ray": None}  # fmt: skip
+    if not quick:
+        try:
+            with local_ray_cluster(2) as address:
+                ray = sweep_throughput(workers=(1, 2), address=address, **size)
+            out |= {"sweep_laps_per_s_ray": ray["laps_per_s"]["2"], "sweep_speedup_1_to_2_ray": ray["speedup"]}
+        except (ImportError, RuntimeError):  # no Ray here, or its cluster did not start: no figure
+            pass
+    return out
 
 
 def _shipped_promod(params, steps: int, repeat: int) -> dict | None:

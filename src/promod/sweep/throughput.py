@@ -1,0 +1,144 @@
+"""Sweep throughput: laps per second on a local pool and on a Ray cluster, and the 1→2 speed-up.
+
+Behind `promod bench` (pool; Ray too outside --quick) and `benchmarks/sweep_throughput.py`. The
+sweep is a grid of `setups` downforce levels on halvorsund, `laps` laps each, driven on a stored
+target (the baseline line, no generalization), so the figure is the sweep's own cost: a worker
+fitting nothing but driving. Ray workers are warmed up in the same job first (a Ray job's first
+task on a worker imports promod and torch, ~10 s), pool workers are forked (cheap).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from promod.sweep.engine import run_sweep, sweep_tasks
+from promod.sweep.runner import SetupTask
+from promod.sweep.setups import SetupSpec, SweepSetups
+
+__all__ = ["bench_target", "local_ray_cluster", "sweep_throughput"]
+
+TRACK = "halvorsund"
+
+
+def bench_target(directory: Path, track: str = TRACK) -> Path:
+    """A stored target on `track`: the baseline line with a few sideways shifts, 93 % of its speed."""
+    from promod.gym import baseline_target
+    from promod.model.target_lines import TargetLines
+    from promod.model.target_trajectory import TargetTrajectory
+    from promod.track.library import load_track
+    from promod.vehicle import SingleTrack, load_preset
+
+    circuit = load_track(track)
+    fixed = baseline_target(SingleTrack(load_preset("av21")), circuit)
+    gen = np.random.default_rng(5)
+    shift = gen.normal(0.0, 0.3, (6, 1))
+    _, _, psi = circuit.to_cartesian(fixed.s, np.zeros_like(fixed.s))
+    lines = TargetLines(fixed.s, fixed.length, fixed.x - shift * np.sin(psi), fixed.y + shift * np.cos(psi),
+                        0.93 * fixed.v * (1.0 + 0.01 * gen.normal(size=(6, 1))))  # fmt: skip
+    return TargetTrajectory.fit_lines(lines, circuit, driver="bench").save(Path(directory) / "target.npz")
+
+
+def _tasks(target: Path, setups: int, laps: int, seed: int) -> list[SetupTask]:
+    grid = SweepSetups(tuple(SetupSpec(f"downforce_scale={d:g}", "av21", {"downforce_scale": float(d)})
+                             for d in np.linspace(0.8, 1.2, setups)), ("downforce_scale",))  # fmt: skip
+    return sweep_tasks(grid, model=None, track=TRACK, laps=laps, target=target, seed=seed)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[str]:
+    """A one-node Ray cluster on 127.0.0.1 (`ray start --head --block`, no dashboard) for the block.
+
+    Token authentication stays on (a fresh random token in a temporary file, also given to this
+    process through RAY_AUTH_TOKEN_PATH). The cluster runs in its own process group, ended at the
+    end; `ray stop` is not used, as it would end every Ray cluster on the machine.
+    """
+    ray_bin = shutil.which("ray")
+    if ray_bin is None:
+        raise RuntimeError("the ray command is not on PATH: pip install ray")
+    tmp = Path(tempfile.mkdtemp(prefix="promod-ray-"))
+    token = tmp / "token"
+    token.write_text(secrets.token_hex(32))
+    env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token), RAY_USAGE_STATS_ENABLED="0")
+    address = f"127.0.0.1:{_free_port()}"
+    temp_dir = f"/tmp/promod-ray-{secrets.token_hex(3)}"
+    cmd = [ray_bin, "start", "--head", "--block", f"--port={address.split(':')[1]}", f"--num-cpus={num_cpus}",
+           "--include-dashboard=false", "--node-ip-address=127.0.0.1", "--disable-usage-stats",
+           f"--temp-dir={temp_dir}"]  # fmt: skip
+    old = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + timeout
+        while subprocess.run([ray_bin, "status", "--address", address], env=env, capture_output=True,
+                             timeout=60, check=False).returncode != 0:  # fmt: skip
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"ray start --head did not come up on {address}")
+            time.sleep(2.0)
+        yield address
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=60)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        shutil.rmtree(temp_dir, ignore_errors=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = old
+
+
+def sweep_throughput(*, workers: Sequence[int] = (1, 2), address: str | None = None, setups: int = 4,
+                     laps: int = 2, seed: int = 0) -> dict[str, Any]:  # fmt: skip
+    """Laps per second of one sweep at each worker count, and the speed-up from the first to the last.
+
+    With `address`, on that Ray cluster (tasks in flight = workers), else on the local pool.
+    """
+    tmp = Path(tempfile.mkdtemp(prefix="promod-sweep-bench-"))
+    try:
+        target = bench_target(tmp)
+        tasks = _tasks(target, setups, laps, seed)
+        rates: dict[str, float] = {}
+        ray = None
+        if address is not None:
+            import ray
+
+            ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+        try:
+            for w in workers:
+                if ray is not None:  # warm every worker of this job: one short setup each
+                    warm = _tasks(target, max(w, 2), 1, seed + 1000 + w)
+                    run_sweep(warm, tmp / f"warm{w}", address=address, workers=w, plots=False)
+                res = run_sweep(tasks, tmp / f"run{w}", address=address, workers=w, plots=False)
+                rates[str(w)] = res["laps_driven"] / res["wall_s"]
+        finally:
+            if ray is not None:
+                ray.shutdown()
+        first, last = str(workers[0]), str(workers[-1])
+        return {"engine": "ray" if address else "pool", "setups": setups, "laps_per_setup": laps,
+                "laps_per_s": rates, "speedup": rates[last] / rates[first]}  # fmt: skip
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
