@@ -455,7 +455,8 @@ def evaluate(
     from promod.evaluate.promod_eval import evaluate_model
     from promod.model.library import resolve_model
 
-    with _user_errors():
+    with _user_errors(), _progress(as_json) as bar:
+        bar.add_task(f"evaluating on {tracks}" + (" (held out: generalize, warm up)" if generalize else ""), total=None)
         if generalize:
             from promod.evaluate.generalized import evaluate_generalized
 
@@ -586,7 +587,8 @@ def generalize(
     from promod.vehicle import load_preset
     from promod.workflows.promod_drive import generalize_to_dir
 
-    with _user_errors():
+    with _user_errors(), _progress(as_json) as bar:
+        bar.add_task(f"generalizing {track}: {samples} lines", total=None)
         circuit = load_track(track)
         gen, summary = generalize_to_dir(circuit, load_preset(preset), out, model=model or None, samples=samples,
                                          seed=seed, envelope_fraction=envelope_fraction)  # fmt: skip
