@@ -96,6 +96,24 @@ class _Car:
         self.fmu, self.t, self.last = fmu, 0.0, None
 
 
+def _free_cars(pool: list[_Car]) -> None:
+    for car in pool:
+        if car.fmu is not None:
+            try:
+                car.fmu.terminate()
+                car.fmu.freeInstance()
+            except Exception:  # an instance in error state: nothing more to free
+                pass
+            car.fmu = None
+
+
+def _release(pools: dict[int, list[_Car]], directory: str) -> None:
+    for pool in pools.values():
+        _free_cars(pool)
+    pools.clear()
+    shutil.rmtree(directory, ignore_errors=True)
+
+
 class FmuVehicle:
     """A co-simulation FMU (FMI 2 or 3) as a `VehicleModel`.
 
@@ -166,9 +184,10 @@ class FmuVehicle:
         self._start = [(fields.index(f), ref("start", f, name, ("parameter",))) for f, name in m.start.items()]
         self._params = [(ref("parameters", k, k, ("parameter",)), float(v)) for k, v in m.parameters.items()]
         self._dir = tempfile.mkdtemp(prefix="promod-fmu-")
-        self._finalizer = weakref.finalize(self, shutil.rmtree, self._dir, True)
-        extract(str(self.path), self._dir)
         self._pools: dict[int, list[_Car]] = {}
+        # at close() or garbage collection: free the instances, then the extracted files
+        self._finalizer = weakref.finalize(self, _release, self._pools, self._dir)
+        extract(str(self.path), self._dir)
         self._serial = 0
 
     # -- protocol figures -------------------------------------------------------------------
@@ -209,20 +228,10 @@ class FmuVehicle:
         return pool
 
     def _free(self, pool: list[_Car]) -> None:
-        for car in pool:
-            if car.fmu is not None:
-                try:
-                    car.fmu.terminate()
-                    car.fmu.freeInstance()
-                except Exception:  # an instance in error state: nothing more to free
-                    pass
-                car.fmu = None
+        _free_cars(pool)
 
     def close(self) -> None:
         """Free every FMU instance and the extracted files."""
-        for pool in self._pools.values():
-            self._free(pool)
-        self._pools.clear()
         self._finalizer()
 
     def _set(self, fmu, vrs: list[int], values) -> None:
