@@ -69,7 +69,10 @@ class AdaptConfig:
         distribution ProMoD drives from); a corner where one of them fails is adapted as a
         failure of the mean is, and nothing is sped up while any fails. 0: the mean alone.
     stop_when_settled : bool
-        End early once a completed lap leads to no change (every later lap would be the same).
+        End early once `settle_laps` iterations in a row changed nothing (the mean lap would be
+        the same again; the sampled laps, drawn anew each time, found nothing either: a few
+        such rounds, not one, before a failure rate of a few percent is believed gone).
+    settle_laps : int
     """
 
     bandwidth: float = DEFAULT_BANDWIDTH
@@ -81,6 +84,7 @@ class AdaptConfig:
     envelope_tries: int = 2
     samples: int = 4
     stop_when_settled: bool = True
+    settle_laps: int = 3
 
     def to_json(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -329,6 +333,7 @@ def adapt(
     corridor: Corridor = corridor_of(state.prior, circuit)
     info: TrackInfo = analyse_track(calc_mean_trajectory(state.prior, circuit))  # 𝓘^track
     seeds = rng.spawn(iterations)
+    calm = 0  # consecutive iterations that changed nothing
     for k in range(iterations):
         t0 = time.perf_counter()
         i = len(state.iterations)
@@ -414,7 +419,9 @@ def adapt(
         state.iterations.append(rec)
         if progress is not None:
             progress(i, rec)
-        if config.stop_when_settled and lap.completed and not rec.observations and fail_lap is None:
+        settled = lap.completed and not rec.observations and fail_lap is None and not rec.reverted
+        calm = calm + 1 if settled else 0
+        if config.stop_when_settled and calm >= config.settle_laps:
             break
     return state
 
