@@ -109,7 +109,7 @@ def circuit_from_laps(
     if not laps:
         raise DataError("circuit from laps: no laps given; pass completed laps of one circuit")
     if width_m is not None and not width_m > 0:
-        raise DataError(f"circuit from laps: --width-m must be > 0, got {width_m}")
+        raise DataError(f"circuit from laps: width_m must be > 0 m, got {width_m}")
     paths = [_lap_path(lap) for lap in laps]
     lengths = np.array([p.shape[0] * STEP_M for p in paths])
     ref = paths[int(np.argsort(lengths)[len(lengths) // 2])]  # the median-length lap
