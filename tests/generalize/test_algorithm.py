@@ -92,7 +92,7 @@ def test_reconstruction_is_the_frenet_round_trip_on_the_mean_line(mean_line):
 
 def test_lines_on_the_circuit_grid_keep_their_offset(mean_line, circuit):
     s_grid = TargetTrajectory.grid(float(circuit.length))
-    x, y, n = lines_on_grid(mean_line, np.zeros((1, mean_line.s.size)), s_grid)
+    x, y, n, _ = lines_on_grid(mean_line, np.zeros((1, mean_line.s.size)), s_grid)
     band_n = np.interp(s_grid, circuit.s, mean_line.n, period=circuit.length)
     err = np.abs(n[0] - band_n)  # linear between knots vs. the band's spline: cm in the hairpin
     assert np.median(err) < 1e-3 and err.max() < 0.05

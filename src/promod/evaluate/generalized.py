@@ -28,7 +28,7 @@ from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
-from promod.evaluate.promod_eval import line_offsets
+from promod.evaluate.promod_eval import lap_failures, line_offsets
 from promod.evaluate.report import Report, write_atomic
 from promod.generalize import Experience, Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
@@ -251,7 +251,7 @@ def evaluate_generalized(
         "action_similarity", "laps", "trained_on", "real_time_factor") plus
         "corridor_coverage_pct", "predicted_spread_ratio" (median predicted σ over the
         reference laps' median spread), "warmup_laps", "warmup", "envelope_fraction",
-        "qss_lap_time_s", "generalize_s", "failures" ([{failure, s_m}] of the laps that failed).
+        "qss_lap_time_s", "generalize_s", "failures" (`lap_failures`: [{kind, s_m}]).
     """
     members = load_model(model)
     bundle = members[0]
@@ -307,8 +307,7 @@ def evaluate_generalized(
             "envelope_fraction": gen_final.envelope_fraction,
             "qss_lap_time_s": gen_final.qss_lap_time_s,
             "generalize_s": gen.time_s,
-            "failures": [{"failure": lap.failure.name.lower() if lap.failure is not None else None,
-                          "s_m": _none(lap.failure_s)} for lap in mine_laps if not lap.completed],
+            "failures": lap_failures(mine_laps),
         }  # fmt: skip
         if done:
             mine = _profiles(circuit, done)
@@ -336,7 +335,8 @@ def _box_plot(results: dict[str, Any], shown: dict[str, tuple]) -> Figure:
         data += [ref_times / med, mine / med if mine.size else np.array([np.nan])]
         pos += [3 * k, 3 * k + 1]
         colors += ["tab:gray", "tab:red"]
-    parts = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True, whis=(0, 100))
+    parts = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True, whis=(0, 100),
+                       medianprops={"color": "k", "lw": 2.0})
     for patch, c in zip(parts["boxes"], colors, strict=True):
         patch.set_facecolor(c)
         patch.set_alpha(0.5)
@@ -345,6 +345,19 @@ def _box_plot(results: dict[str, Any], shown: dict[str, tuple]) -> Figure:
     ax.set_ylabel("lap time / reference median")
     ax.set_title("lap times: reference driver (grey), generalized ProMoD (red); whiskers min/max")
     return fig
+
+
+def _two_colours(fig: Figure, n_ref: int) -> None:
+    """Recolour `action_traces`' lines as in the paper's Fig. 9: the reference's laps dark grey,
+    ProMoD's red (its lines come lap by lap in the order given, on every axis)."""
+    for ax in fig.axes:
+        for i, line in enumerate(ax.get_lines()):
+            line.set_color("0.25" if i < n_ref else "tab:red")
+            line.set_alpha(0.7)
+    first = fig.axes[0]
+    handles = [first.get_lines()[0], first.get_lines()[n_ref]] if len(first.get_lines()) > n_ref else []
+    if handles:
+        first.legend(handles, ["reference driver", "generalized ProMoD"], loc="lower right", fontsize=8)
 
 
 def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Path) -> None:
@@ -377,8 +390,9 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
             {"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle, "brake": lap.trace.brake,
              "steer": lap.trace.steer} for lap in pm]  # fmt: skip
         labels = [f"reference lap {lap.lap}" for lap in ref_laps[:5]] + [f"ProMoD {k + 1}" for k in range(len(pm))]
-        figure(action_traces(traces, labels=labels, title=f"{track}: reference and generalized ProMoD"),
-               f"{track}_actions.png", f"actions on {track}")
+        fig = action_traces(traces, labels=labels, title=f"{track}: reference (grey) and generalized ProMoD (red)")
+        _two_colours(fig, len(ref_laps[:5]))
+        figure(fig, f"{track}_actions.png", f"actions on {track}")
         figure(warmup_figure(warm, title=f"{track}: warm-up (kept share {warm.fraction:.3f})"),
                f"{track}_warmup.png", f"warm-up on {track}")
     rep.write(path / "report.html")

@@ -44,6 +44,7 @@ from promod.promp import Basis, ProMP
 from promod.track import Circuit
 
 from promod.generalize.driving_line import DEFAULT_SPACING, RIDGE, MeanLine, build_driving_line
+from promod.generalize.speed import reduced_envelope
 
 __all__ = ["EXPERIENCE_FILE", "Experience", "TrackExperience", "attach_experience", "build_experience",
            "build_promp", "experience_from_dataset", "experience_path", "load_experience"]
@@ -295,7 +296,7 @@ def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, itera
     lo, hi = FRACTION_RANGE
 
     def lap(f: float) -> float:
-        return speed_profile(np.asarray(line.curvature), line.ds, envelope.scaled(f), closed=True).lap_time
+        return speed_profile(np.asarray(line.curvature), line.ds, reduced_envelope(envelope, f), closed=True).lap_time
 
     if lap(hi) >= lap_time_s:
         return hi

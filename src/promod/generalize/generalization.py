@@ -26,14 +26,15 @@ import numpy as np
 from promod._types import FloatArray
 from promod.errors import ModelError
 from promod.lapsim.envelope import Envelope
+from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit
 from promod.vehicle import VehicleParams
 
 from promod.generalize.driving_line import build_driving_line
 from promod.generalize.experience import Experience
-from promod.generalize.reconstruct import dy_promp, lines_on_grid, sample_dy
-from promod.generalize.speed import estimate_speed, vehicle_envelope
+from promod.generalize.reconstruct import dy_promp, lines_on_grid, sample_dy, to_grid
+from promod.generalize.speed import estimate_speed, offset_geometry, reduced_envelope, vehicle_envelope
 from promod.generalize.variance import DEFAULT_STRIDE_M, DEFAULT_WINDOW_M, estimate_variance
 
 __all__ = ["Generalization", "generalize_track"]
@@ -69,6 +70,9 @@ class Generalization:
         Number of windows of EstimateVariance.
     lines_x, lines_y : ndarray, shape (samples, K), m
         The sampled lines at the grid `target.s`.
+    line_kappa, line_step, line_s : ndarray, shape (samples, K_line)
+        Each sampled line's curvature [1/m], arc length to its next point [m] and circuit s [m]
+        at the mean line's grid: what EstimateSpeed needs to give the lines other speeds.
     mean_n : ndarray, shape (K,), m
         The mean line's offset from the reference line at `target.s`.
     driver : str
@@ -85,6 +89,9 @@ class Generalization:
     windows: int
     lines_x: FloatArray
     lines_y: FloatArray
+    line_kappa: FloatArray
+    line_step: FloatArray
+    line_s: FloatArray
     mean_n: FloatArray
     driver: str
     time_s: float = float("nan")
@@ -101,8 +108,8 @@ class Generalization:
             raise ModelError(f"generalization of {self.track!r} ({self.target.length:.1f} m) does not fit "
                              f"{circuit.name!r} ({circuit.length:.1f} m)")
         env = envelope if envelope is not None else vehicle_envelope(_need(params))
-        target, laps = _fit_target(circuit, self.target.s, self.lines_x, self.lines_y, env.scaled(fraction),
-                                   self.driver)
+        target, laps = _fit_target(circuit, self.target.s, self.lines_x, self.lines_y, self.line_kappa,
+                                   self.line_step, self.line_s, reduced_envelope(env, fraction), self.driver)
         return replace(self, target=target, envelope_fraction=float(fraction), qss_lap_time_s=float(np.median(laps)))
 
     def summary(self) -> dict[str, Any]:
@@ -128,8 +135,8 @@ class Generalization:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
         try:
             self.target.save(tmp / TARGET_FILE)
-            np.savez_compressed(tmp / LINES_FILE, x=self.lines_x.astype(np.float32), y=self.lines_y.astype(np.float32),
-                                line_std_m=self.line_std_m, mean_n=self.mean_n)
+            np.savez_compressed(tmp / LINES_FILE, x=self.lines_x, y=self.lines_y, line_std_m=self.line_std_m,
+                                mean_n=self.mean_n, kappa=self.line_kappa, step=self.line_step, s=self.line_s)
             meta = {"format": FORMAT, "version": FORMAT_VERSION, "track": self.track, "driver": self.driver,
                     "envelope_fraction": self.envelope_fraction, "qss_lap_time_s": self.qss_lap_time_s,
                     "windows": self.windows, "matches": self.matches,
@@ -167,7 +174,8 @@ class Generalization:
                 arrays = {k: np.asarray(z[k], dtype=float) for k in z.files}
             return cls(meta["track"], target, list(meta["matches"]), arrays["line_std_m"],
                        float(meta["envelope_fraction"]), float(meta["qss_lap_time_s"]), int(meta["windows"]),
-                       arrays["x"], arrays["y"], arrays["mean_n"], str(meta["driver"]),
+                       arrays["x"], arrays["y"], arrays["kappa"], arrays["step"], arrays["s"], arrays["mean_n"],
+                       str(meta["driver"]),
                        float("nan") if meta.get("time_s") is None else float(meta["time_s"]))
         except (OSError, KeyError, ValueError) as exc:
             raise ModelError(f"{path}: generalization is incomplete ({exc!r}); generalize again") from exc
@@ -179,9 +187,13 @@ def _need(params: VehicleParams | None) -> VehicleParams:
     return params
 
 
-def _fit_target(circuit: Circuit, s: FloatArray, x: FloatArray, y: FloatArray, envelope: Envelope, driver: str
+def _fit_target(circuit: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray, kappa: FloatArray,
+                step: FloatArray, s_line: FloatArray, envelope: Envelope, driver: str
                 ) -> tuple[TargetTrajectory, FloatArray]:
-    lines, laps = estimate_speed(s, float(circuit.length), x, y, envelope)
+    """EstimateSpeed on each line, its speeds put on the circuit's grid, and the target fitted."""
+    v, laps = estimate_speed(kappa, step, envelope)
+    lines = TargetLines(np.asarray(s_grid, float), float(circuit.length), x, y,
+                        to_grid(s_line, v, s_grid, circuit.length))
     return TargetTrajectory.fit_lines(lines, circuit, driver=driver, track=circuit.name), laps
 
 
@@ -235,8 +247,10 @@ def generalize_track(
     promp = dy_promp(mean_line, est.cov, est.mean_dy if mean_offset else None)
     dy = sample_dy(promp, mean_line, samples, rng=rng)
     s_grid = TargetTrajectory.grid(float(circuit.length))
-    x, y, _ = lines_on_grid(mean_line, dy, s_grid)
-    target, laps = _fit_target(circuit, s_grid, x, y, env.scaled(envelope_fraction), experience.driver)
+    x, y, _, s_line = lines_on_grid(mean_line, dy, s_grid)
+    kappa, step = offset_geometry(mean_line, dy)
+    target, laps = _fit_target(circuit, s_grid, x, y, kappa, step, s_line, reduced_envelope(env, envelope_fraction),
+                               experience.driver)
     # σ of dy at the band's knots, put on the circuit's grid
     phi = mean_line.design
     std_line = np.sqrt(np.clip(np.einsum("ij,ij->i", phi @ promp.cov, phi), 0.0, None))
@@ -244,11 +258,12 @@ def generalize_track(
     std = np.interp(s_grid, mean_line.circuit_s[order], std_line[order], period=circuit.length)
     mean_n = np.interp(s_grid, circuit.s, mean_line.n, period=circuit.length)
     if mean_offset:
-        _, _, mean_n = lines_on_grid(mean_line, (mean_line.design @ est.mean_dy)[None], s_grid)
+        _, _, mean_n, _ = lines_on_grid(mean_line, (mean_line.design @ est.mean_dy)[None], s_grid)
         mean_n = mean_n[0]
     matches = _matches(mean_line, experience, est)
     return Generalization(circuit.name, target, matches, std, float(envelope_fraction), float(np.median(laps)),
-                          len(est.matches), x, y, mean_n, experience.driver, time.perf_counter() - t0)
+                          len(est.matches), x, y, kappa, step, s_line, mean_n, experience.driver,
+                          time.perf_counter() - t0)
 
 
 def _matches(mean_line, experience: Experience, est) -> list[dict[str, Any]]:

@@ -19,7 +19,7 @@ from promod.promp import ProMP
 
 from promod.generalize.driving_line import RIDGE, MeanLine
 
-__all__ = ["dy_promp", "lines_on_grid", "reconstruct", "sample_dy"]
+__all__ = ["dy_promp", "lines_on_grid", "reconstruct", "sample_dy", "to_grid"]
 
 
 def reconstruct(x: FloatArray, y: FloatArray, phi: FloatArray, dy: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -52,12 +52,21 @@ def sample_dy(promp: ProMP, mean_line: MeanLine, size: int, *, rng: np.random.Ge
     return promp.sample(size, rng=rng) @ mean_line.design.T
 
 
-def lines_on_grid(mean_line: MeanLine, dy: FloatArray, s_grid: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Reconstructed lines at the circuit's grid `s_grid`: x, y and their offset n, each (B, K).
+def lines_on_grid(mean_line: MeanLine, dy: FloatArray, s_grid: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Reconstructed lines at the circuit's grid `s_grid`.
 
     Each line is reconstructed at the mean line's grid, projected on the circuit's reference
     line and interpolated (periodic) at `s_grid`; x, y are then the points n left of the
     reference line there, so that grid point k of every line lies on the same normal.
+
+    Returns
+    -------
+    x, y, n : ndarray, shape (B, len(s_grid)), m
+        The lines at the circuit's grid.
+    s_circuit : ndarray, shape (B, K), m
+        The circuit's s of each line's points at the mean line's grid (to put other values of
+        those points on the circuit's grid, `to_grid`).
     """
     circuit = mean_line.circuit
     dy = np.atleast_2d(np.asarray(dy, dtype=float))
@@ -65,9 +74,16 @@ def lines_on_grid(mean_line: MeanLine, dy: FloatArray, s_grid: FloatArray) -> tu
     hint = np.broadcast_to(mean_line.circuit_s, xs.shape).ravel()
     s_c, n_c = circuit.to_frenet(xs.ravel(), ys.ravel(), s_hint=hint)
     s_c, n_c = np.asarray(s_c).reshape(xs.shape), np.asarray(n_c).reshape(xs.shape)
-    n = np.empty((dy.shape[0], s_grid.size))
-    for b in range(dy.shape[0]):
-        order = np.argsort(s_c[b])
-        n[b] = np.interp(s_grid, s_c[b][order], n_c[b][order], period=circuit.length)
+    n = to_grid(s_c, n_c, s_grid, circuit.length)
     x, y, _ = circuit.to_cartesian(np.broadcast_to(s_grid, n.shape), n)
-    return np.asarray(x), np.asarray(y), n
+    return np.asarray(x), np.asarray(y), n, s_c
+
+
+def to_grid(s_from: FloatArray, values: FloatArray, s_grid: FloatArray, length: float) -> FloatArray:
+    """Values (B, K) of points at s_from (B, K) interpolated (periodic) at `s_grid`, (B, len(s_grid))."""
+    s_from, values = np.atleast_2d(s_from), np.atleast_2d(values)
+    out = np.empty((values.shape[0], np.size(s_grid)))
+    for b in range(values.shape[0]):
+        order = np.argsort(s_from[b])
+        out[b] = np.interp(s_grid, s_from[b][order], values[b][order], period=length)
+    return out

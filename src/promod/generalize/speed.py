@@ -3,7 +3,7 @@
 The paper gives each sampled line a speed from a conventional lap-time estimate on the car's
 envelope rather than from the driver's data: speeds depend on the car and its setup, which the
 demonstrations of other tracks do not carry over. Here that is `promod.lapsim.speed_profile` on
-the line's own curvature, with `Envelope.scaled(fraction)` for the reduced envelope of the
+the line's own curvature, with `reduced_envelope(P, fraction)` for the reduced envelope of the
 preparation and warm-up laps. The (x, y, Δt) target trajectory fitted on the lines with these
 speeds (`TargetTrajectory.fit_lines`) is what ProMoD then drives.
 """
@@ -11,6 +11,7 @@ speeds (`TargetTrajectory.fit_lines`) is what ProMoD then drives.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 
@@ -18,10 +19,11 @@ from promod._types import FloatArray
 from promod.errors import ModelError
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lapsim.qss import speed_profile
-from promod.model.target_lines import TargetLines
 from promod.vehicle import VehicleParams
 
-__all__ = ["estimate_speed", "line_curvature", "vehicle_envelope"]
+from promod.generalize.driving_line import MeanLine
+
+__all__ = ["estimate_speed", "offset_geometry", "reduced_envelope", "vehicle_envelope"]
 
 _ENVELOPES: dict[str, Envelope] = {}
 
@@ -36,50 +38,77 @@ def vehicle_envelope(params: VehicleParams) -> Envelope:
     return env
 
 
-def line_curvature(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Signed curvature [1/m] and chord to the next point [m] of closed lines, each (B, K).
+def reduced_envelope(envelope: Envelope, fraction: float) -> Envelope:
+    """The share `fraction` of P for the preparation and warm-up laps.
 
-    Periodic central differences in the point index: κ = (x'y'' − y'x'')/(x'² + y'²)^{3/2} is
-    independent of how the points are spaced along the line, so uneven spacing (a line inside a
-    corner is shorter than the reference line) costs nothing.
+    Longitudinal limits as `Envelope.scaled` (forward and braking acceleration times the share,
+    top speed kept). The lateral limit is scaled in speed, a_y'(v) = f · a_y(v / √f): at every
+    speed the tightest curvature allowed is the full envelope's at v / √f, so every corner's
+    QSS speed falls by √f, hairpins included. `Envelope.scaled` multiplies a_y instead, which
+    at the lowest speeds, where the limit is the turning circle at full lock (a_y ∝ v²), makes a
+    hairpin that needs full lock undriveable at any speed: the QSS crawls through Spielberg's
+    Remus at 8 m/s where the reference drives 18 m/s, and the car stalls. Keeping the lock part
+    whole instead (as the reference drivers' own reduced envelopes do) leaves the hairpin at
+    full speed on every warm-up lap.
     """
-    x, y = np.atleast_2d(x), np.atleast_2d(y)
-    dx = 0.5 * (np.roll(x, -1, axis=1) - np.roll(x, 1, axis=1))
-    dy = 0.5 * (np.roll(y, -1, axis=1) - np.roll(y, 1, axis=1))
-    ddx = np.roll(x, -1, axis=1) - 2.0 * x + np.roll(x, 1, axis=1)
-    ddy = np.roll(y, -1, axis=1) - 2.0 * y + np.roll(y, 1, axis=1)
-    kappa = (dx * ddy - dy * ddx) / np.maximum(np.hypot(dx, dy), 1e-9) ** 3
-    chord = np.hypot(np.roll(x, -1, axis=1) - x, np.roll(y, -1, axis=1) - y)
-    return kappa, chord
+    if not 0.0 < fraction <= 1.5:
+        raise ModelError(f"envelope share must be in (0, 1.5], got {fraction}")
+    out = envelope.scaled(fraction)
+    v = np.asarray(envelope.v, dtype=float)
+    ay = fraction * np.interp(v / np.sqrt(fraction), v, np.asarray(envelope.ay_max, dtype=float))
+    return replace(out, ay_max=ay)
 
 
-def estimate_speed(s: FloatArray, length: float, x: FloatArray, y: FloatArray, envelope: Envelope) -> tuple[TargetLines, FloatArray]:
-    """Target lines with their QSS speeds on `envelope`, and each line's QSS lap time [s].
+def offset_geometry(mean_line: MeanLine, dy: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Curvature [1/m] and arc length per grid step [m] of the lines dy left of the mean line,
+    each (B, K) at the mean line's grid.
 
-    Each line (points at the circuit's grid `s`) is resampled at uniform arc length (the QSS
-    needs a uniform spacing), solved as a closed lap, and its speed read back at its points.
+    Exact for a curve offset by d(s) along the normal of a base curve of curvature k(s):
+
+        κ = [(1 − k d)(k (1 − k d) + d'') + d' (2 k d' + k' d)] / ((1 − k d)² + d'²)^{3/2}
+
+    with |p'| = √((1 − k d)² + d'²) the arc length per unit s. k is the band's own (spline)
+    curvature and d', d'' central differences of the smooth RBF offsets, so no noise is added:
+    finite differences of the sampled points instead overestimate a hairpin's curvature by a
+    third (their spacing shrinks on the inside) and the QSS then crawls through it.
+    """
+    d = np.atleast_2d(np.asarray(dy, dtype=float))
+    h = mean_line.line.length / mean_line.s.size
+    k = np.asarray(mean_line.kappa, dtype=float)[None, :]
+    k1 = (np.roll(k, -1, axis=1) - np.roll(k, 1, axis=1)) / (2.0 * h)
+    d1 = (np.roll(d, -1, axis=1) - np.roll(d, 1, axis=1)) / (2.0 * h)
+    d2 = (np.roll(d, -1, axis=1) - 2.0 * d + np.roll(d, 1, axis=1)) / h**2
+    a = 1.0 - k * d
+    speed = np.sqrt(a**2 + d1**2)
+    kappa = (a * (k * a + d2) + d1 * (2.0 * k * d1 + k1 * d)) / np.maximum(speed, 1e-9) ** 3
+    return kappa, speed * h
+
+
+def estimate_speed(kappa: FloatArray, step: FloatArray, envelope: Envelope) -> tuple[FloatArray, FloatArray]:
+    """EstimateSpeed: the QSS speed [m/s] at each point of each line, and its lap time [s].
+
+    Each line (curvature and arc length per step at its points, as `offset_geometry` gives) is
+    resampled at uniform arc length (the QSS needs a uniform spacing), solved as a closed lap
+    on `envelope`, and its speed read back at its own points.
 
     Parameters
     ----------
-    s : ndarray, shape (K,), m
-        The circuit's grid the lines are given on.
-    length : float, m
-        The circuit's length.
-    x, y : ndarray, shape (B, K), m
+    kappa, step : ndarray, shape (B, K)
+        Curvature [1/m] at each point and arc length [m] from it to the next (periodic).
     envelope : Envelope
-        P, or a reduced one (`Envelope.scaled`).
+        P, or a reduced one (`reduced_envelope`).
 
     Returns
     -------
-    TargetLines, ndarray of shape (B,)
+    v : ndarray, shape (B, K), m/s
+    lap_time : ndarray, shape (B,), s
     """
-    x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
-    kappa, chord = line_curvature(x, y)
-    v = np.empty_like(x)
-    laps = np.empty(x.shape[0])
-    k = x.shape[1]
-    for b in range(x.shape[0]):
-        arc = np.concatenate([[0.0], np.cumsum(chord[b])])  # (K + 1,), arc[-1] closes the lap
+    kappa, step = np.atleast_2d(kappa), np.atleast_2d(step)
+    v = np.empty_like(kappa)
+    laps = np.empty(kappa.shape[0])
+    k = kappa.shape[1]
+    for b in range(kappa.shape[0]):
+        arc = np.concatenate([[0.0], np.cumsum(step[b])])  # (K + 1,), arc[-1] closes the lap
         total = float(arc[-1])
         u = np.arange(k) * (total / k)
         ku = np.interp(u, arc, np.append(kappa[b], kappa[b, 0]))
@@ -88,4 +117,4 @@ def estimate_speed(s: FloatArray, length: float, x: FloatArray, y: FloatArray, e
         laps[b] = prof.lap_time
     if not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise ModelError("estimate speed: the QSS profile is not positive everywhere; is the envelope empty?")
-    return TargetLines(np.asarray(s, float), float(length), x, y, v), laps
+    return v, laps

@@ -201,6 +201,7 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         "elastic_s_per_circuit": statistics.median(line_times["elastic"]),
         "line_circuits": names,
         **sweep_figures(quick=quick),
+        "generalize_s": _generalize_s(params, envelope, 1 if quick else 3),
     }
 
 
@@ -272,6 +273,22 @@ def fmu_step_overhead(model: SingleTrack, *, steps: int, repeat: int) -> dict:
     t_native = per_step(model)
     return {"fmu_step_overhead_ratio": t_fmu / t_native, "fmu_us_per_step_b1": t_fmu,
             "native_us_per_step_b1": t_native}  # fmt: skip
+
+
+def _generalize_s(params, envelope, repeat: int) -> float | None:
+    """Median wall time of track generalization (Algorithm 1, all steps to the fitted target, 32
+    samples) on the built-in circuit nearest 5 km, with the default model's experience (None
+    when no shipped model carries one). The envelope P is an input, as the circuit is."""
+    from promod.errors import ModelError
+    from promod.generalize import generalize_track, load_experience
+
+    try:
+        experience = load_experience(None)
+    except ModelError:
+        return None
+    circuit = min((builtin(n) for n in builtin_names()), key=lambda c: abs(c.length - 5000.0))
+    return _median_time(lambda: generalize_track(circuit, experience, params, samples=32, envelope=envelope,
+                                                 rng=np.random.default_rng(0)), repeat)
 
 
 def sweep_figures(*, quick: bool) -> dict:

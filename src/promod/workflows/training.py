@@ -1,7 +1,8 @@
 """Training one driver's ProMoD from a demonstration dataset: what `promod train` runs.
 
 Features of every completed lap of the driver on the chosen tracks (against the lap's own
-target line), the recurrent policy trained on all of them, then a model bundle. The run
+target line), the recurrent policy trained on all of them, then a model bundle, with the
+driver's track-generalization experience of those tracks beside it (`promod.generalize`). The run
 directory beside the bundle (``<out>.partial``) holds the training checkpoint, so an
 interrupted training resumes when the same command is run again; it is removed once the bundle
 is written.
@@ -18,6 +19,9 @@ from typing import Any
 from promod import __version__
 from promod.data import Dataset
 from promod.errors import DataError
+from promod.generalize import attach_experience, experience_from_dataset
+from promod.generalize.speed import vehicle_envelope
+from promod.lapsim.envelope import Envelope
 from promod.model.bundle import save_bundle
 from promod.model.demonstrations import (
     dataset_circuits,
@@ -29,6 +33,7 @@ from promod.model.features import DEFAULT_PREVIEW_TIMES
 from promod.model.local_path import DEFAULT_V_MIN
 from promod.model.policy import PolicyConfig
 from promod.model.train import train_policy
+from promod.vehicle import load_preset
 
 __all__ = ["train_driver"]
 
@@ -111,6 +116,7 @@ def train_driver(
     }
     save_bundle(out, result, feature_names=inputs, extra=extra, overwrite=overwrite)
     shutil.rmtree(run_dir, ignore_errors=True)
+    experience = _store_experience(out, dataset, driver, circuits)
     return {
         "epochs": result.epochs,
         "train_loss": result.train_loss,
@@ -123,4 +129,21 @@ def train_driver(
         "samples": manifest["samples"],
         "tracks": names,
         "path": str(out),
+        "experience": None if experience is None else str(experience),
     }
+
+
+def _envelope(dataset: Dataset) -> Envelope:
+    """The envelope of the car the demonstrations were recorded with (the manifest's preset;
+    av21 when it names none): the experience measures the driver's pace as a share of it."""
+    vehicle = dataset.manifest.get("vehicle") or {}
+    return vehicle_envelope(load_preset(vehicle.get("preset") or "av21"))
+
+
+def _store_experience(out: Path, dataset: Dataset, driver: str, circuits: dict) -> Path | None:
+    """The driver's experience of its training tracks, stored beside the bundle (tracks with
+    fewer than 2 completed laps give none; None when no track does)."""
+    known = {t: c for t, c in circuits.items() if len(dataset.laps(driver=driver, track=t, completed=True)) >= 2}
+    if not known:
+        return None
+    return attach_experience(out, experience_from_dataset(dataset, driver, known, envelope=_envelope(dataset)))
