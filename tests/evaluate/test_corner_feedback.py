@@ -25,7 +25,8 @@ INFO = TrackInfo((T1, T2), L)
 
 def _speed(s, slow_in_t1=0.0):
     """A speed profile [m/s]: 50 m/s, dips at the apexes; `slow_in_t1` lowers T1 only."""
-    v = 50.0 - 20.0 * np.exp(-(((s - 300.0) / 40.0) ** 2)) - 15.0 * np.exp(-((((s - 980.0 + 500) % L - 500) / 40.0) ** 2))
+    u2 = (s - 980.0 + 500.0) % L - 500.0  # distance from T2's apex, across the line
+    v = 50.0 - 20.0 * np.exp(-(((s - 300.0) / 40.0) ** 2)) - 15.0 * np.exp(-((u2 / 40.0) ** 2))
     bump = np.where((s > 220.0) & (s < 360.0), np.sin(np.pi * (s - 220.0) / 140.0) ** 2, 0.0)
     return v - slow_in_t1 * bump
 
