@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from promod.errors import ConfigError, ModelError
 from promod.sweep.engine import run_sweep, sweep_tasks
 from promod.sweep.runner import SetupTask
 from promod.sweep.setups import SetupSpec, SweepSetups
@@ -73,7 +74,7 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
     """
     ray_bin = shutil.which("ray")
     if ray_bin is None:
-        raise RuntimeError("the ray command is not on PATH: pip install ray")
+        raise ConfigError("the ray command is not on PATH: pip install ray")
     tmp = Path(tempfile.mkdtemp(prefix="promod-ray-"))
     token = tmp / "token"
     token.write_text(secrets.token_hex(32))
@@ -91,7 +92,7 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
         while subprocess.run([ray_bin, "status", "--address", address], env=env, capture_output=True,
                              timeout=60, check=False).returncode != 0:  # fmt: skip
             if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"ray start --head did not come up on {address}")
+                raise ModelError(f"ray start --head did not come up on {address}; see `ray start --head` on its own")
             time.sleep(2.0)
         yield address
     finally:
