@@ -13,7 +13,6 @@ reference laps' spread, and the warm-up.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,12 +23,13 @@ import numpy as np
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 
+from promod._io import write_json
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
 from promod.evaluate.promod_eval import lap_failures, line_offsets
-from promod.evaluate.report import Report, write_atomic
+from promod.evaluate.report import Report
 from promod.generalize import Experience, Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
 from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, warm_up
@@ -301,7 +301,8 @@ def evaluate_generalized(
             "trained_on": track in trained,
             "real_time_factor": driven_s / wall if wall > 0 else None,
             "corridor_coverage_pct": _none(corridor_coverage(circuit, gen_final, ref_laps)),
-            "predicted_spread_ratio": _none(float(np.median(gen_final.line_std_m)) / ref_spread) if ref_spread > 0 else None,
+            "predicted_spread_ratio": (_none(float(np.median(gen_final.line_std_m)) / ref_spread)
+                                       if ref_spread > 0 else None),
             "warmup_laps": len(warm.laps),
             "warmup": [lap.as_dict() for lap in warm.laps],
             "envelope_fraction": gen_final.envelope_fraction,
@@ -396,4 +397,4 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         figure(warmup_figure(warm, title=f"{track}: warm-up (kept share {warm.fraction:.3f})"),
                f"{track}_warmup.png", f"warm-up on {track}")
     rep.write(path / "report.html")
-    write_atomic(path / "evaluation.json", json.dumps(results, indent=2, allow_nan=False))
+    write_json(path / "evaluation.json", results)  # strict: NaN is null

@@ -32,19 +32,19 @@ from typing import Any
 
 import numpy as np
 
+from promod._io import dumps_json
 from promod._types import FloatArray
 from promod.data import Dataset
 from promod.data.records import LapData
 from promod.errors import DataError, ModelError
+from promod.generalize.driving_line import DEFAULT_SPACING, RIDGE, MeanLine, build_driving_line
+from promod.generalize.speed import reduced_envelope
 from promod.lapsim.envelope import Envelope
 from promod.lapsim.qss import speed_profile
 from promod.model.demonstrations import aim_line
 from promod.model.target_trajectory import TargetTrajectory
 from promod.promp import Basis, ProMP
 from promod.track import Circuit
-
-from promod.generalize.driving_line import DEFAULT_SPACING, RIDGE, MeanLine, build_driving_line
-from promod.generalize.speed import reduced_envelope
 
 __all__ = ["EXPERIENCE_FILE", "Experience", "TrackExperience", "attach_experience", "build_experience",
            "build_promp", "experience_from_dataset", "experience_path", "load_experience"]
@@ -134,7 +134,7 @@ class TrackExperience:
         nb = self.basis.n_basis
         cov = np.zeros((2 * nb, 2 * nb))
         cov[:nb, :nb] = self.cov_dy
-        cov[nb:, nb:] = FLOOR * np.eye(nb) * 1e-6
+        cov[nb:, nb:] = FLOOR * np.eye(nb)
         return ProMP(self.basis, ("dy", "kappa"), np.concatenate([self.mu_dy, self.mu_kappa]), cov, RIDGE)
 
 
@@ -224,7 +224,8 @@ class Experience:
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise ModelError(f"{path}: not a readable experience file ({exc}); build it again") from exc
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise ModelError(f"{path}: not an experience file (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+            fmt = meta.get("format") if isinstance(meta, dict) else None
+            raise ModelError(f"{path}: not an experience file (format {fmt!r})")
         if meta.get("version") != FORMAT_VERSION:
             raise ModelError(f"{path}: experience format version {meta.get('version')}, this promod reads "
                              f"{FORMAT_VERSION}; build it again")
@@ -327,7 +328,10 @@ def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[
             float(np.median([lap.lap_time for lap in done])) if done else float("nan"))
 
 
-def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Sequence[tuple[FloatArray, FloatArray]], float]],
+Lines = Sequence[tuple[FloatArray, FloatArray]]
+
+
+def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Lines, float]],
                      *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING,
                      bendings: Sequence[float] = BENDINGS, **band) -> Experience:
     """The experience of `driver` from {track: (circuit, lines, lap_time_s)}.
@@ -408,9 +412,10 @@ def attach_experience(model_path: str | os.PathLike[str], experience: Experience
     out = experience.save(path / EXPERIENCE_FILE)
     spec = json.loads(spec_path.read_text(encoding="utf-8"))
     spec[EXPERIENCE_KEY] = EXPERIENCE_FILE
-    if spec_path.name == "manifest.json" and isinstance(spec.get("files"), list) and EXPERIENCE_FILE not in spec["files"]:
-        spec["files"].append(EXPERIENCE_FILE)
-    text = json.dumps(spec, indent=2, sort_keys=spec_path.name == "manifest.json") + "\n"
+    files = spec.get("files") if spec_path.name == "manifest.json" else None
+    if isinstance(files, list) and EXPERIENCE_FILE not in files:
+        files.append(EXPERIENCE_FILE)
+    text = dumps_json(spec, indent=2, sort_keys=spec_path.name == "manifest.json") + "\n"
     fd, tmp = tempfile.mkstemp(prefix=f".{spec_path.name}.", suffix=".tmp", dir=path)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
@@ -423,7 +428,8 @@ def attach_experience(model_path: str | os.PathLike[str], experience: Experience
     return out
 
 
-def experience_for_model(model_path: str | os.PathLike[str], demos: str | os.PathLike[str], *, driver: str | None = None,
+def experience_for_model(model_path: str | os.PathLike[str], demos: str | os.PathLike[str], *,
+                         driver: str | None = None,
                          tracks: Sequence[str] | None = None, track_files: Sequence[str] = (),
                          envelope: Envelope | None = None) -> dict[str, Any]:
     """Build the experience of a model's driver from its demonstrations and store it beside the

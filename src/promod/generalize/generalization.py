@@ -23,19 +23,19 @@ from typing import Any
 
 import numpy as np
 
+from promod._io import dumps_json
 from promod._types import FloatArray
 from promod.errors import ModelError
-from promod.lapsim.envelope import Envelope
-from promod.model.target_lines import TargetLines
-from promod.model.target_trajectory import TargetTrajectory
-from promod.track import Circuit
-from promod.vehicle import VehicleParams
-
 from promod.generalize.driving_line import build_driving_line
 from promod.generalize.experience import Experience
 from promod.generalize.reconstruct import dy_promp, lines_on_grid, sample_dy, to_grid
 from promod.generalize.speed import estimate_speed, offset_geometry, reduced_envelope, vehicle_envelope
 from promod.generalize.variance import DEFAULT_STRIDE_M, DEFAULT_WINDOW_M, estimate_variance
+from promod.lapsim.envelope import Envelope
+from promod.model.target_lines import TargetLines
+from promod.model.target_trajectory import TargetTrajectory
+from promod.track import Circuit
+from promod.vehicle import VehicleParams
 
 __all__ = ["Generalization", "generalize_track"]
 
@@ -141,7 +141,7 @@ class Generalization:
                     "envelope_fraction": self.envelope_fraction, "qss_lap_time_s": self.qss_lap_time_s,
                     "windows": self.windows, "matches": self.matches,
                     "time_s": self.time_s if np.isfinite(self.time_s) else None}
-            (tmp / META_FILE).write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+            (tmp / META_FILE).write_text(dumps_json(meta, indent=2) + "\n", encoding="utf-8")
             if path.exists():
                 if not (path / META_FILE).is_file():
                     raise ModelError(f"{path}: exists and is not a generalization directory; choose another --out")
