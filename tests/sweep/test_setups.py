@@ -59,3 +59,13 @@ def test_bad_setups_are_one_config_error(tmp_path, text, needle):
     with pytest.raises(ConfigError, match=None) as exc:
         load_setups(_file(tmp_path, text))
     assert needle in str(exc.value) and len(str(exc.value).splitlines()) == 1
+
+
+def test_effective_value_of_a_parameter_a_setup_leaves_alone():
+    from promod.sweep import effective_value
+
+    base, p = SetupSpec("base", "av21", {}), load_preset("av21")
+    assert effective_value(base, "downforce_scale") == 1.0  # a scale's default
+    assert effective_value(base, "brake_bias") == p.brakes.bias_front  # the preset's own figure
+    assert effective_value(base, "aero.cda") == p.aero.cda
+    assert effective_value(SetupSpec("x", "av21", {"brake_bias": 0.6}), "brake_bias") == 0.6

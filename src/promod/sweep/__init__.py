@@ -7,7 +7,7 @@ sensitivity plots (`promod sweep`).
 
 from promod.sweep.engine import RESULTS_FILE, ranking, read_results, run_sweep, sweep_tasks
 from promod.sweep.runner import SetupTask, corners_of, run_setup
-from promod.sweep.setups import SetupSpec, SweepSetups, load_setups, setup_params
+from promod.sweep.setups import SetupSpec, SweepSetups, effective_value, load_setups, setup_params
 
 __all__ = [
     "RESULTS_FILE",
@@ -15,6 +15,7 @@ __all__ = [
     "SetupTask",
     "SweepSetups",
     "corners_of",
+    "effective_value",
     "load_setups",
     "ranking",
     "read_results",

@@ -32,7 +32,7 @@ from promod._io import atomic_file, write_json
 from promod.errors import ConfigError, PromodError
 from promod.model.library import resolve_model
 from promod.sweep.runner import SetupTask, corners_of, run_setup
-from promod.sweep.setups import SweepSetups
+from promod.sweep.setups import SweepSetups, effective_value
 from promod.track.library import load_track
 
 __all__ = ["RESULTS_FILE", "read_results", "run_sweep", "sweep_tasks"]
@@ -302,9 +302,11 @@ def _join(out: Path, tasks: list[SetupTask], swept: tuple[str, ...]) -> pa.Table
     parts = [pq.read_table(_part_path(out, t)) for t in tasks]
     table = pa.concat_tables(parts) if parts else _PART_SCHEMA.empty_table()
     table = table.replace_schema_metadata(None)
-    params = [json.loads(p) for p in table.column("parameters").to_pylist()]
-    for name in swept:
-        table = table.append_column(f"param:{name}", pa.array([p.get(name) for p in params], type=pa.float64()))
+    by_name = {t.setup.name: t.setup for t in tasks}
+    setups = [by_name[n] for n in table.column("setup").to_pylist()]
+    for name in swept:  # a setup that leaves the parameter alone has the base preset's value
+        values = {s.name: effective_value(s, name) for s in by_name.values()}
+        table = table.append_column(f"param:{name}", pa.array([values[s.name] for s in setups], type=pa.float64()))
     return table
 
 

@@ -43,25 +43,45 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_sensitivity(table: pa.Table, swept: tuple[str, ...], path: str | os.PathLike[str]) -> Path:
-    """One panel per swept parameter: median lap time [s] per setup with its IQR and range."""
+    """One panel per swept parameter: median lap time [s] per setup with its IQR and range.
+
+    Setups that share the values of the other swept parameters are one series (a colour and a
+    line through their medians), so a grid's interactions show.
+    """
     names = list(swept) or [None]
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names) + 0.6, 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names) + 0.6, 4.0), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
         rows = _per_setup(table, f"param:{name}" if name else None)
-        for k, (_, x, done, n) in enumerate(rows):
+        others = [o for o in names if o is not None and o != name]
+        other_cols = {o: table.column(f"param:{o}").to_pylist() for o in others}
+        first = {s: i for i, s in reversed(list(enumerate(table.column("setup").to_pylist())))}
+        group_of = {r[0]: tuple(other_cols[o][first[r[0]]] for o in others) for r in rows}
+        colours = {g: f"C{i % 10}" for i, g in enumerate(dict.fromkeys(group_of.values()))}
+        series: dict[tuple, list[tuple[float, float]]] = {}
+        for k, (setup, x, done, n) in enumerate(rows):
             xv = float(k) if name is None else (np.nan if x is None else float(x))
             if not np.isfinite(xv):
                 continue
+            colour = colours[group_of[setup]]
             if done.size:
                 q1, med, q3 = np.percentile(done, [25, 50, 75])
+                series.setdefault(group_of[setup], []).append((xv, med))
                 ax.vlines(xv, done.min(), done.max(), color="0.6", lw=0.8)
-                ax.errorbar(xv, med, yerr=[[med - q1], [q3 - med]], fmt="o", color="C0", capsize=4, ms=5)
+                ax.errorbar(xv, med, yerr=[[med - q1], [q3 - med]], fmt="o", color=colour, capsize=4, ms=5)
                 if done.size < n:
                     ax.annotate(f"{done.size}/{n}", (xv, med), textcoords="offset points", xytext=(6, 4), fontsize=7)
             else:
                 ax.plot([xv], [np.nan])
                 ax.annotate("no lap", (xv, 0.5), xycoords=("data", "axes fraction"), ha="center", color="C3",
                             fontsize=8)  # fmt: skip
+        if name is not None:
+            for group, pts in series.items():
+                pts.sort()
+                label = ", ".join(f"{o}={v:g}" for o, v in zip(others, group, strict=True) if v is not None)
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color=colours[group], lw=1.0, alpha=0.7,
+                        label=label or None)  # fmt: skip
+            if others and len(series) > 1:
+                ax.legend(fontsize=7, loc="best")
         ax.set_xlabel(name or "setup")
         ax.set_ylabel("lap time [s]")
         ax.grid(alpha=0.3)

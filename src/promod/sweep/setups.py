@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from promod.errors import ConfigError
 from promod.vehicle import Setup, VehicleParams, load_preset
 
-__all__ = ["SetupSpec", "SweepSetups", "load_setups", "setup_params"]
+__all__ = ["SetupSpec", "SweepSetups", "effective_value", "load_setups", "setup_params"]
 
 _SETUP_FIELDS = frozenset(Setup.model_fields)
 
@@ -88,6 +88,28 @@ def setup_params(spec: SetupSpec) -> VehicleParams:
         return params.with_setup(setup or None)
     except ConfigError as exc:
         raise ConfigError(f"setup {spec.name!r}: {exc}") from None
+
+
+def effective_value(spec: SetupSpec, name: str) -> float | None:
+    """The value parameter `name` has in setup `spec`: its own, else the base preset's (a scale's
+    is 1.0), so that a setup leaving a swept parameter alone still has its place on that axis."""
+    if name in spec.parameters:
+        return float(spec.parameters[name])
+    if name in _SETUP_FIELDS:
+        default = Setup.model_fields[name].default
+        if default is not None:
+            return float(default)
+        p = load_preset(spec.base)
+        if name == "brake_bias":
+            return float(p.brakes.bias_front)
+        if name == "mass":
+            return float(p.chassis.mass)
+        if name == "aero_balance":
+            return float(p.aero.cla_front / (p.aero.cla_front + p.aero.cla_rear))
+        return None
+    section, _, field = name.partition(".")
+    value = load_preset(spec.base).model_dump().get(section, {}).get(field)
+    return float(value) if isinstance(value, int | float) else None
 
 
 def _fmt(v: float) -> str:
