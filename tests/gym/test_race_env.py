@@ -113,3 +113,23 @@ def test_baseline_driver_laps_the_env_like_simulate_laps(circuit, model, fixed):
     assert total == pytest.approx(circuit.length, abs=3.0)  # one lap, less the start's offset
     # float32 actions and a start 0.01 m off: the same lap time to well under 0.5 %
     assert info["lap_times"][0] == pytest.approx(ref.lap_time, rel=5e-3)
+
+
+def test_env_drives_any_vehicle_model_an_fmu(circuit, fixed, tmp_path):
+    """The environment takes any VehicleModel: the example FMU car passes env_checker too."""
+    import tomllib
+
+    pytest.importorskip("pythonfmu")
+    from promod.vehicle.fmu import FmuVehicle
+    from promod.vehicle.fmu_example import EXAMPLE_MAPPING, build_example_fmu
+
+    car = FmuVehicle(build_example_fmu(tmp_path), tomllib.loads(EXAMPLE_MAPPING))
+    try:
+        env = RaceEnv(circuit, vehicle=car, target=fixed)
+        check_env(env, skip_render_check=True)
+        obs, _ = env.reset(seed=0)
+        assert env.observation_names[: len(car.state_fields)] == car.state_fields
+        _, reward, *_ = env.step(np.array([0.0, 0.5, 0.0], dtype=np.float32))
+        assert reward > 0.0  # the car moves along the track
+    finally:
+        car.close()
