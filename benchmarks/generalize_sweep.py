@@ -66,8 +66,9 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict] = {}
     table = args.out / "table.md"
-    table.write_text("| circuit | completed % | lap-time ratio | corridor % (demonstrated) | predicted spread ratio | "
-                     "driven spread ratio | warm-up laps | share | generalize s |\n|---|---|---|---|---|---|---|---|---|\n")
+    table.write_text("| circuit | completed % | lap-time ratio | corridor % (demonstrated) | predicted spread ratio "
+                     "| driven spread ratio | warm-up laps | share | generalize s |\n"
+                     "|---|---|---|---|---|---|---|---|---|\n")
     t0 = time.perf_counter()
     for track in names:
         csv = TRACKS / f"{track}.csv"

@@ -85,7 +85,8 @@ def test_reconstruction_is_the_frenet_round_trip_on_the_mean_line(mean_line):
     np.testing.assert_allclose(x, xc, atol=1e-6)
     np.testing.assert_allclose(y, yc, atol=1e-6)
     s_back, n_back = mean_line.line.to_frenet(x, y, s_hint=mean_line.s)
-    ds = (np.asarray(s_back) - mean_line.s + 0.5 * mean_line.line.length) % mean_line.line.length - 0.5 * mean_line.line.length
+    length = mean_line.line.length
+    ds = (np.asarray(s_back) - mean_line.s + 0.5 * length) % length - 0.5 * length
     assert np.abs(ds).max() < 1e-3
     np.testing.assert_allclose(n_back, dy, atol=1e-3)
 

@@ -5,8 +5,8 @@ import json
 from typer.testing import CliRunner
 
 from promod.cli import app
-from promod.model.library import resolve_model
 from promod.model.ensemble import load_model
+from promod.model.library import resolve_model
 
 runner = CliRunner()
 

@@ -1,14 +1,7 @@
-"""The held-out protocol of track generalization: `promod evaluate --generalize`.
+"""The held-out protocol of track generalization: `promod evaluate --generalize` and its figures.
 
-On each evaluated track ProMoD gets its target from Algorithm 1 only (the model's experience on
-other tracks, the circuit's boundaries, the car's envelope), warms up, then drives `laps` flying
-laps at the envelope share the warm-up kept. The reference driver's laps on that track are the
-yardstick and nothing else: they never feed the target, the warm-up or the laps, and a track
-the experience knows is left out of it first (leave one out).
-
-Per track the figures of `promod evaluate` plus the corridor coverage (the share of the
-reference laps' points inside the predicted 2σ corridor), the predicted spread against the
-reference laps' spread, and the warm-up.
+Targets come from Algorithm 1 only (a track the experience knows is left out of it first), then a
+warm-up and the laps; the reference driver's laps on the track are the yardstick and nothing else.
 """
 
 from __future__ import annotations
@@ -242,6 +235,12 @@ def evaluate_generalized(
     mean_offset: bool = False,
 ) -> dict[str, Any]:
     """ProMoD `model` on each of `tracks` with targets from Algorithm 1 (the held-out protocol).
+
+    Per track: Algorithm 1 with the model's experience less that track, the warm-up, then `laps`
+    flying laps (one per car) at the share the warm-up kept. The reference driver's completed
+    laps there give the yardsticks only: their median lap time, mean line and spread, actions,
+    and the corridor coverage (the share of their points inside the predicted ±2σ corridor of
+    the target driven, `corridor_coverage`).
 
     Returns
     -------

@@ -1,14 +1,8 @@
-"""BuildDrivingLine on a track: the mean line of Algorithm 1 and its curvature weights μ_w^κ'.
+"""BuildDrivingLine on a track: Algorithm 1's mean line x'(s), y'(s), φ(s), κ'(s) and μ_w^κ'.
 
-The paper starts a track's driving-line distribution from a line that only needs the track's
-boundaries: an elastic band (`promod.lines.elastic_band`). That band is the mean line x'(s),
-y'(s) with heading φ(s) and curvature κ'(s), parametrised by its own arc length s. Its curvature
-projected on a periodic RBF basis by ridge regression is μ_w^κ' (`RidgeRegression` in
-Algorithm 1); μ_w^dy' = 0 by definition (the band *is* the mean).
-
-The same construction runs on every known track when the experience is built
-(`generalize.experience`), so the lateral offsets dy there and the corner shapes κ compared in
-`estimate_variance` are measured against the same kind of line as on a new track.
+An elastic band from the boundaries alone (`promod.lines.elastic_band`), its curvature projected
+on a periodic RBF basis by ridge regression; μ_w^dy' = 0 by definition, the band is the mean. The
+same construction on every known track makes their dy and κ comparable with a new track's.
 """
 
 from __future__ import annotations

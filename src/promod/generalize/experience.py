@@ -1,21 +1,8 @@
-"""BuildProMP: a driver's corner experience on the tracks it knows, (dy, κ) per track.
+"""BuildProMP: a driver's corner experience, (dy, κ) per known track, stored beside a model.
 
-For every known track of a driver, Algorithm 1 needs a distribution of the driver's lines in a
-form that transfers to another track: the lateral offset dy(s) of each lap's line from that
-track's BuildDrivingLine mean line (`generalize.driving_line`), and the curvature κ(s) that
-describes the corner shapes. Both are projected on the same periodic RBF basis by ridge
-regression; the per-lap dy weights give μ_w^dy, Σ_w^dy, and κ gives μ_w^κ.
-
-κ here is the curvature of the track's mean line (the elastic band), not of each lap: on a new
-track only the band exists, so comparing band with band is comparing like with like, and a known
-track presented as new matches itself exactly (a test). dy is measured along the band's normal
-at the band's own arc length, which is exactly how `reconstruct` puts it back on a new band.
-
-Lines are what the driver aimed at when every lap records it (reference drivers), the driven
-paths otherwise (imported logs): the same rule as `model.demonstrations.fit_target`.
-
-The experience is stored as one .npz (written atomically) beside a model: an ensemble names it
-in ensemble.json, a bundle in its manifest.json (key ``"experience"``).
+Per known track: ridge weights of each lap's lateral offset dy(s) from the track's mean line
+(`build_driving_line`) and of that line's curvature κ(s), and the share of the envelope the
+driver used there. One .npz, named by an ensemble's ensemble.json or a bundle's manifest.json.
 """
 
 from __future__ import annotations
@@ -67,6 +54,9 @@ FRACTION_RANGE = (0.5, 1.5)
 @dataclass(frozen=True, eq=False)
 class TrackExperience:
     """One known track: the driver's dy weights per lap and the mean line's κ weights.
+
+    Lines are what the driver aimed at when every lap records it (reference drivers), the driven
+    paths otherwise (imported logs): `model.demonstrations.fit_target`'s rule (`driver_lines`).
 
     Attributes
     ----------
@@ -256,6 +246,11 @@ def _nan(x: Any) -> float:
 def build_promp(mean_line: MeanLine, lines_xy: Sequence[tuple[FloatArray, FloatArray]], *,
                 lap_time_s: float = float("nan"), envelope: Envelope | None = None) -> TrackExperience:
     """BuildProMP of Algorithm 1 on one known track.
+
+    dy is each line's offset along the band's normal at the band's own arc length, which is how
+    `reconstruct` puts it back on a new band. κ is the band's curvature, not each lap's: on a new
+    track only the band exists, so band is compared with band (and a known track presented as
+    new matches itself exactly, a test).
 
     Parameters
     ----------

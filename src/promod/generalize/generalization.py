@@ -1,13 +1,8 @@
 """Algorithm 1 end to end: a target trajectory for a circuit the driver has never seen.
 
-`generalize_track` runs BuildDrivingLine (+ RidgeRegression), EstimateVariance, the sampling
-and Reconstruct loop and EstimateSpeed, then fits the (x, y, Δt) `TargetTrajectory` on the
-sampled lines with their speeds: only the circuit's boundaries, the driver's experience on
-other tracks and the car's envelope go in. Nothing of the new circuit's demonstrations.
-
-The result (`Generalization`) keeps the sampled lines, so the warm-up can give them the speeds
-of another envelope share without sampling again (`Generalization.with_envelope`), and is
-stored as a directory (`save`/`load`) that `promod drive` and `promod evaluate` read.
+`generalize_track` runs BuildDrivingLine, EstimateVariance, sampling and Reconstruct and
+EstimateSpeed, and fits the (x, y, Δt) target on the lines: only the circuit's boundaries, the
+driver's experience elsewhere and the car's envelope go in, never the circuit's demonstrations.
 """
 
 from __future__ import annotations

@@ -1,13 +1,7 @@
-"""Sampling and Reconstruct: driving lines from dy* ~ N(μ_w^dy', Σ_w^dy') around the mean line.
+"""Sampling and Reconstruct: lines x*, y* from dy* ~ N(μ_w^dy', Σ_w^dy') around the mean line.
 
-A sampled weight vector gives the lateral offset dy*(s) = Φ_s w* along the mean line, and the
-line in the plane is the mean line moved by dy* along its left normal:
-
-    x*(s) = x'(s) − sin φ(s) · dy*(s),    y*(s) = y'(s) + cos φ(s) · dy*(s)
-
-φ is the mean line's heading (φ = 0 driving along +x). The lines are then put on the circuit's
-own grid of reference-line distance (the grid of every `TargetTrajectory`), so what follows is
-exactly what a target fitted on demonstrations sees.
+x* = x' − sin φ · dy*, y* = y' + cos φ · dy*; the lines are then put on the circuit's own grid of
+reference-line distance, the grid of every `TargetTrajectory`.
 """
 
 from __future__ import annotations
@@ -15,9 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from promod._types import FloatArray
-from promod.promp import ProMP
-
 from promod.generalize.driving_line import RIDGE, MeanLine
+from promod.promp import ProMP
 
 __all__ = ["dy_promp", "lines_on_grid", "reconstruct", "sample_dy", "to_grid"]
 

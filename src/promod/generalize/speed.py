@@ -1,11 +1,8 @@
 """EstimateSpeed: the QSS speed profile of each sampled line on the performance envelope P.
 
-The paper gives each sampled line a speed from a conventional lap-time estimate on the car's
-envelope rather than from the driver's data: speeds depend on the car and its setup, which the
-demonstrations of other tracks do not carry over. Here that is `promod.lapsim.speed_profile` on
-the line's own curvature, with `reduced_envelope(P, fraction)` for the reduced envelope of the
-preparation and warm-up laps. The (x, y, Δt) target trajectory fitted on the lines with these
-speeds (`TargetTrajectory.fit_lines`) is what ProMoD then drives.
+Speeds come from the car's envelope, not the driver's data (they depend on the car and its setup);
+the warm-up uses a reduced envelope (`reduced_envelope`). The (x, y, Δt) target fitted on the
+lines with these speeds is what ProMoD drives.
 """
 
 from __future__ import annotations
@@ -17,11 +14,10 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.errors import ModelError
+from promod.generalize.driving_line import MeanLine
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lapsim.qss import speed_profile
 from promod.vehicle import VehicleParams
-
-from promod.generalize.driving_line import MeanLine
 
 __all__ = ["estimate_speed", "offset_geometry", "reduced_envelope", "vehicle_envelope"]
 

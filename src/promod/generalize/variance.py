@@ -1,22 +1,8 @@
 """EstimateVariance: Σ_w^dy' of a new track from the most similar corners of the known tracks.
 
-A window slides over the new mean line's curvature (the fitted Φ μ_w^κ' at the basis centres,
-`window` centres long, moved `stride` centres at a time). Each window is compared with every
-window of every known track, at every position and also mirrored (κ → −κ: a right-hander is a
-left-hander seen in a mirror, and a driver's spread in it is the same), by the mean absolute
-curvature difference, weighted by the window's taper so that the window's middle counts most.
-The best window's dy weight covariance block Σ_j[J, J] is the new window's.
-
-Blending the overlapping windows: window i contributes D_i Σ_j[J, J] D_i at its own indices I,
-D_i = diag(τ_k / √(Σ_i' τ_i',k²)), τ a periodic Hann taper. Each term is a congruence of a
-covariance, so the sum is symmetric positive semi-definite by construction, and since the
-squared weights of all windows covering a basis function sum to one, its variance is a weighted
-mean of the matched variances (a known track presented as new gives back its own variance).
-A mirrored match takes the block unchanged: flipping the sign of dy leaves a covariance as it is.
-
-The matched windows' mean offsets μ_j[J] blend the same way (with weights τ²/Σ τ², sign flipped
-when mirrored) into `mean_dy`, the driver's systematic offset from the band in such corners.
-Algorithm 1 sets μ_w^dy' = 0; `generalize_track` uses it only when asked (`mean_offset`).
+A window slides over the new mean line's curvature; each takes the dy covariance of the known
+window (any track, any place, also mirrored) with the least curvature difference, and the
+windows blend into one symmetric positive semi-definite Σ_w^dy' (`estimate_variance`).
 """
 
 from __future__ import annotations
@@ -27,7 +13,6 @@ import numpy as np
 
 from promod._types import FloatArray
 from promod.errors import ModelError
-
 from promod.generalize.driving_line import MeanLine
 from promod.generalize.experience import Experience
 
@@ -97,6 +82,23 @@ def estimate_variance(mean_line: MeanLine, experience: Experience, *, window_m: 
                       stride_m: float = DEFAULT_STRIDE_M, mirror: bool = True) -> VarianceEstimate:
     """EstimateVariance of Algorithm 1.
 
+    Windows of `window` basis centres, `stride` apart, slide over the new mean line's fitted
+    curvature Φ μ_w^κ' at the centres. Each is compared with every window of every known track,
+    at every position and mirrored (κ → −κ: a right-hander is a left-hander in a mirror, and a
+    driver's spread in it is the same), by the mean absolute curvature difference weighted by
+    a periodic Hann taper τ (the window's middle counts most); the best match's dy covariance
+    block Σ_j[J, J] is the window's.
+
+    Blending: window i adds D_i Σ_j[J, J] D_i at its own indices, D_i = diag(τ / √(Σ_i' τ_i'²))
+    over the windows covering each index. Every term is a congruence of a covariance, so the sum
+    is symmetric positive semi-definite by construction, and because the squared weights at an
+    index sum to one its variance is a weighted mean of the matched variances (a known track
+    presented as new gives back its own). A mirrored match takes the block unchanged (flipping
+    the sign of dy leaves a covariance as it is). The matched means μ_j[J] blend the same way
+    (weights τ²/Σ τ², sign flipped when mirrored) into `mean_dy`; Algorithm 1 sets μ_w^dy' = 0
+    and so does `generalize_track` unless asked (`mean_offset`: on Shanghai, Suzuka, Brands
+    Hatch and Budapest it made laps 0.4–0.8 % slower and Shanghai's hairpin fail every lap).
+
     Parameters
     ----------
     mean_line : MeanLine
@@ -117,7 +119,8 @@ def estimate_variance(mean_line: MeanLine, experience: Experience, *, window_m: 
     nb = basis.n_basis
     if not np.isclose(basis.spacing, experience.spacing, rtol=0.1):
         raise ModelError(f"estimate variance on {mean_line.circuit.name!r}: basis spacing {basis.spacing:.1f} m, the "
-                         f"experience's is {experience.spacing:.1f} m; build the mean line with spacing={experience.spacing}")
+                         f"experience's is {experience.spacing:.1f} m; build the mean line with "
+                         f"spacing={experience.spacing}")
     window = int(np.clip(round(window_m / basis.spacing), 2, nb))
     stride = int(np.clip(round(stride_m / basis.spacing), 1, window))
     tau = _taper(window)

@@ -1,21 +1,8 @@
-"""Preparation and warm-up: approach the limit of a new track lap by lap.
+"""Preparation and warm-up: approach the limit of a new track lap by lap on a growing envelope share.
 
-Drivers in the paper's interview prepare a new track and then warm up: first laps well within
-the car's limits, then a little faster each lap while the laps stay clean and get quicker. Here
-a lap is driven on the generalized target with its speeds on a share f of the envelope
-(`Generalization.with_envelope`); the schedule decides the next share:
-
-- a completed lap that is faster than the best so far (by `min_gain`): f grows by `step`, up
-  to the `ceiling` (the share this driver used on its known tracks, `Experience.envelope_ceiling`)
-  and never again to a share at which a lap failed;
-- a completed lap that is not faster: one lap without improvement;
-- a failed lap: f steps back by `back` (not below `floor`), and shares from there up are
-  closed; it counts as a lap without improvement once some lap has completed;
-- the warm-up stops after `patience` laps in a row without improvement, or at `max_laps`.
-
-The share kept is that of the fastest completed lap below every share that failed (`floor`
-when none completed), the share the driver then races at. The schedule itself (`WarmUpSchedule.next`) is plain arithmetic, so
-it is tested without driving; `warm_up` runs it with ProMoD in the closed loop.
+The drivers of the paper's interview start well within the car's limits and go faster while laps
+stay clean and get quicker; `WarmUpSchedule` says how the share moves, `run_schedule` runs it on
+any lap function, `warm_up` with ProMoD in the closed loop.
 """
 
 from __future__ import annotations
@@ -28,14 +15,13 @@ import numpy as np
 
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import ConfigError
+from promod.generalize.generalization import Generalization
+from promod.generalize.speed import vehicle_envelope
 from promod.lapsim.envelope import Envelope
 from promod.model.bundle import Bundle
 from promod.sim import simulate_laps
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleParams
-
-from promod.generalize.generalization import Generalization
-from promod.generalize.speed import vehicle_envelope
 
 __all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "run_schedule", "warm_up"]
 
@@ -43,6 +29,17 @@ __all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "run_schedule", "warm_
 @dataclass(frozen=True)
 class WarmUpSchedule:
     """How the envelope share moves from lap to lap (shares of the full envelope P).
+
+    - a completed lap faster than the best so far (by `min_gain`): the share grows by `step`, up
+      to `ceiling` (the share the driver used on its known tracks, `Experience.envelope_ceiling`)
+      and never again to a share at which a lap failed (halfway there at most);
+    - a completed lap that is not faster: one lap without improvement;
+    - a failed lap: the share steps back by `back` (not below `floor`); it counts as a lap
+      without improvement once some lap has completed;
+    - the warm-up stops after `patience` laps in a row without improvement, or at `max_laps`.
+
+    The share kept is that of the fastest completed lap below every share that failed (`floor`
+    when none completed): the share the driver then races at.
 
     Attributes
     ----------

@@ -1,9 +1,7 @@
 """ProMoD on any circuit: what `promod generalize` and `promod drive --driver promod` run.
 
-Without a stored target the circuit is generalized first (Algorithm 1 with the model's
-experience) and the warm-up finds the envelope share to race at; with one (`--target DIR`,
-written by `promod generalize`) ProMoD drives it as it is. Nothing of the circuit's
-demonstrations is read: there may be none.
+Without a stored target the circuit is generalized (Algorithm 1) and warmed up first; nothing of
+the circuit's demonstrations is read, there may be none.
 """
 
 from __future__ import annotations
