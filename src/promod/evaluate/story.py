@@ -127,7 +127,8 @@ def corner_change_figure(circuit: Circuit, prior: MeanTrajectory, post: MeanTraj
         if tr is None or not len(tr["s"]):
             continue
         ut = _fwd(tr["s"], a, circuit.length)
-        mt = (ut >= 0) & (ut <= span)
+        mt = np.flatnonzero((ut >= 0) & (ut <= span))
+        mt = mt[np.argsort(ut[mt], kind="stable")]  # a window across the start line: the lap's end, then its start
         ax_map.plot(tr["x"][mt], tr["y"][mt], color=colour, lw=0.9, ls=":", label=label)
         ax_v.plot(ut[mt], 3.6 * tr["speed"][mt], color=colour, lw=1.0, label=label)
     for name, s_mark in (("brake", c.brake_s), ("apex", c.apex_s), ("exit", c.exit_s)):
@@ -157,7 +158,11 @@ def lap_time_boxes(groups: Sequence[tuple[str, Sequence[float]]], reference_medi
     fig = Figure(figsize=(9, 4.8))
     ax = fig.add_subplot()
     data = [100.0 * (np.asarray(t, dtype=float) / reference_median - 1.0) for _, t in groups]
-    ax.boxplot([d if d.size else [np.nan] for d in data], vert=False, widths=0.5)
+    boxes = [d if d.size else [np.nan] for d in data]
+    try:  # matplotlib ≥ 3.10 (vert= is deprecated there)
+        ax.boxplot(boxes, orientation="horizontal", widths=0.5)
+    except TypeError:  # pragma: no cover - older matplotlib
+        ax.boxplot(boxes, vert=False, widths=0.5)
     for i, d in enumerate(data):
         ax.plot(d, np.full(d.shape, i + 1.0), ".", color="tab:blue", alpha=0.6, ms=5)
     ax.set_yticks(np.arange(1, len(groups) + 1), [f"{name} ({len(t)} laps)" for name, t in groups])
