@@ -31,7 +31,7 @@ def _speed(s, slow_in_t1=0.0):
     return v - slow_in_t1 * bump
 
 
-def _lap(slow_in_t1=0.0, *, brake_at=200.0, understeer=0.0, stop_at=None):
+def _lap(slow_in_t1=0.0, *, brake_at=200.0, understeer=0.0, stop_at=None, tap_at=None):
     """Integrate a lap at the speed profile (s → t), with brake from `brake_at` to the apex."""
     s_fine = np.linspace(0.0, L, 20001)
     v_fine = _speed(s_fine, slow_in_t1)
@@ -43,6 +43,8 @@ def _lap(slow_in_t1=0.0, *, brake_at=200.0, understeer=0.0, stop_at=None):
         t, s = t[keep], s[keep]
     v = _speed(s, slow_in_t1)
     brake = np.where((s >= brake_at) & (s < 300.0), 0.8, 0.0) + np.where((s >= 900.0) & (s < 980.0), 0.6, 0.0)
+    if tap_at is not None:  # a short brake tap on the straight before T1 (a mistake, not a brake point)
+        brake += np.where((s >= tap_at) & (s < tap_at + 4.0), 0.2, 0.0)
     params = load_preset("av21")
     wb, ratio = params.chassis.wheelbase, params.steering.ratio
     kappa = np.where((s > 250.0) & (s < 380.0), 1 / 80.0, 0.0) - np.where((s > 930.0) | (s < 40.0), 1 / 90.0, 0.0)
@@ -87,6 +89,8 @@ def test_brake_points_speeds_and_balance():
     assert t1.brake_point_m == pytest.approx(230.0, abs=1.5) and t1.brake_point_ref_m == pytest.approx(200.0, abs=1.5)
     assert t1.brake_point_delta_m == pytest.approx(30.0, abs=2.0)  # later than the reference
     assert t2.brake_point_m == pytest.approx(900.0, abs=1.5)  # T2 brakes before the line
+    tapped = corner_feedback(_lap(tap_at=120.0), ref, INFO, load_preset("av21"))[0]
+    assert tapped.brake_point_m == pytest.approx(200.0, abs=1.5)  # the main braking, not the tap at 120 m
     assert t1.peak_brake == pytest.approx(0.8) and t2.peak_brake == pytest.approx(0.6)
     assert t1.apex_speed == pytest.approx(_speed(np.array([300.0]))[0], abs=0.2)
     for f in fb:  # +10 mrad beyond kinematic steering, either direction of turn, is understeer

@@ -67,7 +67,9 @@ class CornerFeedback:
     """One corner of lap A (ProMoD) against lap B (the reference). Speeds m/s, distances m.
 
     `delta_time_s` > 0: lap A loses time in the corner (from its braking point to its exit).
-    Brake points are reference-line s; `brake_point_delta_m` > 0: A brakes later than B.
+    Brake points are reference-line s where the main braking begins (the run of braking samples
+    with the most brake in all: a short tap on a straight before it is no brake point);
+    `brake_point_delta_m` > 0: A brakes later than B.
     None where the lap has no sample (a failed lap before the corner) or does not brake.
     """
 
@@ -171,9 +173,12 @@ def _one_lap(lap: LapResult, c: Corner, length: float, params: VehicleParams, pr
     zone = _window(su, search_from, c.apex_s, length)
     braking = zone & (tr.brake > BRAKE_ON)
     brake_point = None
-    if braking.any():  # the first brake sample in driving order from the search start (may wrap)
-        s_b = np.mod(su[braking], length)
-        brake_point = float(s_b[np.argmin((s_b - search_from) % length)])
+    if braking.any():  # where the main braking (the run of samples braking hardest in all) begins
+        idx = np.flatnonzero(braking)
+        order = idx[np.argsort((np.mod(su[idx], length) - search_from) % length, kind="stable")]
+        runs = np.split(order, np.flatnonzero(np.diff(order) != 1) + 1)  # consecutive samples, driving order
+        main = max(runs, key=lambda r: float(tr.brake[r].sum()))
+        brake_point = float(np.mod(su[main[0]], length))
     bal = balance(tr, params)
     a_lo, a_hi = c.apex_s - APEX_HALF_M, c.apex_s + APEX_HALF_M
     phases = {
