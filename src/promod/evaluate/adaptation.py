@@ -36,23 +36,31 @@ def _unwrap(s: np.ndarray, a: float, length: float) -> np.ndarray:
     return (np.asarray(s, dtype=float) - a + 0.5 * length) % length - 0.5 * length
 
 
+def _broken(u: np.ndarray, m: np.ndarray, *ys: np.ndarray) -> list[np.ndarray]:
+    """u[m] and each y[m] with NaN where the samples jump along u (a lap's end and its start
+    both lie in a window across the start line): no line drawn across the gap."""
+    idx = np.flatnonzero(m)
+    cut = np.flatnonzero(np.abs(np.diff(u[idx])) > 20.0) + 1
+    return [np.insert(np.asarray(a[idx], dtype=float), cut, np.nan) for a in (u, *ys)]
+
+
 def _adapted_corner(log: dict[str, Any]) -> tuple[int, int, int | None] | None:
-    """(corner, iteration that failed there and was adapted, first later iteration that got past
-    the corner), preferring a corner that got a line observation."""
+    """(corner, iteration adapted there, first later iteration whose lap got past the corner),
+    preferring a failure of the mean lap with a line observation, then any failure of the mean,
+    then a failure of a sampled lap (the mean lap completed; the pictures show its laps)."""
     its = log["iterations"]
-    best = None
+    ranked = []
     for r in its:
-        if r["completed"] or r.get("corner") is None or not r["observations"]:
+        fix = [o for o in r["observations"] if o["kind"] in ("line", "speed")]
+        if not fix:
             continue
-        c = r["corner"]
+        c = r.get("corner") if r.get("corner") is not None else fix[0].get("info", {}).get("corner")
+        if c is None:
+            continue
         later = next((q["i"] for q in its if q["i"] > r["i"] and q.get("corner") != c), None)
-        cand = (c, r["i"], later)
-        has_line = any(o["kind"] == "line" for o in r["observations"])
-        if best is None or (has_line and not best[1]):
-            best = (cand, has_line)
-        if has_line:
-            break
-    return None if best is None else best[0]
+        rank = (0 if not r["completed"] else 1, 0 if any(o["kind"] == "line" for o in fix) else 1, r["i"])
+        ranked.append((rank, (c, r["i"], later)))
+    return min(ranked)[1] if ranked else None
 
 
 def _corner_window(log: dict[str, Any], i: int, circuit: Circuit) -> tuple[float, float]:
@@ -108,17 +116,18 @@ def _line_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | None
                      label=f"target, {label}")  # fmt: skip
         ut = _unwrap(h["trace_s"], a, circuit.length)
         m = (ut >= 0) & (ut <= b - a)
-        axes[1].plot(h["trace_x"][m], h["trace_y"][m], color=color, lw=1.4, label=f"driven, {label}")
-        axes[2].plot(ut[m], h["trace_n"][m], color=color, lw=1.2, label=f"driven, {label}")
+        _, bx, by, bn = _broken(ut, m, h["trace_x"], h["trace_y"], h["trace_n"])
+        axes[1].plot(bx, by, color=color, lw=1.4, label=f"driven, {label}")
+        axes[2].plot(_broken(ut, m)[0], bn, color=color, lw=1.2, label=f"driven, {label}")
     fail = log["iterations"][i]["failure"]
     if fail:
         axes[1].plot(hist[i]["trace_x"][-1], hist[i]["trace_y"][-1], "kx", ms=10, label=f"failure: {fail}")
     for o in log["iterations"][i]["observations"]:
         if o["kind"] == "line":
             p = np.asarray(o["y"], dtype=float)
-            axes[0].plot(p[:, 0], p[:, 1], "o", color="tab:red", mfc="none", ms=9, label="line control point")
-            axes[2].plot(_unwrap(np.asarray(o["points_s_m"]), a, circuit.length), [o["info"]["n_to_m"]], "o",
-                         color="tab:red", mfc="none", ms=9, label="line control point")  # fmt: skip
+            axes[0].plot(p[:, 0], p[:, 1], ".", color="tab:red", ms=4, label="line control points")
+            axes[2].plot(_unwrap(np.array([o["s_m"]]), a, circuit.length), [o["info"]["n_to_m"]], "o",
+                         color="tab:red", mfc="none", ms=9, label="line observation (centre)")  # fmt: skip
     axes[0].set_title(f"(a) target line at T{corner + 1}")
     axes[1].set_title("(b) driven paths before and after")
     axes[2].set_title("(c) lateral offset n (> 0 left) of targets and driven paths")
@@ -147,11 +156,13 @@ def _profile_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | N
         axes[0].plot(ug[g][og], 3.6 * h["target_v"][g][og], color=color, ls="--", lw=1.0, label=f"target {tag}")
         ut = _unwrap(h["trace_s"], a, circuit.length)
         m = (ut >= 0) & (ut <= b - a)
-        axes[0].plot(ut[m], 3.6 * h["trace_speed"][m], color=color, lw=1.4, label=f"speed {tag}")
-        axes[1].plot(ut[m], h["trace_throttle"][m], color=color, lw=1.2, label=f"throttle {tag}")
-        axes[1].plot(ut[m], -h["trace_brake"][m], color=color, lw=1.2, ls=":", label=f"−brake {tag}")
-        axes[2].plot(ut[m], h["trace_steer"][m], color=color, lw=1.2, label=tag)
-        axes[3].plot(ut[m], 1e3 * h["trace_balance"][m], color=color, lw=1.2, label=tag)
+        bu, sp, th, br, st, ba = _broken(ut, m, h["trace_speed"], h["trace_throttle"], h["trace_brake"],
+                                         h["trace_steer"], h["trace_balance"])  # fmt: skip
+        axes[0].plot(bu, 3.6 * sp, color=color, lw=1.4, label=f"speed {tag}")
+        axes[1].plot(bu, th, color=color, lw=1.2, label=f"throttle {tag}")
+        axes[1].plot(bu, -br, color=color, lw=1.2, ls=":", label=f"−brake {tag}")
+        axes[2].plot(bu, st, color=color, lw=1.2, label=tag)
+        axes[3].plot(bu, 1e3 * ba, color=color, lw=1.2, label=tag)
     for o in log["iterations"][i]["observations"]:
         if o["kind"] == "speed":
             u = _unwrap(np.asarray(o["points_s_m"]), a, circuit.length)
@@ -208,22 +219,26 @@ def _scaling_figure(circuit: Circuit, log, hist) -> Figure | None:
 
 
 def _progress_figure(runs: Sequence[tuple[str, dict[str, Any], float]]) -> Figure:
-    """Fig. 13: per iteration the share of the lap covered and the lap time of each run."""
-    fig = Figure(figsize=(10, 6))
+    """Fig. 13: per iteration the share of the lap covered and the lap time of each run (less
+    its first completed lap's, so that runs on circuits of other lengths share an axis)."""
+    fig = Figure(figsize=(13, 7.5))
     axes = fig.subplots(2, 1, sharex=True)
     for label, log, length in runs:
         its = log["iterations"]
         i = [r["i"] for r in its]
         axes[0].plot(i, [100.0 * r["distance_m"] / length for r in its], "o-", ms=4, label=label)
-        lt = [r["lap_time_s"] if r["lap_time_s"] is not None else np.nan for r in its]
-        axes[1].plot(i, lt, "o-", ms=4, label=label)
+        lt = np.array([r["lap_time_s"] if r["lap_time_s"] is not None else np.nan for r in its])
+        done = np.flatnonzero(np.isfinite(lt))
+        if done.size:
+            axes[1].plot(i, lt - lt[done[0]], "o-", ms=4, label=f"{label}: first {lt[done[0]]:.2f} s")
     axes[0].set_ylabel("distance covered [% of lap]")
     axes[0].set_ylim(0, 105)
-    axes[1].set_ylabel("lap time [s]")
+    axes[1].set_ylabel("lap time − first completed [s]")
     axes[1].set_xlabel("iteration")
-    axes[0].set_title("adaptation progress")
+    axes[0].set_title("adaptation progress (a lap that failed covered less than 100 %)")
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for ax in axes:
-        ax.legend(fontsize=8, loc="best")
         ax.grid(alpha=0.3)
     return fig
 
@@ -283,7 +298,7 @@ def write_adaptation_report(report: str | Path, artifacts: Sequence[str | Path],
             rep.paragraph("No corner was adapted and nothing was scaled: the first lap completed and stayed as it was.")
         for name, fig in pics:
             rep.figure(fig, alt=name)
-            figs.append((f"{man['track']}_{name}", fig))
+            figs.append((f"{man['track']}_{man.get('preset', 'car')}_{name}", fig))
     for name, fig in figs:
         fig.savefig(report / f"{name}.png", dpi=90, bbox_inches="tight")
     out = rep.write(report / "report.html")
