@@ -45,7 +45,6 @@ def test_a_too_fast_target_fails_first_and_completes_within_the_limit(fast_targe
     assert set(data) == {"track", "iterations", "first_complete_iteration", "final_lap_time_s", "scaling_gain_s",
                          "time_s"}
     its = data["iterations"]
-    print(json.dumps(its))
     assert not its[0]["completed"] and its[0]["failure"] is not None
     assert data["first_complete_iteration"] is not None and 1 <= data["first_complete_iteration"] <= 9
     kinds = {o["kind"] for r in its for o in r["observations"]}
