@@ -13,7 +13,7 @@ from typing import Any
 
 import matplotlib
 import numpy as np
-from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
 from promod._io import write_json
@@ -33,7 +33,7 @@ from promod.sim.results import LapResult
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, load_preset
 
-__all__ = ["corridor_coverage", "distribution_map", "evaluate_generalized", "source_map",
+__all__ = ["corridor_coverage", "corridor_profile", "distribution_map", "evaluate_generalized", "source_map",
            "warmup_figure", "write_generalization_figures"]
 
 ACTIONS = ("steer", "throttle", "brake")
@@ -112,6 +112,29 @@ def distribution_map(circuit: Circuit, gen: Generalization, reference: Sequence[
     return fig
 
 
+def corridor_profile(circuit: Circuit, gen: Generalization, reference: Sequence[Any] = (), *,
+                     title: str | None = None) -> Figure:
+    """The reference laps' lateral offset from the predicted mean line over s, with the predicted
+    ±2σ corridor: where the corridor holds the reference's points and where the mean misses."""
+    fig = Figure(figsize=(12, 4.5))
+    ax = fig.add_subplot()
+    n_mean, lo, hi = gen.target.corridor(circuit, 2.0)
+    s = gen.target.s
+    ax.fill_between(s, lo - n_mean, hi - n_mean, color="tab:red", alpha=0.3, lw=0, label="predicted ±2σ")
+    for i, lap in enumerate(reference[:SHOWN_LINES]):
+        tr = lap.trace if isinstance(lap, LapResult) else lap
+        n_ref = line_offsets(circuit, np.asarray(tr.s, float), np.asarray(tr.n, float))
+        ax.plot(circuit.s, n_ref - np.interp(circuit.s, s, n_mean, period=circuit.length), color="k", lw=0.5,
+                alpha=0.6, label="reference laps" if i == 0 else None)
+    ax.axhline(0.0, color="darkred", lw=0.8, ls="--", label="predicted mean")
+    ax.set_xlabel("distance s [m]")
+    ax.set_ylabel("offset from the predicted mean [m] (> 0 left)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or f"{circuit.name}: reference laps against the predicted corridor")
+    return fig
+
+
 def source_map(circuit: Circuit, gen: Generalization, *, title: str | None = None) -> Figure:
     """The circuit coloured by the known track each stretch was matched to (dotted: mirrored)."""
     fig = Figure(figsize=(10, 7.5))
@@ -126,13 +149,12 @@ def source_map(circuit: Circuit, gen: Generalization, *, title: str | None = Non
             b += circuit.length
         s = np.linspace(a, b, max(3, int((b - a) / 2.0)))
         x, y, _ = circuit.to_cartesian(np.mod(s, circuit.length), np.zeros_like(s))
-        pts = np.column_stack([x, y])[:, None, :]
-        segs = np.concatenate([pts[:-1], pts[1:]], axis=1)
-        ax.add_collection(LineCollection(segs, colors=[colour[m["source_track"]]], linewidths=4.0,
-                                         linestyles=":" if m["mirrored"] else "-"))
+        ax.plot(x, y, color=colour[m["source_track"]], lw=4.0, solid_capstyle="butt")
+        if m["mirrored"]:
+            ax.plot(x, y, color="w", lw=1.2, ls=(0, (1, 2)))
     for name in sources:
         ax.plot([], [], color=colour[name], lw=4, label=name)
-    ax.plot([], [], color="k", lw=2, ls=":", label="(dotted: mirrored corner)")
+    ax.plot([], [], color="0.5", lw=4, label="white dots: mirrored corner")
     x0, y0, _ = circuit.to_cartesian(np.array([0.0]), np.array([0.0]))
     ax.plot(x0, y0, "k>", ms=9)
     ax.set_aspect("equal")
@@ -384,6 +406,7 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         refs = [np.column_stack([lap.x, lap.y]) for lap in ref_laps]
         figure(distribution_map(circuit, gen, refs), f"{track}_lines.png", f"predicted lines on {track}")
         figure(source_map(circuit, gen), f"{track}_sources.png", f"matched sources on {track}")
+        figure(corridor_profile(circuit, gen, ref_laps), f"{track}_corridor.png", f"corridor on {track}")
         pm = [carl[0] for carl in res.laps if len(carl[0].trace)][:5]
         traces = [{"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake,
                    "steer": lap.steer} for lap in ref_laps[:5]] + [
