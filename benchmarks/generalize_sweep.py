@@ -40,8 +40,12 @@ def _demonstrated_corridor(dataset: Dataset, track: str, csv: Path) -> float:
     inside = total = 0
     for lap in laps:
         s, n = np.asarray(lap.s), np.asarray(lap.n)
-        inside += int(np.sum((n >= np.interp(s, target.s, lo, period=circuit.length))
-                             & (n <= np.interp(s, target.s, hi, period=circuit.length))))
+        inside += int(
+            np.sum(
+                (n >= np.interp(s, target.s, lo, period=circuit.length))
+                & (n <= np.interp(s, target.s, hi, period=circuit.length))
+            )
+        )
         total += s.size
     return 100.0 * inside / total
 
@@ -66,26 +70,38 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict] = {}
     table = args.out / "table.md"
-    table.write_text("| circuit | completed % | lap-time ratio | corridor % (demonstrated) | predicted spread ratio "
-                     "| driven spread ratio | warm-up laps | share | generalize s |\n"
-                     "|---|---|---|---|---|---|---|---|---|\n")
+    table.write_text(
+        "| circuit | completed % | lap-time ratio | corridor % (demonstrated) | predicted spread ratio "
+        "| driven spread ratio | warm-up laps | share | generalize s |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
+    )
     t0 = time.perf_counter()
     for track in names:
         csv = TRACKS / f"{track}.csv"
-        res = evaluate_generalized(model, args.demos, tracks=[track], laps=args.laps, seed=args.seed,
-                                   track_files=[str(csv)],
-                                   report=args.out / "report" / track if args.report else None)[track]
+        res = evaluate_generalized(
+            model,
+            args.demos,
+            tracks=[track],
+            laps=args.laps,
+            seed=args.seed,
+            track_files=[str(csv)],
+            report=args.out / "report" / track if args.report else None,
+        )[track]
         res["demonstrated_corridor_pct"] = _demonstrated_corridor(dataset, track, csv)
         rows[track] = res
         (args.out / "sweep.json").write_text(json.dumps(rows, indent=2, allow_nan=False))
         ratio = res["lap_time_ratio"]
         with table.open("a") as fh:
-            fh.write(f"| {track} | {res['completed_pct']:.1f} | {_fmt(ratio, '.4f')} | "
-                     f"{_fmt(res['corridor_coverage_pct'], '.1f')} ({res['demonstrated_corridor_pct']:.1f}) | "
-                     f"{_fmt(res['predicted_spread_ratio'], '.2f')} | {_fmt(res['line_std_ratio'], '.2f')} | "
-                     f"{res['warmup_laps']} | {res['envelope_fraction']:.3f} | {res['generalize_s']:.1f} |\n")
-        print(f"{track}: {res['completed_pct']:.1f} % ratio {_fmt(ratio, '.4f')} "
-              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+            fh.write(
+                f"| {track} | {res['completed_pct']:.1f} | {_fmt(ratio, '.4f')} | "
+                f"{_fmt(res['corridor_coverage_pct'], '.1f')} ({res['demonstrated_corridor_pct']:.1f}) | "
+                f"{_fmt(res['predicted_spread_ratio'], '.2f')} | {_fmt(res['line_std_ratio'], '.2f')} | "
+                f"{res['warmup_laps']} | {res['envelope_fraction']:.3f} | {res['generalize_s']:.1f} |\n"
+            )
+        print(
+            f"{track}: {res['completed_pct']:.1f} % ratio {_fmt(ratio, '.4f')} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

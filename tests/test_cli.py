@@ -37,8 +37,7 @@ def test_track_list_names_every_builtin():
 
 def test_track_info_contract():
     info = _json(["track", "info", builtin_names()[0], "--json"])
-    assert set(info) == {"name", "length_m", "n_points", "min_width_m", "max_width_m",
-                         "max_abs_curvature"}
+    assert set(info) == {"name", "length_m", "n_points", "min_width_m", "max_width_m", "max_abs_curvature"}
     assert 3000 <= info["length_m"] <= 7000
 
 
@@ -86,8 +85,7 @@ def test_line_writes_csv(tmp_path, method):
 
 
 def test_line_rejects_unknown_method(tmp_path):
-    _fails_cleanly(["line", builtin_names()[0], "--method", "spline", "--out",
-                    str(tmp_path / "x.csv")], "--method")
+    _fails_cleanly(["line", builtin_names()[0], "--method", "spline", "--out", str(tmp_path / "x.csv")], "--method")
     assert not (tmp_path / "x.csv").exists()
 
 
@@ -102,8 +100,9 @@ def test_drive_contract():
 @pytest.mark.slow
 def test_demo_writes_report_and_summary(tmp_path):
     out = tmp_path / "demo"
-    res = runner.invoke(app, ["demo", "--out", str(out), "--track", "ostravel", "--laps", "2", "--iterations", "2",
-                              "--json"])  # fmt: skip
+    res = runner.invoke(
+        app, ["demo", "--out", str(out), "--track", "ostravel", "--laps", "2", "--iterations", "2", "--json"]
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads((out / "summary.json").read_text())
     assert json.loads(res.stdout)["story"] == summary["story"]
@@ -117,14 +116,17 @@ def test_demo_writes_report_and_summary(tmp_path):
 # ---- sealed boundaries: option errors, limits, refusals before work, strict JSON ------------
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["drive", "halvorsund", "--laps", "x"], "--laps"),
-    (["drive", "halvorsund", "--seed", "-5"], "--seed"),
-    (["drive", "halvorsund", "--bogus"], "--bogus"),
-    (["demos", "generate"], "--out"),
-    (["track", "info"], "track"),
-    (["nosuch"], "nosuch"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["drive", "halvorsund", "--laps", "x"], "--laps"),
+        (["drive", "halvorsund", "--seed", "-5"], "--seed"),
+        (["drive", "halvorsund", "--bogus"], "--bogus"),
+        (["demos", "generate"], "--out"),
+        (["track", "info"], "track"),
+        (["nosuch"], "nosuch"),
+    ],
+)
 def test_option_errors_are_one_line_exit_2(args, needle):
     line = _fails_cleanly(args, needle)
     assert line.startswith("promod: error: ") and "╭" not in line and "Usage" not in line
@@ -141,13 +143,18 @@ def test_drive_refuses_more_laps_than_memory_allows():
     _fails_cleanly(["drive", "halvorsund", "--laps", "100000", "--json"], "--laps", "at most")
 
 
-@pytest.mark.parametrize("command, target", [
-    (["demos", "generate", "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "50"],
-     "promod.workflows.record_demos.generate_demonstrations"),
-    (["demos", "dagger", "--demos", "DEMOS", "--laps", "50"], "promod.workflows.dagger.generate_dagger"),
-    (["demos", "import", "LOG", "--mapping", "MAP"], "promod.data.import_log"),
-    (["train", "--demos", "DEMOS", "--driver", "smooth"], "promod.workflows.training.train_driver"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "command, target",
+    [
+        (
+            ["demos", "generate", "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "50"],
+            "promod.workflows.record_demos.generate_demonstrations",
+        ),
+        (["demos", "dagger", "--demos", "DEMOS", "--laps", "50"], "promod.workflows.dagger.generate_dagger"),
+        (["demos", "import", "LOG", "--mapping", "MAP"], "promod.data.import_log"),
+        (["train", "--demos", "DEMOS", "--driver", "smooth"], "promod.workflows.training.train_driver"),
+    ],
+)
 def test_writers_refuse_an_existing_out_before_any_work(tmp_path, monkeypatch, command, target):
     out = tmp_path / "out"
     out.mkdir()

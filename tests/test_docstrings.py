@@ -9,8 +9,9 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "promod"
 PACKAGES = ("drivers", "model", "promp", "lapsim", "lines", "vehicle", "sim")
 # owned elsewhere for now: the target trajectory's module (issue 10 leaves it), the FMU adapter
 NOT_YET = {"model/target_trajectory.py", "vehicle/fmu.py", "vehicle/fmu_example.py"}
-MODULES = sorted(p for pkg in PACKAGES for p in (SRC / pkg).glob("*.py")
-                 if p.relative_to(SRC).as_posix() not in NOT_YET)  # fmt: skip
+MODULES = sorted(
+    p for pkg in PACKAGES for p in (SRC / pkg).glob("*.py") if p.relative_to(SRC).as_posix() not in NOT_YET
+)
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: p.relative_to(SRC).as_posix())

@@ -59,14 +59,26 @@ def test_library_raises_only_promod_errors():
     assert bare == [], "use the PromodError family (promod.errors):\n" + "\n".join(bare)
 
 
-@pytest.mark.parametrize("call, error, match", [
-    (lambda: __import__("promod.lapsim.qss", fromlist=["x"]).speed_profile(np.zeros(2), 1.0, None),
-     TrackError, "curvature"),
-    (lambda: __import__("promod.drivers.blend", fromlist=["x"]).BlendedDriver(None, None, 2.0),
-     ConfigError, "share"),
-    (lambda: __import__("promod.data.importers.units", fromlist=["x"]).to_si("vx", np.ones(2), "furlong"),
-     DataError, "furlong"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "call, error, match",
+    [
+        (
+            lambda: __import__("promod.lapsim.qss", fromlist=["x"]).speed_profile(np.zeros(2), 1.0, None),
+            TrackError,
+            "curvature",
+        ),
+        (
+            lambda: __import__("promod.drivers.blend", fromlist=["x"]).BlendedDriver(None, None, 2.0),
+            ConfigError,
+            "share",
+        ),
+        (
+            lambda: __import__("promod.data.importers.units", fromlist=["x"]).to_si("vx", np.ones(2), "furlong"),
+            DataError,
+            "furlong",
+        ),
+    ],
+)
 def test_library_input_errors_are_promod_value_errors(call, error, match):
     with pytest.raises(error, match=match) as info:
         call()
@@ -101,10 +113,15 @@ def test_narrow_circuit_error_does_not_ask_for_a_margin_flag(tmp_path):
 
 
 def test_json_ready_turns_every_non_finite_into_null():
-    data = {"t": float("nan"), "v": [np.float32("inf"), -math.inf, 1.5], "a": np.array([np.nan, 2.0]),
-            "n": np.int64(3), "ok": np.bool_(True), 4: (1, np.float64("nan"))}  # fmt: skip
-    assert json_ready(data) == {"t": None, "v": [None, None, 1.5], "a": [None, 2.0], "n": 3, "ok": True,
-                                "4": [1, None]}  # fmt: skip
+    data = {
+        "t": float("nan"),
+        "v": [np.float32("inf"), -math.inf, 1.5],
+        "a": np.array([np.nan, 2.0]),
+        "n": np.int64(3),
+        "ok": np.bool_(True),
+        4: (1, np.float64("nan")),
+    }
+    assert json_ready(data) == {"t": None, "v": [None, None, 1.5], "a": [None, 2.0], "n": 3, "ok": True, "4": [1, None]}
     assert _strict(dumps_json(data)) == json_ready(data)
 
 

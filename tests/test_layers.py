@@ -8,11 +8,25 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "promod"
 # rank of each package; a module may import packages of its own rank or lower
 LAYERS = {
-    "errors": 0, "_types": 0, "_io": 0,
-    "track": 1, "vehicle": 1,
-    "lines": 2, "lapsim": 2,
-    "data": 3, "promp": 4, "model": 5, "sim": 6, "drivers": 7,
-    "generalize": 8, "adapt": 8, "evaluate": 9, "gym": 9, "workflows": 10, "sweep": 10, "cli": 11,
+    "errors": 0,
+    "_types": 0,
+    "_io": 0,
+    "track": 1,
+    "vehicle": 1,
+    "lines": 2,
+    "lapsim": 2,
+    "data": 3,
+    "promp": 4,
+    "model": 5,
+    "sim": 6,
+    "drivers": 7,
+    "generalize": 8,
+    "adapt": 8,
+    "evaluate": 9,
+    "gym": 9,
+    "workflows": 10,
+    "sweep": 10,
+    "cli": 11,
 }
 
 
@@ -29,8 +43,11 @@ def _imports(path: Path) -> list[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             found.append(node.module)
             base = SRC.joinpath(*node.module.split(".")[1:])
-            found += [f"{node.module}.{a.name}" for a in node.names
-                      if (base / a.name).is_dir() or (base / f"{a.name}.py").is_file()]
+            found += [
+                f"{node.module}.{a.name}"
+                for a in node.names
+                if (base / a.name).is_dir() or (base / f"{a.name}.py").is_file()
+            ]
     return [m for m in found if m.startswith("promod.")]
 
 

@@ -108,8 +108,9 @@ def _import(d: Path, out: str, *extra: str) -> list[str]:
 
 
 @pytest.mark.parametrize("sig", SIGNALS)
-@pytest.mark.parametrize("stage", [("promod.data.store", "_write_parquet"), ("promod._io", "fsync_tree")],
-                         ids=lambda s: s[1])  # fmt: skip
+@pytest.mark.parametrize(
+    "stage", [("promod.data.store", "_write_parquet"), ("promod._io", "fsync_tree")], ids=lambda s: s[1]
+)
 def test_killed_dataset_write_leaves_nothing(telemetry, tmp_path, sig, stage):
     rc = _signal_when_ready(_paused(*stage, *_import(telemetry, "ds")), sig, tmp_path)
     assert rc == 130
@@ -118,8 +119,7 @@ def test_killed_dataset_write_leaves_nothing(telemetry, tmp_path, sig, stage):
 
 @pytest.mark.parametrize("sig", SIGNALS)
 def test_killed_dataset_overwrite_keeps_the_old_one(telemetry, tmp_path, sig):
-    old = subprocess.run([*_CLI, *_import(telemetry, "ds")], cwd=tmp_path, env=_env(),
-                         capture_output=True, text=True)  # fmt: skip
+    old = subprocess.run([*_CLI, *_import(telemetry, "ds")], cwd=tmp_path, env=_env(), capture_output=True, text=True)
     assert old.returncode == 0, old.stderr
     before = _snapshot(tmp_path / "ds")
     cmd = _paused("promod.data.store", "_write_manifest", *_import(telemetry, "ds", "--overwrite"))
@@ -186,21 +186,25 @@ def test_killed_target_save_keeps_the_old_file(tmp_path, sig):
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     d = tmp_path_factory.mktemp("demos")
-    res = subprocess.run([*_CLI, "demos", "generate", "--out", "ds", "--drivers",
-                          "smooth", "--tracks", "halvorsund", "--laps", "2"], cwd=d, env=_env(),
-                         capture_output=True, text=True)  # fmt: skip
+    res = subprocess.run(
+        [*_CLI, "demos", "generate", "--out", "ds", "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "2"],
+        cwd=d,
+        env=_env(),
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
     return d / "ds"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", SIGNALS)
-@pytest.mark.parametrize("stage", [("promod.model.bundle", "_plot_curves"), ("promod._io", "fsync_tree")],
-                         ids=lambda s: s[1])  # fmt: skip
+@pytest.mark.parametrize(
+    "stage", [("promod.model.bundle", "_plot_curves"), ("promod._io", "fsync_tree")], ids=lambda s: s[1]
+)
 def test_killed_training_keeps_the_old_bundle(demos, tmp_path, sig, stage):
     train = ["train", "--demos", str(demos), "--driver", "smooth", "--out", "b", "--max-epochs", "1"]
-    first = subprocess.run([*_CLI, *train], cwd=tmp_path, env=_env(),
-                           capture_output=True, text=True)  # fmt: skip
+    first = subprocess.run([*_CLI, *train], cwd=tmp_path, env=_env(), capture_output=True, text=True)
     assert first.returncode == 0, first.stderr
     before = _snapshot(tmp_path / "b")
     assert _signal_when_ready(_paused(*stage, *train, "--overwrite"), sig, tmp_path) == 130
@@ -213,8 +217,7 @@ def test_killed_training_keeps_the_old_bundle(demos, tmp_path, sig, stage):
 @pytest.mark.parametrize("delay", [1.0, 3.0, 6.0, 10.0])
 def test_generate_killed_after_a_delay(tmp_path, sig, delay):
     """The issue's command: `timeout -s TERM 6 promod demos generate ...`, at several moments."""
-    cmd = [*_CLI, "demos", "generate", "--out", "ds", "--drivers", "smooth",
-           "--tracks", "halvorsund", "--laps", "20"]  # fmt: skip
+    cmd = [*_CLI, "demos", "generate", "--out", "ds", "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "20"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     time.sleep(delay)
     proc.send_signal(sig)

@@ -94,8 +94,14 @@ def _progress(as_json: bool):
     """A transient progress bar on stderr (none with --json or when stderr is not a terminal)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=_err,
-                    transient=True, disable=as_json or not _err.is_terminal)  # fmt: skip
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TimeElapsedColumn(),
+        console=_err,
+        transient=True,
+        disable=as_json or not _err.is_terminal,
+    )
 
 
 def _emit(data: Any, as_json: bool, title: str = "") -> None:
@@ -179,18 +185,21 @@ def demos_generate(
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
-    disturbance: Annotated[float, typer.Option(
-        min=0.0, help="Steering disturbance [rad] the drivers correct (policy training data).")] = 0.0,
-    pedal_disturbance: Annotated[float, typer.Option(
-        min=0.0, max=0.5, help="Relative pedal-gain disturbance the drivers correct (speed errors).")] = 0.0,
+    disturbance: Annotated[
+        float, typer.Option(min=0.0, help="Steering disturbance [rad] the drivers correct (policy training data).")
+    ] = 0.0,
+    pedal_disturbance: Annotated[
+        float,
+        typer.Option(min=0.0, max=0.5, help="Relative pedal-gain disturbance the drivers correct (speed errors)."),
+    ] = 0.0,
     as_json: JsonOpt = False,
 ) -> None:
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
     built-in circuits)."""
-    from promod.drivers.personas import persona_names
     from promod.data.store import check_target
-    from promod.workflows.record_demos import generate_demonstrations
+    from promod.drivers.personas import persona_names
     from promod.track import builtin_names
+    from promod.workflows.record_demos import generate_demonstrations
 
     with _user_errors(), _progress(as_json) as bar:
         check_target(out, overwrite)  # refuse before any simulation
@@ -199,7 +208,11 @@ def demos_generate(
             out,
             drivers=_names(drivers) or list(persona_names()),
             tracks=_names(tracks) or builtin_names(),
-            laps=laps, preset=preset, seed=seed, overwrite=overwrite, disturbance=disturbance,
+            laps=laps,
+            preset=preset,
+            seed=seed,
+            overwrite=overwrite,
+            disturbance=disturbance,
             pedal_disturbance=pedal_disturbance,
             progress=lambda label, f: bar.update(task, description=label, completed=f),
         )
@@ -215,9 +228,11 @@ MAX_DRIVE_LAPS = 1000  # one run keeps every lap's trace in memory: about 1.5 MB
 
 def _check_drive_size(laps: int, batch: int) -> None:
     if laps * batch > MAX_DRIVE_LAPS:
-        raise ConfigError(f"--laps {laps} × --batch {batch} = {laps * batch} laps is more than the {MAX_DRIVE_LAPS} "
-                          f"one run keeps in memory (about 1.5 MB of trace a lap); drive at most {MAX_DRIVE_LAPS} "
-                          "laps a run and run several")  # fmt: skip
+        raise ConfigError(
+            f"--laps {laps} × --batch {batch} = {laps * batch} laps is more than the {MAX_DRIVE_LAPS} "
+            f"one run keeps in memory (about 1.5 MB of trace a lap); drive at most {MAX_DRIVE_LAPS} "
+            "laps a run and run several"
+        )
 
 
 @demos_app.command("dagger")
@@ -227,8 +242,9 @@ def demos_dagger(
     model: Annotated[str, typer.Option(help="Model that drives: a bundle, an ensemble or a shipped name.")] = "",
     tracks: Annotated[str, typer.Option(help="Comma-separated tracks of the demonstrations.")] = "",
     laps: Annotated[int, typer.Option(min=1, help="Laps per track.")] = 20,
-    expert_share: Annotated[float, typer.Option(
-        min=0.0, max=1.0, help="Share of the reference driver's inputs blended into the model's.")] = 0.3,
+    expert_share: Annotated[
+        float, typer.Option(min=0.0, max=1.0, help="Share of the reference driver's inputs blended into the model's.")
+    ] = 0.3,
     track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
@@ -239,16 +255,23 @@ def demos_dagger(
     states it reaches are the labels (add them to training with a second --demos)."""
     from promod.data import Dataset
     from promod.data.store import check_target
-    from promod.workflows.dagger import generate_dagger
     from promod.model.library import resolve_model
+    from promod.workflows.dagger import generate_dagger
 
     with _user_errors(), _progress(as_json) as bar:
         check_target(out, overwrite)  # refuse before any simulation
         task = bar.add_task("DAgger laps", total=1.0)
         result = generate_dagger(
-            out, model=resolve_model(model or None), demos=demos,
-            tracks=_names(tracks) or Dataset.open(demos).tracks, laps=laps, expert_share=expert_share,
-            preset=preset, seed=seed, track_files=track_file, overwrite=overwrite,
+            out,
+            model=resolve_model(model or None),
+            demos=demos,
+            tracks=_names(tracks) or Dataset.open(demos).tracks,
+            laps=laps,
+            expert_share=expert_share,
+            preset=preset,
+            seed=seed,
+            track_files=track_file,
+            overwrite=overwrite,
             progress=lambda label, f: bar.update(task, description=label, completed=f),
         )
     _emit(result, as_json, "DAgger laps")
@@ -296,9 +319,9 @@ def laptime(
 ) -> None:
     """Quasi-steady-state lap-time estimate on a line (the racing line, or the circuit's
     centreline) with the full envelope."""
-    from promod.workflows.runs import lap_time_summary
     from promod.track import load_track
     from promod.vehicle import load_preset
+    from promod.workflows.runs import lap_time_summary
 
     with _user_errors():
         _emit(lap_time_summary(load_track(track), load_preset(preset), method=method), as_json)
@@ -312,8 +335,8 @@ def line(
     as_json: JsonOpt = False,
 ) -> None:
     """Compute a driving line and write it as x_m,y_m rows."""
-    from promod.workflows.runs import write_line
     from promod.track import load_track
+    from promod.workflows.runs import write_line
 
     with _user_errors():
         _emit(write_line(load_track(track), out, method=method), as_json)
@@ -322,37 +345,60 @@ def line(
 @app.command()
 def drive(
     track: Annotated[str, typer.Argument(help="Built-in circuit name or TUMFTM CSV path.")],
-    driver: Annotated[str, typer.Option(
-        help="Driver: baseline, or promod (generalizes and warms up first without --target).")] = "baseline",
+    driver: Annotated[
+        str, typer.Option(help="Driver: baseline, or promod (generalizes and warms up first without --target).")
+    ] = "baseline",
     laps: Annotated[int, typer.Option(min=1, help="Laps per car.")] = 3,
     batch: Annotated[int, typer.Option(min=1, help="Cars driven at once.")] = 1,
     preset: PresetOpt = "av21",
-    seed: Annotated[int, typer.Option(min=0, help="Seed of the run's random generator ("
-                                      "the baseline driver is deterministic: the seed changes nothing there).")] = 0,
-    vehicle_fmu: Annotated[Path | None, typer.Option(
-        help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping).")] = None,
-    fmu_mapping: Annotated[Path | None, typer.Option(
-        help="TOML mapping of the FMU's variables to promod's inputs and states.")] = None,
-    warmup_laps: Annotated[int, typer.Option(
-        min=1, help="Most warm-up laps of promod when it generalizes first.")] = 12,
-    target: Annotated[Path | None, typer.Option(
-        help="ProMoD drives this target: a `promod generalize` directory (with --driver promod), "
-             "a target .npz or a `promod adapt` directory.")] = None,
+    seed: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Seed of the run's random generator ("
+            "the baseline driver is deterministic: the seed changes nothing there).",
+        ),
+    ] = 0,
+    vehicle_fmu: Annotated[
+        Path | None,
+        typer.Option(help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping)."),
+    ] = None,
+    fmu_mapping: Annotated[
+        Path | None, typer.Option(help="TOML mapping of the FMU's variables to promod's inputs and states.")
+    ] = None,
+    warmup_laps: Annotated[
+        int, typer.Option(min=1, help="Most warm-up laps of promod when it generalizes first.")
+    ] = 12,
+    target: Annotated[
+        Path | None,
+        typer.Option(
+            help="ProMoD drives this target: a `promod generalize` directory (with --driver promod), "
+            "a target .npz or a `promod adapt` directory."
+        ),
+    ] = None,
     model: Annotated[str, typer.Option(help="ProMoD model with --target: bundle or shipped name.")] = "",
     as_json: JsonOpt = False,
 ) -> None:
     """Drive laps in closed loop and report lap times and failures."""
-    from promod.workflows.runs import drive_laps, lap_summary
     from promod.track import load_track
     from promod.vehicle import load_preset
+    from promod.workflows.runs import drive_laps, lap_summary
 
     with _user_errors():
         _check_drive_size(laps, batch)
         if driver == "promod" and (target is None or (target / "generalization.json").is_file()):
             from promod.workflows.promod_drive import drive_promod
 
-            summary = drive_promod(load_track(track), load_preset(preset), model=model or None, target=target,
-                                   laps=laps, batch=batch, seed=seed, warmup_laps=warmup_laps)  # fmt: skip
+            summary = drive_promod(
+                load_track(track),
+                load_preset(preset),
+                model=model or None,
+                target=target,
+                laps=laps,
+                batch=batch,
+                seed=seed,
+                warmup_laps=warmup_laps,
+            )
             if as_json:
                 _emit(summary, True)
             else:
@@ -373,12 +419,24 @@ def drive(
             from promod.model.library import resolve_model
 
             driver = "promod"
-            result = drive_target(load_track(track), target, model=resolve_model(model or None),
-                                  params=load_preset(preset), laps=laps, batch=batch, seed=seed)  # fmt: skip
+            result = drive_target(
+                load_track(track),
+                target,
+                model=resolve_model(model or None),
+                params=load_preset(preset),
+                laps=laps,
+                batch=batch,
+                seed=seed,
+            )
         else:
             _, result = drive_laps(
-                load_track(track), load_preset(preset), driver=driver, laps=laps, batch=batch,
-                seed=seed, vehicle=vehicle,
+                load_track(track),
+                load_preset(preset),
+                driver=driver,
+                laps=laps,
+                batch=batch,
+                seed=seed,
+                vehicle=vehicle,
             )
         summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
         if as_json:
@@ -389,8 +447,9 @@ def drive(
 
 @app.command()
 def train(
-    demos: Annotated[list[Path], typer.Option(
-        help="Demonstration dataset directory; repeat to add more laps (DAgger rounds).")],
+    demos: Annotated[
+        list[Path], typer.Option(help="Demonstration dataset directory; repeat to add more laps (DAgger rounds).")
+    ],
     driver: Annotated[str, typer.Option(help="Driver whose laps to learn.")],
     out: Annotated[Path, typer.Option(help="Model bundle directory to write.")],
     tracks: Annotated[str, typer.Option(help="Comma-separated tracks (default: all).")] = "",
@@ -411,8 +470,9 @@ def train(
     with _user_errors():
         check_bundle_target(out, overwrite)  # refuse before any training
         cfg = PolicyConfig.from_toml(config) if config is not None else PolicyConfig()
-        limits = {k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit), ("seed", seed))
-                  if v is not None}  # fmt: skip
+        limits = {
+            k: v for k, v in (("max_epochs", max_epochs), ("time_limit_s", time_limit), ("seed", seed)) if v is not None
+        }
         if limits:
             cfg = PolicyConfig.from_dict(cfg.model_dump() | limits)
         with _progress(as_json) as bar:
@@ -421,8 +481,17 @@ def train(
             def epoch(e: int, tl: float, vl: float) -> None:
                 bar.update(task, completed=e, description=f"epoch {e}: train {tl:.4f} val {vl:.4f}")
 
-            result = train_driver(demos, driver, out, tracks=_names(tracks) or None, holdout=_names(holdout),
-                                  config=cfg, track_files=track_file, overwrite=overwrite, progress=epoch)  # fmt: skip
+            result = train_driver(
+                demos,
+                driver,
+                out,
+                tracks=_names(tracks) or None,
+                holdout=_names(holdout),
+                config=cfg,
+                track_files=track_file,
+                overwrite=overwrite,
+                progress=epoch,
+            )
     _emit(result, as_json, f"training {driver}")
 
 
@@ -445,10 +514,16 @@ def evaluate(
     report: Annotated[Path | None, typer.Option(help="Directory for report.html.")] = None,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
-    target: Annotated[list[Path], typer.Option(
-        help="Adapted or saved target of a track (.npz or `promod adapt` directory); repeat per track.")] = [],  # noqa: B006
-    generalize: Annotated[bool, typer.Option(
-        "--generalize", help="Held out: targets from track generalization, the demonstrations only score.")] = False,
+    target: Annotated[
+        list[Path],
+        typer.Option(help="Adapted or saved target of a track (.npz or `promod adapt` directory); repeat per track."),
+    ] = [],  # noqa: B006
+    generalize: Annotated[
+        bool,
+        typer.Option(
+            "--generalize", help="Held out: targets from track generalization, the demonstrations only score."
+        ),
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """ProMoD against the reference driver on each track: completion, lap times, lines, actions."""
@@ -460,18 +535,39 @@ def evaluate(
         if generalize:
             from promod.evaluate.generalized import evaluate_generalized
 
-            result = evaluate_generalized(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
-                                          seed=seed, preset=preset, track_files=track_file, report=report)  # fmt: skip
+            result = evaluate_generalized(
+                resolve_model(model or None),
+                demos,
+                tracks=_names(tracks),
+                laps=laps,
+                seed=seed,
+                preset=preset,
+                track_files=track_file,
+                report=report,
+            )
         else:
-            result = evaluate_model(resolve_model(model or None), demos, tracks=_names(tracks), laps=laps,
-                                    seed=seed, preset=preset, track_files=track_file, report=report,
-                                    targets=target)  # fmt: skip
+            result = evaluate_model(
+                resolve_model(model or None),
+                demos,
+                tracks=_names(tracks),
+                laps=laps,
+                seed=seed,
+                preset=preset,
+                track_files=track_file,
+                report=report,
+                targets=target,
+            )
     if as_json:
         _emit(result, True)
     else:
-        _emit([{"track": k, **{f: v for f, v in r.items() if f not in ("action_similarity", "warmup", "failures")}}
-               for k, r in result.items()],
-              False, "ProMoD evaluation")  # fmt: skip
+        _emit(
+            [
+                {"track": k, **{f: v for f, v in r.items() if f not in ("action_similarity", "warmup", "failures")}}
+                for k, r in result.items()
+            ],
+            False,
+            "ProMoD evaluation",
+        )
 
 
 @app.command()
@@ -488,11 +584,10 @@ def bench(
 
 @app.command()
 def demo(
-    out: Annotated[Path, typer.Option(help="Directory for report.html and summary.json.")] = Path(
-        "demo_out"
-    ),
-    track: Annotated[str, typer.Option(help="Built-in circuit name or CSV path (default: one the shipped "
-                                       "model never trained on).")] = "",
+    out: Annotated[Path, typer.Option(help="Directory for report.html and summary.json.")] = Path("demo_out"),
+    track: Annotated[
+        str, typer.Option(help="Built-in circuit name or CSV path (default: one the shipped model never trained on).")
+    ] = "",
     preset: PresetOpt = "av21",
     laps: Annotated[int, typer.Option(min=1, max=64, help="ProMoD's final laps (and as many before adaptation).")] = 12,
     iterations: Annotated[int, typer.Option(min=1, help="Most adaptation iterations.")] = 10,
@@ -504,8 +599,16 @@ def demo(
     from promod.workflows.demo import run_demo
 
     with _user_errors():
-        summary = run_demo(out, track=track or None, preset=preset, laps=laps, iterations=iterations, seed=seed,
-                           console=_err, quiet=as_json)  # fmt: skip
+        summary = run_demo(
+            out,
+            track=track or None,
+            preset=preset,
+            laps=laps,
+            iterations=iterations,
+            seed=seed,
+            console=_err,
+            quiet=as_json,
+        )
     if as_json:
         _emit(summary, True)
         return
@@ -513,10 +616,12 @@ def demo(
     ratio = st["final_lap_time_ratio"]
     _out.print(f"report: {out / 'report.html'}")
     _out.print(f"summary: {out / 'summary.json'}")
-    _out.print(f"{st['track']} ({'in' if st['in_training'] else 'not in'} training): {st['warmup_laps']} warm-up laps, "
-               f"first complete adaptation iteration {st['first_complete_iteration']}, final laps completed "
-               f"{st['final_completed_pct']:.0f} %, median / reference median "
-               f"{'–' if ratio is None else f'{ratio:.4f}'}")  # fmt: skip
+    _out.print(
+        f"{st['track']} ({'in' if st['in_training'] else 'not in'} training): {st['warmup_laps']} warm-up laps, "
+        f"first complete adaptation iteration {st['first_complete_iteration']}, final laps completed "
+        f"{st['final_completed_pct']:.0f} %, median / reference median "
+        f"{'–' if ratio is None else f'{ratio:.4f}'}"
+    )
 
 
 # --------------------------------------------------------------- track generalization (Algorithm 1)
@@ -528,10 +633,12 @@ def adapt(
     out: Annotated[Path, typer.Option(help="Adaptation artifact directory to write.")],
     iterations: Annotated[int, typer.Option(min=1, help="Laps (iterations) to adapt at most.")] = 10,
     model: Annotated[str, typer.Option(help="Bundle directory or shipped model name.")] = "",
-    target: Annotated[Path | None, typer.Option(
-        help="Start target: a target .npz or an adaptation directory (resumed).")] = None,
-    demos: Annotated[Path | None, typer.Option(
-        help="Start from the target fitted on these demonstrations of the model's driver.")] = None,
+    target: Annotated[
+        Path | None, typer.Option(help="Start target: a target .npz or an adaptation directory (resumed).")
+    ] = None,
+    demos: Annotated[
+        Path | None, typer.Option(help="Start from the target fitted on these demonstrations of the model's driver.")
+    ] = None,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
     report: Annotated[Path | None, typer.Option(help="Directory for the adaptation report.")] = None,
@@ -550,9 +657,18 @@ def adapt(
             what = "completed" if rec.completed else f"{rec.failure} at {rec.failure_s_m or 0:.0f} m"
             bar.update(task, advance=1, description=f"iteration {i}: {what}")
 
-        result = run_adaptation(load_track(track), model=resolve_model(model or None), out=out,
-                                iterations=iterations, preset=preset, target=target, demos=demos, seed=seed,
-                                track_spec=track, progress=step)  # fmt: skip
+        result = run_adaptation(
+            load_track(track),
+            model=resolve_model(model or None),
+            out=out,
+            iterations=iterations,
+            preset=preset,
+            target=target,
+            demos=demos,
+            seed=seed,
+            track_spec=track,
+            progress=step,
+        )
         if report is not None:
             from promod.evaluate.adaptation import write_adaptation_report
 
@@ -560,9 +676,15 @@ def adapt(
     if as_json:
         _emit(result, True)
     else:
-        _emit([{k: v for k, v in r.items() if k != "observations"}
-               | {"observations": [f"{o['kind']}@{o['s_m']:.0f}" for o in r["observations"]]}
-               for r in result["iterations"]], False, f"adaptation on {track}")  # fmt: skip
+        _emit(
+            [
+                {k: v for k, v in r.items() if k != "observations"}
+                | {"observations": [f"{o['kind']}@{o['s_m']:.0f}" for o in r["observations"]]}
+                for r in result["iterations"]
+            ],
+            False,
+            f"adaptation on {track}",
+        )
         _emit({k: v for k, v in result.items() if k != "iterations"}, False)
 
 
@@ -575,8 +697,10 @@ def generalize(
     out: Annotated[Path, typer.Option(help="Directory to write the predicted target into.")],
     model: Annotated[str, typer.Option(help="Model whose experience to use: bundle, ensemble or shipped name.")] = "",
     samples: Annotated[int, typer.Option(min=2, help="Lines sampled from the predicted distribution.")] = 32,
-    envelope_fraction: Annotated[float | None, typer.Option(
-        min=0.1, max=1.5, help="Share of the envelope for the speeds (default: the driver's own).")] = None,
+    envelope_fraction: Annotated[
+        float | None,
+        typer.Option(min=0.1, max=1.5, help="Share of the envelope for the speeds (default: the driver's own)."),
+    ] = None,
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
@@ -590,8 +714,15 @@ def generalize(
     with _user_errors(), _progress(as_json) as bar:
         bar.add_task(f"generalizing {track}: {samples} lines", total=None)
         circuit = load_track(track)
-        gen, summary = generalize_to_dir(circuit, load_preset(preset), out, model=model or None, samples=samples,
-                                         seed=seed, envelope_fraction=envelope_fraction)  # fmt: skip
+        gen, summary = generalize_to_dir(
+            circuit,
+            load_preset(preset),
+            out,
+            model=model or None,
+            samples=samples,
+            seed=seed,
+            envelope_fraction=envelope_fraction,
+        )
         from promod.evaluate.generalized import write_generalization_figures
 
         write_generalization_figures(out, circuit, gen)
@@ -619,9 +750,14 @@ def models_experience(
     from promod.vehicle import load_preset
 
     with _user_errors():
-        result = experience_for_model(resolve_model(model or None), demos, driver=driver or None,
-                                      tracks=_names(tracks) or None, track_files=track_file,
-                                      envelope=vehicle_envelope(load_preset(preset)))  # fmt: skip
+        result = experience_for_model(
+            resolve_model(model or None),
+            demos,
+            driver=driver or None,
+            tracks=_names(tracks) or None,
+            track_files=track_file,
+            envelope=vehicle_envelope(load_preset(preset)),
+        )
     _emit(result, as_json, "experience")
 
 
@@ -635,7 +771,9 @@ app.add_typer(target_app, name="target")
 def track_from_laps(
     dataset: Annotated[Path, typer.Argument(help="Dataset of completed laps of one circuit.")],
     out: Annotated[Path, typer.Option(help="TUMFTM CSV to write.")],
-    width_m: Annotated[float | None, typer.Option(min=0.5, help="Track width (default: the laps' spread plus a margin).")] = None,
+    width_m: Annotated[
+        float | None, typer.Option(min=0.5, help="Track width (default: the laps' spread plus a margin).")
+    ] = None,
     margin_m: Annotated[float, typer.Option(min=0.0, help="Margin each side of the estimated width.")] = 2.0,
     track: Annotated[str, typer.Option(help="Which circuit of the dataset (default: its only one).")] = "",
     as_json: JsonOpt = False,
@@ -691,14 +829,21 @@ def sweep(
     model: Annotated[str, typer.Option(help="ProMoD model: bundle, ensemble or shipped name.")] = "",
     laps: Annotated[int, typer.Option(min=1, help="Laps driven per setup.")] = 5,
     adapt: Annotated[int, typer.Option(min=0, help="Feature-adaptation iterations per setup first.")] = 0,
-    demos: Annotated[Path | None, typer.Option(
-        help="Demonstrations on the track for the target (default: generalize the track).")] = None,
-    target: Annotated[Path | None, typer.Option(
-        help="A stored target instead (.npz, `promod adapt` or `promod generalize` directory).")] = None,
-    address: Annotated[str | None, typer.Option(
-        help="Ray cluster address (auto, HOST:PORT, ray://HOST:10001); default: a local process pool.")] = None,
-    workers: Annotated[int | None, typer.Option(
-        min=0, help="Pool processes (default: CPU count; 0: this process); with Ray, tasks in flight.")] = None,
+    demos: Annotated[
+        Path | None, typer.Option(help="Demonstrations on the track for the target (default: generalize the track).")
+    ] = None,
+    target: Annotated[
+        Path | None,
+        typer.Option(help="A stored target instead (.npz, `promod adapt` or `promod generalize` directory)."),
+    ] = None,
+    address: Annotated[
+        str | None,
+        typer.Option(help="Ray cluster address (auto, HOST:PORT, ray://HOST:10001); default: a local process pool."),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(min=0, help="Pool processes (default: CPU count; 0: this process); with Ray, tasks in flight."),
+    ] = None,
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:
@@ -707,11 +852,18 @@ def sweep(
 
     with _user_errors(), _progress(as_json) as bar:
         spec = load_setups(setups)
-        tasks = sweep_tasks(spec, model=model or None, track=track, laps=laps, adapt=adapt, seed=seed, demos=demos,
-                            target=target)  # fmt: skip
+        tasks = sweep_tasks(
+            spec, model=model or None, track=track, laps=laps, adapt=adapt, seed=seed, demos=demos, target=target
+        )
         task = bar.add_task("setups", total=len(tasks))
-        result = run_sweep(tasks, out, swept=spec.swept, address=address, workers=workers,
-                           progress=lambda k, n: bar.update(task, completed=k, total=n))  # fmt: skip
+        result = run_sweep(
+            tasks,
+            out,
+            swept=spec.swept,
+            address=address,
+            workers=workers,
+            progress=lambda k, n: bar.update(task, completed=k, total=n),
+        )
     if as_json:
         _emit(result, True)
     else:

@@ -30,7 +30,7 @@ def fast_target(tmp_path_factory):
     p = target.promp
     nb, it = p.basis.n_basis, p.var_index("dt")[0]
     mean = np.array(p.mean)
-    mean[it * nb:(it + 1) * nb] *= DT_SCALE
+    mean[it * nb : (it + 1) * nb] *= DT_SCALE
     path = replace(target, promp=replace(p, mean=mean)).save(root / "fast.npz")
     return root, path
 
@@ -38,12 +38,19 @@ def fast_target(tmp_path_factory):
 def test_a_too_fast_target_fails_first_and_completes_within_the_limit(fast_target):
     root, path = fast_target
     out = root / "adapted"
-    res = CliRunner().invoke(app, ["adapt", "halvorsund", "--target", str(path), "--iterations", "10",
-                                   "--out", str(out), "--json"])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["adapt", "halvorsund", "--target", str(path), "--iterations", "10", "--out", str(out), "--json"]
+    )
     assert res.exit_code == 0, res.output
     data = json.loads(res.stdout)
-    assert set(data) == {"track", "iterations", "first_complete_iteration", "final_lap_time_s", "scaling_gain_s",
-                         "time_s"}
+    assert set(data) == {
+        "track",
+        "iterations",
+        "first_complete_iteration",
+        "final_lap_time_s",
+        "scaling_gain_s",
+        "time_s",
+    }
     its = data["iterations"]
     assert not its[0]["completed"] and its[0]["failure"] is not None
     assert data["first_complete_iteration"] is not None and 1 <= data["first_complete_iteration"] <= 9
@@ -53,7 +60,20 @@ def test_a_too_fast_target_fails_first_and_completes_within_the_limit(fast_targe
     res = CliRunner().invoke(app, ["drive", "halvorsund", "--target", str(out), "--laps", "1", "--json"])
     assert res.exit_code == 0, res.output
     assert len(json.loads(res.stdout)["laps"]) == 1
-    res = CliRunner().invoke(app, ["evaluate", "--demos", str(root / "demos"), "--tracks", "halvorsund",
-                                   "--laps", "2", "--target", str(out), "--json"])  # fmt: skip
+    res = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--demos",
+            str(root / "demos"),
+            "--tracks",
+            "halvorsund",
+            "--laps",
+            "2",
+            "--target",
+            str(out),
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["halvorsund"]["laps"] == 2

@@ -54,7 +54,8 @@ def test_slip_check_sees_extreme_sideslip_before_the_failure(tau, info, syntheti
     params = load_preset("av21")
     c = info.corners[2]
     calm = synthetic_lap(tau, end_s=c.exit_s, failure=Failure.OFF_TRACK)
-    sliding = synthetic_lap(tau, end_s=c.exit_s, failure=Failure.SPIN,
-                            sideslip=lambda s: 0.15 * np.exp(-0.5 * ((s - c.apex_s) / 10.0) ** 2))
+    sliding = synthetic_lap(
+        tau, end_s=c.exit_s, failure=Failure.SPIN, sideslip=lambda s: 0.15 * np.exp(-0.5 * ((s - c.apex_s) / 10.0) ** 2)
+    )
     assert not slip_check(calm, params)
     assert slip_check(sliding, params)

@@ -40,8 +40,11 @@ def test_speed_scaling_touches_only_acceleration_intervals(processed, tau, info,
             assert np.all(ratio[mid] > 1.02)
         # braking into a corner past its first half, and the corner to its apex, are untouched
         a = nxt.brake_s + 0.5 * info.ahead(nxt.brake_s, nxt.apex_s) + 40.0
-        keep = _in(info, a, nxt.apex_s, tau.s) if info.ahead(nxt.brake_s, a) < info.ahead(nxt.brake_s, nxt.apex_s) \
+        keep = (
+            _in(info, a, nxt.apex_s, tau.s)
+            if info.ahead(nxt.brake_s, a) < info.ahead(nxt.brake_s, nxt.apex_s)
             else np.zeros_like(tau.s, bool)
+        )
         if keep.any():
             assert np.max(np.abs(ratio[keep] - 1.0)) < 3e-3, nxt.index
     # full throttle everywhere: nothing to scale; blocked straights are left alone

@@ -36,7 +36,8 @@ def test_conditioning_moves_the_mean_there_and_leaves_far_corners(target, proces
     # without the mask the demonstrations' long-range correlations do move them
     raw = calc_mean_trajectory(cond(target, [obs]), circuit)
     assert np.max(np.hypot(raw.x - tau.x, raw.y - tau.y)[far]) > 1e3 * max(
-        np.max(np.hypot(after.x - tau.x, after.y - tau.y)[far]), 1e-9)
+        np.max(np.hypot(after.x - tau.x, after.y - tau.y)[far]), 1e-9
+    )
 
 
 def test_process_variance_keeps_the_diagonal_and_psd(target, processed):

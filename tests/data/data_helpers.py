@@ -1,4 +1,5 @@
-"""Synthetic demonstration data for the data tests (no promod code beyond the records): laps with known values and a logged car on a known circle.
+"""Synthetic demonstration data for the data tests (no promod code beyond the records): laps with
+known values and a logged car on a known circle.
 
 The logged car drives counter-clockwise on a circle of radius R_CAR = 98 m about the origin at
 SPEED = 30 m/s, starting at θ0 < 0 (so the log begins inside an out lap); on the 100 m
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ WHEELBASE = 2.9718  # m
 RATIO = 15.0  # steering ratio
 P_MAX = 100.0  # bar, full brake
 ORIGIN = (48.2, 11.6)  # deg, (lat, lon) of the circle's centre
-T0 = datetime(2026, 5, 1, 12, 0, 0, tzinfo=timezone.utc)
+T0 = datetime(2026, 5, 1, 12, 0, 0, tzinfo=UTC)
 
 
 @dataclass
@@ -169,21 +170,49 @@ def mapping_text(
     """The test mapping (TOML) with a few knobs."""
     org = f"origin = [{ORIGIN[0]}, {ORIGIN[1]}]" if origin else ""
     return MAPPING.format(
-        ratio=RATIO, pmax=P_MAX, on_gap=on_gap, origin=org, laps=laps, speed=speed,
-        speed_unit=speed_unit, throttle_unit=throttle_unit,
-    )  # fmt: skip
+        ratio=RATIO,
+        pmax=P_MAX,
+        on_gap=on_gap,
+        origin=org,
+        laps=laps,
+        speed=speed,
+        speed_unit=speed_unit,
+        throttle_unit=throttle_unit,
+    )
 
 
-def make_lap(lap: int = 1, *, n: int = 200, driver: str = "alice", track: str = "circle",
-             session: str = "s1", completed: bool = True, dt: float = 0.02) -> LapRecord:
+def make_lap(
+    lap: int = 1,
+    *,
+    n: int = 200,
+    driver: str = "alice",
+    track: str = "circle",
+    session: str = "s1",
+    completed: bool = True,
+    dt: float = 0.02,
+) -> LapRecord:
     """A lap with analytic signals: s = 25 t, x = cos t, vx = 25, throttle = t / T."""
     t = np.arange(n) * dt + 0.007
     return LapRecord(
-        session=session, driver=driver, track=track, vehicle="av21", setup_id="base", lap=lap,
-        completed=completed, lap_time=n * dt if completed else np.nan, track_length=np.nan,
-        samples={"t": t, "s": 25.0 * t, "x": np.cos(t), "y": np.sin(t), "vx": np.full(n, 25.0),
-                 "throttle": t / t[-1], "gear": np.where(t < 1.0, 3.0, 4.0)},
-    )  # fmt: skip
+        session=session,
+        driver=driver,
+        track=track,
+        vehicle="av21",
+        setup_id="base",
+        lap=lap,
+        completed=completed,
+        lap_time=n * dt if completed else np.nan,
+        track_length=np.nan,
+        samples={
+            "t": t,
+            "s": 25.0 * t,
+            "x": np.cos(t),
+            "y": np.sin(t),
+            "vx": np.full(n, 25.0),
+            "throttle": t / t[-1],
+            "gear": np.where(t < 1.0, 3.0, 4.0),
+        },
+    )
 
 
 @contextmanager

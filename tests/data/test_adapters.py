@@ -26,11 +26,14 @@ def result() -> SimResult:
 
 
 def test_records_from_sim(result, circle, tmp_path):
-    recs = lap_records_from_sim(result, session="run1", driver=["pro", "rookie"], track=circle,
-                                vehicle="av21", setup_id="base")  # fmt: skip
+    recs = lap_records_from_sim(
+        result, session="run1", driver=["pro", "rookie"], track=circle, vehicle="av21", setup_id="base"
+    )
     assert [(r.session, r.driver, r.lap, r.completed) for r in recs] == [
-        ("run1-000", "pro", 0, True), ("run1-000", "pro", 1, True), ("run1-001", "rookie", 0, False),
-    ]  # fmt: skip
+        ("run1-000", "pro", 0, True),
+        ("run1-000", "pro", 1, True),
+        ("run1-001", "rookie", 0, False),
+    ]
     assert recs[0].lap_time == 20.0 and np.isnan(recs[2].lap_time)
     assert recs[0].track == "circle" and recs[0].track_length == pytest.approx(circle.length)
     path = write_dataset(tmp_path / "ds", recs, {"seeds": [1], "vehicle": "av21", "setup": "base"})
@@ -44,8 +47,7 @@ def test_records_from_sim(result, circle, tmp_path):
 
 def test_one_car_keeps_the_session_name(result, circle):
     single = SimResult(laps=result.laps[:1], control_hz=50.0)
-    recs = lap_records_from_sim(single, session="run1", driver="pro", track="circle",
-                                vehicle="av21", setup_id="base")  # fmt: skip
+    recs = lap_records_from_sim(single, session="run1", driver="pro", track="circle", vehicle="av21", setup_id="base")
     assert {r.session for r in recs} == {"run1"} and np.isnan(recs[0].track_length)
 
 

@@ -26,14 +26,26 @@ def make_laps(track, rng, k: int = 5, jitter: float = 0.3, name: str = "halvorsu
     laps = []
     for i in range(k):
         s = np.arange(0.0, track.length, 0.7) + rng.uniform(0.0, 0.5)
-        wob = jitter * rng.standard_normal(3) @ np.array(
-            [np.sin(2 * np.pi * (j + 1) * s / track.length + j) for j in range(3)]
-        ) / np.sqrt(3)  # fmt: skip
+        wob = (
+            jitter
+            * rng.standard_normal(3)
+            @ np.array([np.sin(2 * np.pi * (j + 1) * s / track.length + j) for j in range(3)])
+            / np.sqrt(3)
+        )
         x, y, _ = track.to_cartesian(s, line_offset(track, s) + wob)
         t = s / 40.0
-        rec = LapRecord(session="s", driver="d", track=name, vehicle="v", setup_id="x", lap=i + 1,
-                        completed=True, lap_time=track.length / 40.0, track_length=np.nan,
-                        samples={"t": t, "s": s, "x": x, "y": y})  # fmt: skip
+        rec = LapRecord(
+            session="s",
+            driver="d",
+            track=name,
+            vehicle="v",
+            setup_id="x",
+            lap=i + 1,
+            completed=True,
+            lap_time=track.length / 40.0,
+            track_length=np.nan,
+            samples={"t": t, "s": s, "x": x, "y": y},
+        )
         laps.append(LapData(**rec.meta, samples=rec.samples))
     return laps
 
@@ -119,14 +131,28 @@ def test_reference_laps_on_a_shared_circuit(shared_tracks, tmp_path):
     from promod.cli import app
 
     spa = next(p for p in shared_tracks if p.stem == "Spa")
-    res = CliRunner().invoke(app, ["demos", "generate", "--drivers", "smooth", "--tracks", str(spa),
-                                   "--laps", "3", "--out", str(tmp_path / "spa")])  # fmt: skip
+    res = CliRunner().invoke(
+        app,
+        [
+            "demos",
+            "generate",
+            "--drivers",
+            "smooth",
+            "--tracks",
+            str(spa),
+            "--laps",
+            "3",
+            "--out",
+            str(tmp_path / "spa"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     laps = Dataset.open(tmp_path / "spa").laps(completed=True)
     built, fig = circuit_from_laps(laps, name="built")
     true = load_csv(spa)
-    n_mean = np.mean([np.interp(true.s, np.sort(lap.s), lap.n[np.argsort(lap.s)], period=true.length)
-                      for lap in laps], axis=0)  # fmt: skip
+    n_mean = np.mean(
+        [np.interp(true.s, np.sort(lap.s), lap.n[np.argsort(lap.s)], period=true.length) for lap in laps], axis=0
+    )
     s, n = to_frenet(true, built.x, built.y)
     err = n - np.interp(s, true.s, n_mean, period=true.length)
     assert np.sqrt(np.mean(err**2)) < 1.0

@@ -13,8 +13,9 @@ runner = CliRunner()
 def test_import_then_info(tmp_path, write_mapping):
     log = write_csv(circle_log(), tmp_path / "session.csv")
     out = tmp_path / "ds"
-    res = runner.invoke(app, ["demos", "import", str(log), "--mapping", str(write_mapping()),
-                              "--out", str(out), "--json"])
+    res = runner.invoke(
+        app, ["demos", "import", str(log), "--mapping", str(write_mapping()), "--out", str(out), "--json"]
+    )
     assert res.exit_code == 0, res.output
     imported = json.loads(res.stdout)
     assert imported["laps"] == len(imported["lap_time_s"]) >= 2
@@ -26,8 +27,10 @@ def test_import_then_info(tmp_path, write_mapping):
 
 def test_import_with_missing_channel_fails_cleanly(tmp_path, write_mapping):
     log = write_csv(circle_log(), tmp_path / "session.csv")
-    res = runner.invoke(app, ["demos", "import", str(log), "--mapping",
-                              str(write_mapping(speed="Speedo")), "--out", str(tmp_path / "ds")])
+    res = runner.invoke(
+        app,
+        ["demos", "import", str(log), "--mapping", str(write_mapping(speed="Speedo")), "--out", str(tmp_path / "ds")],
+    )
     assert res.exit_code == 2
     assert len(res.stderr.strip().splitlines()) == 1 and "Speedo" in res.stderr
     assert not (tmp_path / "ds").exists()
@@ -35,8 +38,22 @@ def test_import_with_missing_channel_fails_cleanly(tmp_path, write_mapping):
 
 def test_generate_then_info(tmp_path):
     out = tmp_path / "demos"
-    res = runner.invoke(app, ["demos", "generate", "--out", str(out), "--drivers", "smooth",
-                              "--tracks", "halvorsund", "--laps", "2", "--json"])
+    res = runner.invoke(
+        app,
+        [
+            "demos",
+            "generate",
+            "--out",
+            str(out),
+            "--drivers",
+            "smooth",
+            "--tracks",
+            "halvorsund",
+            "--laps",
+            "2",
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     made = json.loads(res.stdout)
     assert made["laps"] == 2 and made["drivers"] == ["smooth"] and made["tracks"] == ["halvorsund"]
@@ -44,12 +61,26 @@ def test_generate_then_info(tmp_path):
     assert info["laps"] == 2 and info["completed"] == made["completed"]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 0 and manifest["vehicle"]["preset"] == "av21"
-    res = runner.invoke(app, ["demos", "generate", "--out", str(out), "--drivers", "smooth",
-                              "--tracks", "halvorsund", "--laps", "2"])
+    res = runner.invoke(
+        app, ["demos", "generate", "--out", str(out), "--drivers", "smooth", "--tracks", "halvorsund", "--laps", "2"]
+    )
     assert res.exit_code == 2  # an existing dataset is never overwritten without --overwrite
 
 
 def test_generate_rejects_unknown_persona(tmp_path):
-    res = runner.invoke(app, ["demos", "generate", "--out", str(tmp_path / "d"), "--drivers",
-                              "nobody", "--tracks", "halvorsund", "--laps", "1"])
+    res = runner.invoke(
+        app,
+        [
+            "demos",
+            "generate",
+            "--out",
+            str(tmp_path / "d"),
+            "--drivers",
+            "nobody",
+            "--tracks",
+            "halvorsund",
+            "--laps",
+            "1",
+        ],
+    )
     assert res.exit_code == 2 and "nobody" in res.stderr

@@ -27,10 +27,9 @@ def test_linear_channel_and_its_holes(steps, t0, a, b):
     assert grid[0] == t[0] and grid[-1] <= t[-1] + 1e-9
     assert_allclose(np.diff(grid), 0.02, atol=1e-9)
     # brute force: a grid point is a gap iff it lies strictly inside an interval > MAX_GAP
-    expect = np.array([
-        any(lo < g < hi and hi - lo > MAX_GAP for lo, hi in zip(t[:-1], t[1:], strict=True))
-        for g in grid
-    ])  # fmt: skip
+    expect = np.array(
+        [any(lo < g < hi and hi - lo > MAX_GAP for lo, hi in zip(t[:-1], t[1:], strict=True)) for g in grid]
+    )
     assert_array_equal(gap, expect)
     v = values["vx"]
     assert np.all(np.isnan(v[gap]))
@@ -39,8 +38,7 @@ def test_linear_channel_and_its_holes(steps, t0, a, b):
 
 def test_multi_rate_span_and_hold():
     fast = RawChannel("vx", "Speed", np.arange(0.0, 10.0, 0.01), np.ones(1000))
-    slow = RawChannel("gear", "Gear", np.array([0.5, 3.0, 6.0, 8.0]), np.array([2.0, 3.0, 4.0, 5.0]),
-                      hold=True)  # fmt: skip
+    slow = RawChannel("gear", "Gear", np.array([0.5, 3.0, 6.0, 8.0]), np.array([2.0, 3.0, 4.0, 5.0]), hold=True)
     grid, values, gap = resample([fast, slow], 10.0, 5.0, "log.csv")
     assert grid[0] == 0.5 and grid[-1] == pytest.approx(8.0)  # where both channels have data
     assert set(values["gear"]) == {2.0, 3.0, 4.0, 5.0}
@@ -65,12 +63,19 @@ def test_channel_spans_must_overlap():
 @pytest.mark.parametrize(
     ("field", "unit", "value", "si"),
     [
-        ("vx", "km/h", 36.0, 10.0), ("vx", "mph", 10.0, 4.4704), ("vx", "m/s", 3.0, 3.0),
-        ("psi", "deg", 180.0, np.pi), ("r", "deg/s", 90.0, np.pi / 2), ("ay", "g", 2.0, 2 * G0),
-        ("ax", "m/s²", 1.5, 1.5), ("throttle", "%", 50.0, 0.5), ("throttle", "0..1", 0.3, 0.3),
-        ("brake", "bar", 30.0, 0.25), ("lat", "rad", np.pi / 4, 45.0),
+        ("vx", "km/h", 36.0, 10.0),
+        ("vx", "mph", 10.0, 4.4704),
+        ("vx", "m/s", 3.0, 3.0),
+        ("psi", "deg", 180.0, np.pi),
+        ("r", "deg/s", 90.0, np.pi / 2),
+        ("ay", "g", 2.0, 2 * G0),
+        ("ax", "m/s²", 1.5, 1.5),
+        ("throttle", "%", 50.0, 0.5),
+        ("throttle", "0..1", 0.3, 0.3),
+        ("brake", "bar", 30.0, 0.25),
+        ("lat", "rad", np.pi / 4, 45.0),
     ],
-)  # fmt: skip
+)
 def test_units(field, unit, value, si):
     assert to_si(field, np.array([value]), unit, brake_max_pressure_bar=120.0)[0] == pytest.approx(si)
 

@@ -23,7 +23,7 @@ from data_helpers import (
     truth,
     write_csv,
     write_mdf,
-)  # fmt: skip
+)
 from numpy.testing import assert_allclose, assert_array_equal
 
 from promod.data import Dataset, import_log, read_log
@@ -179,8 +179,7 @@ def test_channel_without_data(save, write_mapping):
 
 def test_no_lap_found(save, write_mapping, tmp_path):
     with one_line_error(r"log\.\w+: no lap found: 1 crossings of the track's s = 0, no complete lap"):
-        import_log(save(circle_log(laps=0.9)), write_mapping(laps=LINE_SPLIT), tmp_path / "ds",
-                   track=CIRCLE)  # fmt: skip
+        import_log(save(circle_log(laps=0.9)), write_mapping(laps=LINE_SPLIT), tmp_path / "ds", track=CIRCLE)
     assert not (tmp_path / "ds").exists()
 
 
@@ -195,7 +194,10 @@ def test_unknown_unit(save, write_mapping):
 
 
 def test_wrong_pedal_unit(save, write_mapping):
-    with one_line_error(r"channel 'Throttle' \(throttle\) spans 40\.\.74\.\d+ after converting from .0\.\.1., not 0\.\.1: check its unit"):
+    with one_line_error(
+        r"channel 'Throttle' \(throttle\) spans 40\.\.74\.\d+ after converting from .0\.\.1., "
+        r"not 0\.\.1: check its unit"
+    ):
         read_log(save(circle_log()), write_mapping(throttle_unit="0..1"))
 
 
@@ -233,7 +235,7 @@ def test_non_monotonic_mdf_time_stamps(tmp_path, write_mapping):
 def test_bad_iso_time_stamp(tmp_path, write_mapping):
     path = write_csv(circle_log(), tmp_path / "log.csv")
     text = path.read_text().splitlines()
-    text[10] = "yesterday" + text[10][text[10].index(","):]
+    text[10] = "yesterday" + text[10][text[10].index(",") :]
     path.write_text("\n".join(text) + "\n")
     with one_line_error(r"time channel 'Time': row 9 'yesterday' is not an ISO-8601"):
         read_log(path, write_mapping())

@@ -30,14 +30,20 @@ def test_module_docstring_example_is_valid(path):
 @pytest.mark.parametrize(
     ("edit", "match"),
     [
-        (("unit = \"km/h\"", "unit = \"furlong\""), r"map\.toml: channels\.vx\.unit: unknown unit 'furlong' for vx \(speed\); known: 'm/s', 'km/h'"),
+        (
+            ('unit = "km/h"', 'unit = "furlong"'),
+            r"map\.toml: channels\.vx\.unit: unknown unit 'furlong' for vx \(speed\); known: 'm/s', 'km/h'",
+        ),
         (("steering_ratio = 15.0\n", ""), r"map\.toml: channels\.steer logs the road-wheel angle: set steering_ratio"),
         (("brake_max_pressure_bar = 100.0\n", ""), r"map\.toml: channels\.brake is in bar: set brake_max_pressure_bar"),
-        (("[meta]", "[meta]\ndrivr = \"x\""), r"map\.toml: meta\.drivr: Extra inputs are not permitted"),
+        (("[meta]", '[meta]\ndrivr = "x"'), r"map\.toml: meta\.drivr: Extra inputs are not permitted"),
         (("rate_hz = 50.0", "rate_hz = -5"), r"map\.toml: sampling\.rate_hz: Input should be greater than 0"),
-        (("[channels]", "[channels]\nspeed = { name = \"S\", unit = \"m/s\" }"), r"channels\.speed: not a mappable field"),
-        (("column = \"Lap\"", ""), r"laps: method 'column' needs column = NAME"),
-        (("[position]", "[position]\nx = { name = \"X\", unit = \"m\" }"), r"position: give either both lat and lon or both x and y"),
+        (("[channels]", '[channels]\nspeed = { name = "S", unit = "m/s" }'), r"channels\.speed: not a mappable field"),
+        (('column = "Lap"', ""), r"laps: method 'column' needs column = NAME"),
+        (
+            ("[position]", '[position]\nx = { name = "X", unit = "m" }'),
+            r"position: give either both lat and lon or both x and y",
+        ),
         (("[laps]", "[laps"), r"map\.toml: invalid TOML"),
     ],
 )

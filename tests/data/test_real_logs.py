@@ -53,20 +53,19 @@ def write_rows(log: Log, path, stamps: np.ndarray | None = None):
     for stamp, i, text in rows:
         cells = [""] * len(names)
         cells[i] = text
-        lines.append(",".join([(T0 + timedelta(seconds=stamp)).isoformat(timespec="microseconds")]
-                              + cells))  # fmt: skip
+        lines.append(",".join([(T0 + timedelta(seconds=stamp)).isoformat(timespec="microseconds")] + cells))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
 def write_long(log: Log, path):
     """A long-format CSV: Time, Channel, Value on each row, in time order."""
-    rows = [(float(a), name, repr(float(x))) for name, (t, v, _) in log.channels.items()
-            for a, x in zip(t, v, strict=True)]  # fmt: skip
+    rows = [
+        (float(a), name, repr(float(x))) for name, (t, v, _) in log.channels.items() for a, x in zip(t, v, strict=True)
+    ]
     rows.sort(key=lambda r: r[0])
     lines = ["Time,Channel,Value"]
-    lines += [f"{(T0 + timedelta(seconds=a)).isoformat(timespec='microseconds')},{n},{x}"
-              for a, n, x in rows]  # fmt: skip
+    lines += [f"{(T0 + timedelta(seconds=a)).isoformat(timespec='microseconds')},{n},{x}" for a, n, x in rows]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
@@ -162,8 +161,7 @@ def test_gear_holes_are_flagged_not_interpolated(tmp_path, write_mapping):
     log.channels["Gear"] = (t, np.where(np.sin(t) > 0, 4.0, 3.0), u)  # shifts every ~3 s
     for c in (15.0, 35.0, 55.0):
         log = drop(log, "Gear", c, c + 3.0)
-    records = read_log(write_csv(log, tmp_path / "log.csv"), write_mapping(laps=LINE),
-                       track=CIRCLE)  # fmt: skip
+    records = read_log(write_csv(log, tmp_path / "log.csv"), write_mapping(laps=LINE), track=CIRCLE)
     assert sum(r.completed for r in records) == 3  # positions are continuous
     gear = np.concatenate([r.samples["gear"] for r in records])
     gap = np.concatenate([r.samples["gap"] for r in records])
@@ -175,8 +173,7 @@ def test_gear_holes_are_flagged_not_interpolated(tmp_path, write_mapping):
 def test_position_hole_drops_the_lap(tmp_path, write_mapping):
     a = crossing_time(1) + 5.0
     log = drop(drop(circle_log(), "GPS_Lat", a, a + 2.0), "GPS_Lon", a, a + 2.0)
-    records = read_log(write_csv(log, tmp_path / "log.csv"), write_mapping(laps=LINE),
-                       track=CIRCLE)  # fmt: skip
+    records = read_log(write_csv(log, tmp_path / "log.csv"), write_mapping(laps=LINE), track=CIRCLE)
     assert [r.completed for r in records] == [False, True, False, True, False]
     assert records[2].samples["gap"].sum() > 1.9 / 0.02
 
@@ -209,8 +206,7 @@ def test_long_format_missing_channel(tmp_path, write_mapping):
 def test_receive_time_bursts(tmp_path, write_mapping, rng):
     log = circle_log()
     stamps = np.cumsum(rng.uniform(0.3, 0.7, 400)) - 0.5  # uneven receive times
-    records = read_log(write_rows(log, tmp_path / "log.csv", stamps), write_mapping(laps=LINE),
-                       track=CIRCLE)  # fmt: skip
+    records = read_log(write_rows(log, tmp_path / "log.csv", stamps), write_mapping(laps=LINE), track=CIRCLE)
     done = [r for r in records if r.completed]
     assert len(done) == 3 and not any(r.samples["gap"].any() for r in done)
     # a sample is stamped up to 0.7 s late; spread back, the crossings keep ≈ 0.1 s

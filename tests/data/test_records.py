@@ -12,9 +12,17 @@ from promod.errors import DataError
 
 def lap(t, *, track_length=np.nan, **samples) -> LapData:
     return LapData(
-        session="s", driver="d", track="k", vehicle="v", setup_id="x", lap=1, completed=False,
-        lap_time=np.nan, track_length=track_length, samples={"t": t, **samples},
-    )  # fmt: skip
+        session="s",
+        driver="d",
+        track="k",
+        vehicle="v",
+        setup_id="x",
+        lap=1,
+        completed=False,
+        lap_time=np.nan,
+        track_length=track_length,
+        samples={"t": t, **samples},
+    )
 
 
 @pytest.fixture

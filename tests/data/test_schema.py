@@ -39,9 +39,7 @@ def test_samples_cover_the_simulator_trace():
 
 def test_conform_casts_compatible_types():
     table = make_lap(1).to_table()
-    loose = table.set_column(
-        SCHEMA.names.index("lap"), "lap", pa.array(np.ones(table.num_rows, np.int64))
-    ).set_column(
+    loose = table.set_column(SCHEMA.names.index("lap"), "lap", pa.array(np.ones(table.num_rows, np.int64))).set_column(
         SCHEMA.names.index("gear"), "gear", pa.array(np.where(np.arange(table.num_rows) < 9, np.nan, 4.0))
     )
     loose = loose.select(list(reversed(loose.column_names)))

@@ -31,8 +31,9 @@ def assert_tables_equal(a: pa.Table, b: pa.Table) -> None:
     for name in a.column_names:
         assert_array_equal(
             a.column(name).to_numpy(zero_copy_only=False),
-            b.column(name).to_numpy(zero_copy_only=False), err_msg=name,
-        )  # fmt: skip
+            b.column(name).to_numpy(zero_copy_only=False),
+            err_msg=name,
+        )
 
 
 @st.composite
@@ -65,7 +66,7 @@ def laps(draw) -> list[LapRecord]:
                 lap_time=draw(st.floats(1.0, 1e4)) if done else np.nan,
                 track_length=draw(st.one_of(st.floats(1.0, 1e5), st.just(np.nan))),
                 samples=samples,
-            )  # fmt: skip
+            )
         )
     return out
 
@@ -91,8 +92,10 @@ def test_round_trip(records):
 def test_selection(tmp_path):
     records = [
         make_lap(k, driver=d, track=t, completed=k > 0)
-        for d in ("alice", "bob") for t in ("circle", "oval") for k in range(3)
-    ]  # fmt: skip
+        for d in ("alice", "bob")
+        for t in ("circle", "oval")
+        for k in range(3)
+    ]
     data = Dataset.open(write_dataset(tmp_path / "ds", records, MANIFEST))
     assert len(data.laps()) == 12
     sel = data.laps(driver="bob", track="oval")

@@ -183,8 +183,14 @@ def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_p
         "K.act_batch(state, 0.02, *args)\n"
         "print(json.dumps(args[-1].tolist()))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+        timeout=300,
+    )
     K.act_batch(state, 0.02, *args)
     assert_allclose(np.array(json.loads(out.stdout)), drv._out, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(drv._out))

@@ -21,8 +21,15 @@ def drive(car, steer=0.0, pedal=0.0, seconds=6.0):
     """A few seconds of two cars from the start; (applied inputs, own commands) per sample of car 0."""
     ref = ReferenceDriver("smooth", car, builtin(TRACK))
     ref.record_aims, ref.disturbance, ref.pedal_disturbance = True, steer, pedal
-    res = simulate_laps(car, ref, ref.circuit, batch=2, laps=1, rng=np.random.default_rng(11),
-                        criteria=FailureCriteria(max_lap_time=seconds))  # fmt: skip
+    res = simulate_laps(
+        car,
+        ref,
+        ref.circuit,
+        batch=2,
+        laps=1,
+        rng=np.random.default_rng(11),
+        criteria=FailureCriteria(max_lap_time=seconds),
+    )
     tr = res.laps[0][0].trace
     applied = np.stack([tr.steer, tr.throttle, tr.brake], axis=1)
     return applied, ref.commands(0, np.asarray(tr.t))

@@ -56,8 +56,10 @@ def drivers(car, small_circuit):
 
 @pytest.fixture(scope="module")
 def runs(car, small_circuit, drivers):
-    return {name: simulate_laps(car, d, small_circuit, batch=8, laps=2, rng=np.random.default_rng(11))
-            for name, d in drivers.items()}  # fmt: skip
+    return {
+        name: simulate_laps(car, d, small_circuit, batch=8, laps=2, rng=np.random.default_rng(11))
+        for name, d in drivers.items()
+    }
 
 
 def _apex_n(result, circuit, driver):
@@ -96,8 +98,18 @@ def test_personas_are_data_and_differ():
     p = PERSONAS["smooth"]
     with pytest.raises(ValidationError):
         p.grip_use = 0.9  # frozen
-    styles = [(q.shortest_path_blend, q.apex_shift, q.grip_use, q.trail_braking, q.throttle_rate,
-               q.reaction_delay, q.steer_noise) for q in PERSONAS.values()]  # fmt: skip
+    styles = [
+        (
+            q.shortest_path_blend,
+            q.apex_shift,
+            q.grip_use,
+            q.trail_braking,
+            q.throttle_rate,
+            q.reaction_delay,
+            q.steer_noise,
+        )
+        for q in PERSONAS.values()
+    ]
     assert len(set(styles)) == len(styles)
     for q in PERSONAS.values():
         assert 0.95 <= q.grip_use <= 0.99 and 0.05 <= q.reaction_delay + q.neuromuscular_lag <= 0.25
@@ -149,10 +161,20 @@ def test_personas_differ_measurably(small_circuit, drivers, runs):
     assert max(med.values()) > 1.003 * min(med.values()), med  # far beyond the 16-lap noise
     dn = np.abs(drivers["geometric"].line_n - drivers["smooth"].line_n)
     assert np.sqrt(np.mean(dn**2)) > 0.3  # a shorter line: the elastic band blended in
-    use = {name: tuple(np.round([d.target_envelope.ay_max[20] / d.envelope.ay_max[20],
-                                 d.target_envelope.ax_min[20] / d.envelope.ax_min[20],
-                                 d.target_envelope.exponent, d.target_envelope.accel_exponent], 4))
-           for name, d in drivers.items()}  # fmt: skip
+    use = {
+        name: tuple(
+            np.round(
+                [
+                    d.target_envelope.ay_max[20] / d.envelope.ay_max[20],
+                    d.target_envelope.ax_min[20] / d.envelope.ax_min[20],
+                    d.target_envelope.exponent,
+                    d.target_envelope.accel_exponent,
+                ],
+                4,
+            )
+        )
+        for name, d in drivers.items()
+    }
     assert len(set(use.values())) == len(use), use  # each uses the envelope its own way
 
 
@@ -224,8 +246,14 @@ def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path):
         "K.act_batch(state, 0.01, *args)\n"
         "print(json.dumps(args[-2].tolist()))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+        timeout=300,
+    )
     K.act_batch(state, 0.01, *args)
     assert_allclose(np.array(json.loads(out.stdout)), d._out, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(d._out))

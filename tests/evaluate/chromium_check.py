@@ -20,9 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--disable-dev-shm-usage", "--hide-scrollbars", "--mute-audio"]  # fmt: skip
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--hide-scrollbars",
+    "--mute-audio",
+]
 TIMEOUT_S = 120
 
 _PROBE = """
@@ -63,8 +73,13 @@ def chromium() -> str | None:
 
 
 def _run(exe: str, args: list[str], profile: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([exe, *FLAGS, f"--user-data-dir={profile}", *args], capture_output=True, text=True,
-                          timeout=TIMEOUT_S, check=False)  # fmt: skip
+    return subprocess.run(
+        [exe, *FLAGS, f"--user-data-dir={profile}", *args],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        check=False,
+    )
 
 
 def check_page(report: Path, exe: str) -> dict:
@@ -85,9 +100,12 @@ def check_page(report: Path, exe: str) -> dict:
         if head is None:
             raise AssertionError(f"{report}: no <head>")
         probed = tmp / "probed.html"
-        probed.write_text(text[: head.end()] + _PROBE + text[head.end():], encoding="utf-8")
-        res = _run(exe, ["--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000", "--dump-dom",
-                         probed.as_uri()], tmp / "profile-dom")  # fmt: skip
+        probed.write_text(text[: head.end()] + _PROBE + text[head.end() :], encoding="utf-8")
+        res = _run(
+            exe,
+            ["--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000", "--dump-dom", probed.as_uri()],
+            tmp / "profile-dom",
+        )
         found = re.search(r"<pre id=\"promod-check\">(.*?)</pre>", res.stdout, re.S)
         if found is None:
             raise AssertionError(f"chromium printed no check result (exit {res.returncode}): {res.stderr[-2000:]}")

@@ -51,8 +51,24 @@ def _lap(slow_in_t1=0.0, *, brake_at=200.0, understeer=0.0, stop_at=None, tap_at
     r = v * kappa
     steer = ratio * (wb * kappa + understeer * np.sign(kappa))  # road wheel beyond kinematic: understeer
     z = np.zeros_like(t)
-    tr = Trace(t=t, s=np.mod(s, L), n=z, x=s, y=z, psi=z, vx=v, vy=z, r=r, ax=z, ay=z, steer=steer,
-               throttle=np.where(brake > 0, 0.0, 1.0), brake=brake, gear=z, sideslip=z)  # fmt: skip
+    tr = Trace(
+        t=t,
+        s=np.mod(s, L),
+        n=z,
+        x=s,
+        y=z,
+        psi=z,
+        vx=v,
+        vy=z,
+        r=r,
+        ax=z,
+        ay=z,
+        steer=steer,
+        throttle=np.where(brake > 0, 0.0, 1.0),
+        brake=brake,
+        gear=z,
+        sideslip=z,
+    )
     done = stop_at is None
     return LapResult(done, float(t_fine[-1]) if done else float("nan"), None, float("nan"), tr)
 

@@ -68,8 +68,15 @@ def _evaluate(tmp_path, track_file, track, *, laps, preset="av21", demo_laps=10,
 
     demos = tmp_path / "demos"
     generate_demonstrations(demos, drivers=["smooth"], tracks=[str(track_file)], laps=demo_laps)
-    return evaluate_model(resolve_model(None), demos, tracks=[track], laps=laps, track_files=[str(track_file)],
-                          preset=preset, report=report)[track]  # fmt: skip
+    return evaluate_model(
+        resolve_model(None),
+        demos,
+        tracks=[track],
+        laps=laps,
+        track_files=[str(track_file)],
+        preset=preset,
+        report=report,
+    )[track]
 
 
 @pytest.mark.slow
@@ -80,8 +87,9 @@ def test_failures_in_json_and_report(tmp_path):
 
     circuit = builtin("halvorsund")
     track_file = save_csv(circuit, tmp_path / "halvorsund.csv")
-    row = _evaluate(tmp_path, track_file, "halvorsund", laps=4, preset="cup_car", demo_laps=3,
-                    report=tmp_path / "report")  # fmt: skip
+    row = _evaluate(
+        tmp_path, track_file, "halvorsund", laps=4, preset="cup_car", demo_laps=3, report=tmp_path / "report"
+    )
     assert row["failures"] and len(row["failures"]) == round(4 * (1 - row["completed_pct"] / 100))
     for f in row["failures"]:
         assert set(f) == {"kind", "s_m"} and f["kind"] in {k.name.lower() for k in Failure}

@@ -20,8 +20,11 @@ from matplotlib.figure import Figure
 from promod.evaluate.report import Report
 
 EXE = chromium()
-needs_chromium = pytest.mark.skipif(EXE is None, reason="headless Chromium is not installed (Debian: "
-                                    "apt-get install -y chromium); the browser check of the report is skipped")
+needs_chromium = pytest.mark.skipif(
+    EXE is None,
+    reason="headless Chromium is not installed (Debian: "
+    "apt-get install -y chromium); the browser check of the report is skipped",
+)
 
 
 def _strict_json(path: Path):
@@ -53,13 +56,17 @@ def test_small_report_in_chromium(tmp_path):
 @needs_chromium
 def test_the_check_sees_a_broken_image_and_a_console_error(tmp_path):
     page = tmp_path / "bad.html"
-    page.write_text("<!DOCTYPE html><html><head><title>bad</title></head><body><h1>bad</h1>"
-                    "<img alt='broken' src='data:image/png;base64,AAAA'>"
-                    "<script>console.error('boom')</script></body></html>")  # fmt: skip
+    page.write_text(
+        "<!DOCTYPE html><html><head><title>bad</title></head><body><h1>bad</h1>"
+        "<img alt='broken' src='data:image/png;base64,AAAA'>"
+        "<script>console.error('boom')</script></body></html>"
+    )
     with pytest.raises(AssertionError, match="broken"):
         assert_page_ok(page, EXE)
-    page.write_text("<!DOCTYPE html><html><head><title>bad</title></head><body><h1>text</h1>"
-                    "<script>console.error('boom')</script></body></html>")  # fmt: skip
+    page.write_text(
+        "<!DOCTYPE html><html><head><title>bad</title></head><body><h1>text</h1>"
+        "<script>console.error('boom')</script></body></html>"
+    )
     with pytest.raises(AssertionError, match="boom"):
         assert_page_ok(page, EXE, min_images=0)
 
@@ -83,8 +90,14 @@ def test_the_demo_report_in_chromium(tmp_path):
     summary = _strict_json(out / "summary.json")
     assert json.loads(res.stdout) == summary  # --json prints the summary, nothing else
     story = summary["story"]
-    assert set(story) == {"track", "in_training", "warmup_laps", "first_complete_iteration", "final_completed_pct",
-                          "final_lap_time_ratio"}  # fmt: skip
+    assert set(story) == {
+        "track",
+        "in_training",
+        "warmup_laps",
+        "first_complete_iteration",
+        "final_completed_pct",
+        "final_lap_time_ratio",
+    }
     assert story["in_training"] is False and story["warmup_laps"] >= 1
     assert story["final_completed_pct"] >= 95.0
     assert math.isfinite(story["final_lap_time_ratio"])

@@ -29,14 +29,24 @@ def laps_on(circuit, rng, k: int, wobble: float = 0.4):
         a = wobble * rng.standard_normal(4) / 2.0
         n = 1.5 * np.sin(2 * np.pi * 4 * s / circuit.length) + sum(
             a[j] * np.sin(2 * np.pi * (j + 1) * s / circuit.length + j) for j in range(4)
-        )  # fmt: skip
+        )
         x, y, _ = circuit.to_cartesian(s, n)
         v = 40.0 + rng.normal(0.0, 0.3)
         t = s / v
-        out.append(LapRecord(session="s", driver="log", track=circuit.name, vehicle="v",
-                             setup_id="x", lap=i + 1, completed=True, lap_time=circuit.length / v,
-                             track_length=circuit.length,
-                             samples={"t": t, "s": s, "n": n, "x": x, "y": y, "vx": np.full_like(s, v)}))  # fmt: skip
+        out.append(
+            LapRecord(
+                session="s",
+                driver="log",
+                track=circuit.name,
+                vehicle="v",
+                setup_id="x",
+                lap=i + 1,
+                completed=True,
+                lap_time=circuit.length / v,
+                track_length=circuit.length,
+                samples={"t": t, "s": s, "n": n, "x": x, "y": y, "vx": np.full_like(s, v)},
+            )
+        )
     return out
 
 
@@ -76,8 +86,10 @@ def test_a_lap_fitted_on_is_not_held_out(demos, tmp_path):
 
 def test_cli_json(demos, tmp_path):
     out = tmp_path / "t.npz"
-    res = runner.invoke(app, ["target", "fit", "--demos", str(demos), "--track", TRACK, "--out", str(out),
-                              "--holdout-laps", "4", "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        ["target", "fit", "--demos", str(demos), "--track", TRACK, "--out", str(out), "--holdout-laps", "4", "--json"],
+    )
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["laps_held_out"] == 4
     res = runner.invoke(app, ["target", "check", str(out), "--demos", str(demos), "--holdout-laps", "4", "--json"])
@@ -95,8 +107,9 @@ def test_reference_laps_held_out(tmp_path_factory, driven):
     the paths driven (as real laps) or on the aims (scored on the held-out aims)."""
     path = tmp_path_factory.getbasetemp() / "ref20"
     if not path.exists():
-        res = runner.invoke(app, ["demos", "generate", "--drivers", "smooth", "--tracks", TRACK,
-                                  "--laps", "20", "--out", str(path)])  # fmt: skip
+        res = runner.invoke(
+            app, ["demos", "generate", "--drivers", "smooth", "--tracks", TRACK, "--laps", "20", "--out", str(path)]
+        )
         assert res.exit_code == 0, res.output
     out = tmp_path_factory.mktemp("fit") / "t.npz"
     fit_target_file(path, TRACK, out, holdout_laps=5, driven=driven)

@@ -20,8 +20,15 @@ def mean_line(circuit):
 @pytest.fixture(scope="package")
 def mirrored(circuit):
     """The circuit mirrored in the x axis: every left-hander a right-hander, same s."""
-    return from_centerline(f"{circuit.name}-mirrored", np.asarray(circuit.x), -np.asarray(circuit.y),
-                           np.asarray(circuit.w_left), np.asarray(circuit.w_right), ds=circuit.ds, smoothing=0.0)
+    return from_centerline(
+        f"{circuit.name}-mirrored",
+        np.asarray(circuit.x),
+        -np.asarray(circuit.y),
+        np.asarray(circuit.w_left),
+        np.asarray(circuit.w_right),
+        ds=circuit.ds,
+        smoothing=0.0,
+    )
 
 
 @pytest.fixture(scope="package")

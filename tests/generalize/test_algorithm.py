@@ -57,8 +57,9 @@ def test_the_variance_estimate_is_symmetric_positive_semidefinite(mean_line, mir
     other = build_promp(mirrored_line, _synthetic_lines(mirrored_line, n_laps=6, seed=5)[0])  # rank-deficient
     exp = Experience("two", (track, other))
     for window, stride in ((180.0, 45.0), (100.0, 60.0), (60.0, 12.0)):
-        cov = estimate_variance(mean_line, exp.without([track.name]) if window == 60.0 else exp,
-                                window_m=window, stride_m=stride).cov
+        cov = estimate_variance(
+            mean_line, exp.without([track.name]) if window == 60.0 else exp, window_m=window, stride_m=stride
+        ).cov
         np.testing.assert_array_equal(cov, cov.T)
         eig = np.linalg.eigvalsh(cov)
         assert eig.min() >= -1e-12 * eig.max()
@@ -67,8 +68,9 @@ def test_the_variance_estimate_is_symmetric_positive_semidefinite(mean_line, mir
 def test_mirrored_corners_match(mirrored_line, own):
     track, _ = own
     est = estimate_variance(mirrored_line, Experience("synthetic", (track,)))
-    corners = [m for m in est.matches
-               if np.abs(mirrored_line.kappa_at_centres()[m.start:m.start + est.window]).max() > 0.01]
+    corners = [
+        m for m in est.matches if np.abs(mirrored_line.kappa_at_centres()[m.start : m.start + est.window]).max() > 0.01
+    ]
     assert len(corners) >= 5
     hits = [m for m in corners if m.mirrored and abs(m.source_start - m.start) <= 1]
     assert len(hits) >= 0.9 * len(corners)
@@ -102,8 +104,9 @@ def test_lines_on_the_circuit_grid_keep_their_offset(mean_line, circuit):
 def test_generalize_track_contract(circuit, own, tmp_path):
     track, _ = own
     exp = Experience("synthetic", (track,))
-    gen = generalize_track(circuit, exp, load_preset("av21"), samples=8, rng=np.random.default_rng(0),
-                           envelope_fraction=0.9)
+    gen = generalize_track(
+        circuit, exp, load_preset("av21"), samples=8, rng=np.random.default_rng(0), envelope_fraction=0.9
+    )
     assert isinstance(gen.target, TargetTrajectory) and gen.target.track == circuit.name
     assert gen.line_std_m.shape == gen.target.s.shape and np.all(gen.line_std_m >= 0)
     assert gen.matches and set(gen.matches[0]) >= {"s_start_m", "s_end_m", "source_track", "source_s_m"}

@@ -31,8 +31,9 @@ def test_generalize_writes_a_target_that_drive_reads(tmp_path):
     assert set(out["line_std_m"]) == {"median", "p90"} and out["samples"] == 4
     assert set(out["matches"][0]) >= {"s_start_m", "s_end_m", "source_track", "source_s_m"}
     assert (tmp_path / "gen" / "lines.png").is_file()
-    res = runner.invoke(app, ["drive", "ostravel", "--driver", "promod", "--target", str(tmp_path / "gen"),
-                              "--laps", "1", "--json"])
+    res = runner.invoke(
+        app, ["drive", "ostravel", "--driver", "promod", "--target", str(tmp_path / "gen"), "--laps", "1", "--json"]
+    )
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["warmup"] == []
 

@@ -5,19 +5,26 @@ follower on a tightening spiral at held speed, full-power circles, braking in a 
 braking with the best pedal, top-speed run): an independent route through the same car.
 """
 
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
 from promod.lapsim.envelope import (
-    EXPONENT_RANGE, Envelope, combined_limits, envelope_from_vehicle, vehicle_summary,
-)  # fmt: skip
+    EXPONENT_RANGE,
+    Envelope,
+    combined_limits,
+    envelope_from_vehicle,
+    vehicle_summary,
+)
 from promod.vehicle import SingleTrack, load_preset
 from promod.vehicle.layout import G0
 from promod.vehicle.maneuvers import (
-    braking_in_turn, braking_test, cornering_limit, full_throttle_circle, top_speed_run,
-)  # fmt: skip
+    braking_in_turn,
+    braking_test,
+    cornering_limit,
+    full_throttle_circle,
+    top_speed_run,
+)
 
 SPEEDS = np.array([30.0, 50.0, 70.0])
 CORNER_SPEEDS = np.array([12.0, 16.0, 20.0, 30.0, 50.0, 70.0, 80.0])
@@ -38,8 +45,14 @@ def env(av21):
 
 def simple_envelope(p=2.0, p_accel=None):
     v = np.array([0.0, 50.0, 100.0])
-    return Envelope(v=v, ay_max=np.array([10.0, 20.0, 30.0]), ax_max=np.array([10.0, 2.0, -4.0]),
-                    ax_min=np.array([12.0, 20.0, 30.0]), exponent=p, exponent_accel=p_accel)  # fmt: skip
+    return Envelope(
+        v=v,
+        ay_max=np.array([10.0, 20.0, 30.0]),
+        ax_max=np.array([10.0, 2.0, -4.0]),
+        ax_min=np.array([12.0, 20.0, 30.0]),
+        exponent=p,
+        exponent_accel=p_accel,
+    )
 
 
 def test_envelope_interpolates_and_combines_on_a_superellipse():

@@ -74,8 +74,9 @@ def test_straight_from_rest_matches_solve_ivp(env):
 
     hit_end = lambda _t, y: y[0] - (m - 1) * ds  # noqa: E731
     hit_end.terminal = True
-    sol = solve_ivp(rhs, (0.0, 200.0), [0.0, 0.0], rtol=1e-10, atol=1e-10, dense_output=True,
-                    events=hit_end, max_step=0.05)  # fmt: skip
+    sol = solve_ivp(
+        rhs, (0.0, 200.0), [0.0, 0.0], rtol=1e-10, atol=1e-10, dense_output=True, events=hit_end, max_step=0.05
+    )
     t_fine = np.linspace(0.0, sol.t[-1], 200_001)
     s_ref, v_ref = sol.sol(t_fine)
     v_at = np.interp(prof.s, s_ref, v_ref)
@@ -83,15 +84,14 @@ def test_straight_from_rest_matches_solve_ivp(env):
     # P/v takes over from traction and the √ start at v = 0 cost the most
     assert_allclose(prof.v[5:], v_at[5:], rtol=3e-5)
     assert_allclose(prof.lap_time, sol.t[-1], rtol=3e-5)
-    print("ERR", np.max(np.abs(prof.v[5:]/v_at[5:]-1)), prof.lap_time/sol.t[-1]-1)
+    print("ERR", np.max(np.abs(prof.v[5:] / v_at[5:] - 1)), prof.lap_time / sol.t[-1] - 1)
     assert prof.v[-1] < env.top_speed
 
 
 def test_braking_zone_is_constant_decel_parabola():
     a, v0, v_end, ds, m = 12.0, 80.0, 30.0, 0.5, 1201
     v = np.linspace(0.0, 120.0, 241)
-    env = Envelope(v=v, ay_max=np.full_like(v, 30.0), ax_max=np.zeros_like(v),
-                   ax_min=np.full_like(v, a))  # fmt: skip
+    env = Envelope(v=v, ay_max=np.full_like(v, 30.0), ax_max=np.zeros_like(v), ax_min=np.full_like(v, a))
     prof = speed_profile(np.zeros(m), ds, env, closed=False, v_start=v0, v_end=v_end)
     length = (m - 1) * ds
     # v² = v0² − 2·a·(s − s_b) after the brake point s_b, constant v0 before it
@@ -157,8 +157,22 @@ def test_kernels_run_without_jit(rng, env):
         "p = speed_profile(np.array(d['k']), 2.0, e)\n"
         "print(json.dumps(p.v.tolist()))\n"
     )
-    payload = json.dumps({"v": env.v.tolist(), "ay": env.ay_max.tolist(), "ax": env.ax_max.tolist(),
-                          "axn": env.ax_min.tolist(), "k": kappa.tolist()})  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], input=payload, capture_output=True, text=True,
-                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, check=True, timeout=120)  # fmt: skip
+    payload = json.dumps(
+        {
+            "v": env.v.tolist(),
+            "ay": env.ay_max.tolist(),
+            "ax": env.ax_max.tolist(),
+            "axn": env.ax_min.tolist(),
+            "k": kappa.tolist(),
+        }
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        input=payload,
+        capture_output=True,
+        text=True,
+        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+        check=True,
+        timeout=120,
+    )
     assert_allclose(np.array(json.loads(out.stdout)), speed_profile(kappa, 2.0, env).v, rtol=1e-12)

@@ -25,12 +25,9 @@ def test_ring_equilibrium_with_repulsion(circle):
 
     def energy(n):  # per lap: 2π[c r²/R + b/r] - rep·2πR·[ln(n - lo) + ln(hi - n)], r = R - n
         r = 100.0 - n
-        return 2 * np.pi * (r**2 / 100.0 + bending / r) - rep * 2 * np.pi * 100.0 * (
-            np.log(n - lo) + np.log(hi - n)
-        )
+        return 2 * np.pi * (r**2 / 100.0 + bending / r) - rep * 2 * np.pi * 100.0 * (np.log(n - lo) + np.log(hi - n))
 
-    ref = minimize_scalar(energy, bounds=(lo + 1e-9, hi - 1e-9), method="bounded",
-                          options={"xatol": 1e-10}).x
+    ref = minimize_scalar(energy, bounds=(lo + 1e-9, hi - 1e-9), method="bounded", options={"xatol": 1e-10}).x
     assert lo + 0.1 < ref < hi - 0.1  # the repulsion holds the band off the margin
     assert_allclose(band.n, ref, atol=5e-3)
 

@@ -61,8 +61,12 @@ def test_barrier_point_is_the_barrier_minimiser(rng):
         slack = g @ v - h
         return 0.5 * v @ (p @ v) + q @ v - weight * np.sum(np.log(slack)) if np.all(slack > 0) else np.inf
 
-    ref = minimize(f, np.zeros(n), method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-14,
-                                                                  "maxiter": 40000, "maxfev": 40000}).x
+    ref = minimize(
+        f,
+        np.zeros(n),
+        method="Nelder-Mead",
+        options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 40000, "maxfev": 40000},
+    ).x
     assert np.all(np.abs(x) < 1.0)
     assert_allclose(x, ref, atol=1e-5)  # Nelder-Mead's accuracy
 

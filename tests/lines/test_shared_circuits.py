@@ -59,8 +59,13 @@ def test_exact_min_curvature_is_near_tumftm_and_lower(results):
     bad = _failures(results, lambda r: r["exact"]["rms"] > 3.0 and f"{r['exact']['rms']:.2f} m")
     assert not bad, f"RMS to TUMFTM's raceline above 3 m: {bad}"
     # the exact linearisation finds a lower ∫κ² ds than TUM's on every circuit
-    worse = _failures(results, lambda r: r["exact"]["energy"] > r["tum"]["energy"] * (1 + 1e-4)
-                      and f"{r['exact']['energy']:.4f} > {r['tum']['energy']:.4f}")
+    worse = _failures(
+        results,
+        lambda r: (
+            r["exact"]["energy"] > r["tum"]["energy"] * (1 + 1e-4)
+            and f"{r['exact']['energy']:.4f} > {r['tum']['energy']:.4f}"
+        ),
+    )
     assert not worse, worse
 
 

@@ -55,9 +55,21 @@ def car_at(circuit, s, n, *, speed=30.0, dpsi=0.0, r=0.0, vy=0.0, gear=3.0):
     x, y, psi = circuit.to_cartesian(s, n)
     z = np.zeros_like(s)
     return CarState(
-        x=x, y=y, psi=psi + dpsi, vx=z + speed, vy=z + vy, r=z + r, ax=z + 1.0, ay=z - 2.0,
-        gear=z + gear, s=s, n=n, prev_steer=z + 0.1, prev_throttle=z + 0.5, prev_brake=z,
-    )  # fmt: skip
+        x=x,
+        y=y,
+        psi=psi + dpsi,
+        vx=z + speed,
+        vy=z + vy,
+        r=z + r,
+        ax=z + 1.0,
+        ay=z - 2.0,
+        gear=z + gear,
+        s=s,
+        n=n,
+        prev_steer=z + 0.1,
+        prev_throttle=z + 0.5,
+        prev_brake=z,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -68,12 +80,14 @@ def stadium():
     r, half = 100.0, 200.0
     lower = np.arange(-half, half, 1.0)
     th = np.arange(0.0, np.pi, 1.0 / r)
-    pts = np.concatenate([
-        np.column_stack([lower, np.full_like(lower, -r)]),
-        np.column_stack([half + r * np.sin(th), -r * np.cos(th)]),
-        np.column_stack([-lower, np.full_like(lower, r)]),
-        np.column_stack([-half - r * np.sin(th), r * np.cos(th)]),
-    ])  # fmt: skip
+    pts = np.concatenate(
+        [
+            np.column_stack([lower, np.full_like(lower, -r)]),
+            np.column_stack([half + r * np.sin(th), -r * np.cos(th)]),
+            np.column_stack([-lower, np.full_like(lower, r)]),
+            np.column_stack([-half - r * np.sin(th), r * np.cos(th)]),
+        ]
+    )
     start = np.argmin(np.abs(pts[:, 0]) + np.abs(pts[:, 1] + r))
     pts = np.roll(pts, -start, axis=0)
     w = np.full(len(pts), 6.0)
@@ -130,15 +144,13 @@ def test_errors_say_what_is_wrong(circle, track):
     with pytest.raises(ModelError, match="s and n"):
         car_state_from_state(state, np.zeros(2), np.zeros(3), np.zeros((3, 3)))
     with pytest.raises(ModelError, match="lack"):
-        car_state_from_state(np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros((3, 3)),
-                             fields=("x", "y", "vx"))  # fmt: skip
+        car_state_from_state(np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros((3, 3)), fields=("x", "y", "vx"))
 
 
 def test_state_without_optional_fields_gives_nan_columns():
     fields = ("x", "y", "yaw", "vx", "vy", "r")
     state = np.arange(12.0).reshape(2, 6)
-    car = car_state_from_state(state, np.array([1.0, 2.0]), np.array([0.1, 0.2]),
-                               np.ones((2, 3)), fields=fields)  # fmt: skip
+    car = car_state_from_state(state, np.array([1.0, 2.0]), np.array([0.1, 0.2]), np.ones((2, 3)), fields=fields)
     assert_allclose(car.vx, [3.0, 9.0])
     assert_allclose(car.psi, [2.0, 8.0])
     assert np.all(np.isnan(car.ax)) and np.all(np.isnan(car.gear))
@@ -226,10 +238,15 @@ def test_car_on_a_circle_sees_the_circle(direction):
         assert_allclose(hdg, direction * phi, atol=2e-6)
         assert_allclose(curv, direction / r_line, rtol=1e-4)
         # the quartic through the circle's point, independently: a 3×3 solve
-        x_end, y_end, slope, kap = r_line * np.sin(phi), direction * r_line * (1 - np.cos(phi)), \
-            direction * np.tan(phi), direction / r_line  # fmt: skip
-        a = np.array([[x_end**2, x_end**3, x_end**4], [2 * x_end, 3 * x_end**2, 4 * x_end**3],
-                      [2.0, 6 * x_end, 12 * x_end**2]])  # fmt: skip
+        x_end, y_end, slope, kap = (
+            r_line * np.sin(phi),
+            direction * r_line * (1 - np.cos(phi)),
+            direction * np.tan(phi),
+            direction / r_line,
+        )
+        a = np.array(
+            [[x_end**2, x_end**3, x_end**4], [2 * x_end, 3 * x_end**2, 4 * x_end**3], [2.0, 6 * x_end, 12 * x_end**2]]
+        )
         rhs = [y_end, slope, kap * (1 + slope**2) ** 1.5]
         assert_allclose(f[:, col(f"curv_req@{t:g}s")], 2 * np.linalg.solve(a, rhs)[0], rtol=2e-4)
     assert_allclose(f[:, col("curv_req@0.3s")], direction / r_line, rtol=2e-3)  # a short arc
@@ -255,8 +272,9 @@ def test_quartic_matches_a_linear_solve(rng):
         x_end, y_end = rng.uniform(2.0, 80.0), rng.normal(0.0, 5.0)
         ang, kap = rng.uniform(-1.2, 1.2), rng.normal(0.0, 0.02)
         slope = np.tan(ang)
-        a = np.array([[x_end**2, x_end**3, x_end**4], [2 * x_end, 3 * x_end**2, 4 * x_end**3],
-                      [2.0, 6 * x_end, 12 * x_end**2]])  # fmt: skip
+        a = np.array(
+            [[x_end**2, x_end**3, x_end**4], [2 * x_end, 3 * x_end**2, 4 * x_end**3], [2.0, 6 * x_end, 12 * x_end**2]]
+        )
         coef = np.linalg.solve(a, [y_end, slope, kap * (1 + slope**2) ** 1.5])
         got = K.path_curvature_at_start(x_end, y_end, np.cos(ang), np.sin(ang), kap)
         assert_allclose(got, 2 * coef[0], rtol=1e-9, atol=1e-12)
@@ -302,7 +320,10 @@ def test_perception_matches_the_circuit(track, rng):
 def test_previews_cross_the_start_line_continuously(track):
     """A car at s = length − 1 sees preview points past the line where an independent route
     (dense polyline of the target, chord arc length) puts them; a sweep across s = 0 is smooth."""
-    n_line = lambda s: 1.5 * np.sin(2 * np.pi * 3 * s / track.length)
+
+    def n_line(s):
+        return 1.5 * np.sin(2 * np.pi * 3 * s / track.length)
+
     tgt = target_on(track, n_line, v=lambda s: 40.0 + 5.0 * np.cos(2 * np.pi * s / track.length))
     speed = 35.0
     s_car = track.length - 1.0
@@ -366,13 +387,19 @@ def test_live_features_equal_recorded_features(track, tmp_path):
     x, y, _ = track.to_cartesian(track.s[None], inner.line_n[None] + offsets)
     target = TargetLines(track.s, track.length, x, y, np.full(x.shape, 45.0))
     driver = RecordingDriver(inner, target, tuple(car_model.state_fields))
-    res = simulate_laps(car_model, driver, track, batch=2, laps=1,
-                        criteria=FailureCriteria(max_lap_time=3.0), rng=np.random.default_rng(3))  # fmt: skip
+    res = simulate_laps(
+        car_model,
+        driver,
+        track,
+        batch=2,
+        laps=1,
+        criteria=FailureCriteria(max_lap_time=3.0),
+        rng=np.random.default_rng(3),
+    )
     live = np.stack(driver.rows, axis=1)  # (B, K, F)
     # the closed loop's buffered path (`LiveFeatures`, what ProModDriver runs) is the same kernel
     np.testing.assert_array_equal(np.stack(driver.fast_rows, axis=1), live)
-    records = lap_records_from_sim(res, session="s", driver="baseline", track=track,
-                                   vehicle="av21", setup_id="base")  # fmt: skip
+    records = lap_records_from_sim(res, session="s", driver="baseline", track=track, vehicle="av21", setup_id="base")
     laps = Dataset.open(write_dataset(tmp_path / "demo", records, {"seeds": [3]})).laps()
     assert len(laps) == 2
     prev_cols = [col(f"prev_{a}") for a in ("steer", "throttle", "brake")]
@@ -403,8 +430,10 @@ def test_features_run_without_jit(track, rng, tmp_path):
     x, y, _ = track.to_cartesian(np.broadcast_to(track.s, n_line.shape), n_line)
     tgt = TargetLines(track.s, track.length, x, y, 40.0 + rng.uniform(-5, 5, x.shape))
     want = compute_features(car, tgt, track)
-    arrays = {f: np.asarray(getattr(track, f)) for f in ("s", "x", "y", "heading", "curvature",
-                                                         "w_left", "w_right", "cx", "cy")}  # fmt: skip
+    arrays = {
+        f: np.asarray(getattr(track, f))
+        for f in ("s", "x", "y", "heading", "curvature", "w_left", "w_right", "cx", "cy")
+    }
     np.savez(tmp_path / "args.npz", packed=car.packed, tx=tgt.x, ty=tgt.y, tv=tgt.v, **arrays)
     code = (
         "import json, numpy as np\n"
@@ -418,8 +447,14 @@ def test_features_run_without_jit(track, rng, tmp_path):
         "tgt = TargetLines(c.s, c.length, d['tx'], d['ty'], d['tv'])\n"
         "print(json.dumps(compute_features(car, tgt, c).tolist()))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+        timeout=120,
+    )
     assert_allclose(np.array(json.loads(out.stdout)), want, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(want))
 

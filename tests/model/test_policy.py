@@ -51,8 +51,11 @@ def test_config_from_toml(tmp_path):
     path.write_text('[policy]\ncell = "lstm"\nhidden = 32\n[policy.loss_weights]\nsteer = 2.0\n')
     cfg = PolicyConfig.from_toml(path, table="policy")
     assert (cfg.cell, cfg.hidden, cfg.loss_weights.steer, cfg.loss_weights.brake) == (
-        "lstm", 32, 2.0, 1.0,
-    )  # fmt: skip
+        "lstm",
+        32,
+        2.0,
+        1.0,
+    )
     assert PolicyConfig.model_validate(cfg.model_dump(mode="json")) == cfg
     path.write_text("[policy]\nhidden = 'many'\n")
     with pytest.raises(ConfigError, match=r"train\.toml: hidden"):

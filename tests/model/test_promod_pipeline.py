@@ -12,7 +12,6 @@ from promod.cli import app
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError, ModelError
-from promod.workflows.record_demos import generate_demonstrations
 from promod.model.bundle import load_bundle
 from promod.model.demonstrations import (
     NOT_INPUTS,
@@ -24,13 +23,14 @@ from promod.model.demonstrations import (
     policy_inputs,
     track_demos,
 )
-from promod.model.features import FEATURE_NAMES, car_state_from_state, compute_features
 from promod.model.ensemble import PolicyEnsemble, is_model, load_model
+from promod.model.features import FEATURE_NAMES, car_state_from_state, compute_features
 from promod.model.library import resolve_model, shipped_models
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import FailureCriteria, check_driver, simulate_laps
 from promod.track import builtin
 from promod.vehicle import SingleTrack, load_preset
+from promod.workflows.record_demos import generate_demonstrations
 
 runner = CliRunner()
 TRACK = "halvorsund"
@@ -47,16 +47,33 @@ def demos(tmp_path_factory):
 @pytest.fixture(scope="module")
 def tiny_config(tmp_path_factory):
     path = tmp_path_factory.mktemp("cfg") / "tiny.toml"
-    path.write_text("hidden = 8\nseq_len = 60\nburn_in = 10\nwindows_per_epoch = 16\nbatch_size = 8\n"
-                    "val_fraction = 0.34\nthreads = 1\n", encoding="utf-8")  # fmt: skip
+    path.write_text(
+        "hidden = 8\nseq_len = 60\nburn_in = 10\nwindows_per_epoch = 16\nbatch_size = 8\n"
+        "val_fraction = 0.34\nthreads = 1\n",
+        encoding="utf-8",
+    )
     return path
 
 
 @pytest.fixture(scope="module")
 def bundle(demos, tiny_config, tmp_path_factory):
     out = tmp_path_factory.mktemp("model") / "smooth"
-    res = runner.invoke(app, ["train", "--demos", str(demos), "--driver", "smooth", "--out", str(out),
-                              "--config", str(tiny_config), *TINY, "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "train",
+            "--demos",
+            str(demos),
+            "--driver",
+            "smooth",
+            "--out",
+            str(out),
+            "--config",
+            str(tiny_config),
+            *TINY,
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     info = json.loads(res.stdout)
     assert {"epochs", "train_loss", "val_loss", "time_s"} <= set(info) and info["epochs"] == 2
@@ -139,8 +156,9 @@ def test_promod_driver_conforms_and_features_match_live(bundle, demos):
     check_driver(drv, car, circuit, batch=3)
     assert drv.line_n.shape == circuit.s.shape and drv.speed_profile.v[0] > 10.0
     # the driver's inputs to the network are compute_features of the live state, input columns only
-    res = simulate_laps(car, drv, circuit, batch=2, laps=1, rng=np.random.default_rng(0),
-                        criteria=FailureCriteria(max_lap_time=1.0))
+    res = simulate_laps(
+        car, drv, circuit, batch=2, laps=1, rng=np.random.default_rng(0), criteria=FailureCriteria(max_lap_time=1.0)
+    )
     assert res.laps[0][0].trace.x.size > 10
 
 
@@ -162,13 +180,35 @@ def test_lines_are_redrawn_per_lap(bundle, demos):
 
 def test_evaluate_cli_reports_every_figure(bundle, demos, tmp_path):
     rep = tmp_path / "rep"
-    res = runner.invoke(app, ["evaluate", "--model", str(bundle), "--demos", str(demos), "--tracks", TRACK,
-                              "--laps", "2", "--report", str(rep), "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "evaluate",
+            "--model",
+            str(bundle),
+            "--demos",
+            str(demos),
+            "--tracks",
+            TRACK,
+            "--laps",
+            "2",
+            "--report",
+            str(rep),
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     row = out[TRACK]
-    for key in ("completed_pct", "lap_time_median_s", "reference_median_s", "lap_time_ratio", "line_rms_m",
-                "line_std_ratio", "action_similarity"):  # fmt: skip
+    for key in (
+        "completed_pct",
+        "lap_time_median_s",
+        "reference_median_s",
+        "lap_time_ratio",
+        "line_rms_m",
+        "line_std_ratio",
+        "action_similarity",
+    ):
         assert key in row
     assert set(row["action_similarity"]) == {"steer", "throttle", "brake"}
     assert 0.0 <= row["completed_pct"] <= 100.0 and row["reference_median_s"] > 30.0
@@ -207,7 +247,7 @@ def test_live_features_equal_compute_features(bundle, demos):
     state = np.zeros((2, 17))
     from promod.vehicle.layout import STATE_FIELDS
 
-    for k, name in enumerate(("x", "y", "yaw", "vx", "vy", "r", "ax", "ay", "gear")):
+    for name in ("x", "y", "yaw", "vx", "vy", "r", "ax", "ay", "gear"):
         state[:, STATE_FIELDS.index(name)] = getattr(lap, "psi" if name == "yaw" else name)[[100, 200]]
     car = car_state_from_state(state, lap.s[[100, 200]], lap.n[[100, 200]], np.zeros((2, 3)))
     f = compute_features(car, drv.lines, circuit)[:, drv._columns]

@@ -23,8 +23,7 @@ def offset(s, length, a, b):
     return a + b * np.sin(6 * np.pi * s / length + 0.3)
 
 
-def make_lap(circuit, a, b, *, gain=1.0, lap=1, driver="ann", start=0.2, ds=0.7,
-             t0=12.5, track_length="circuit"):  # fmt: skip
+def make_lap(circuit, a, b, *, gain=1.0, lap=1, driver="ann", start=0.2, ds=0.7, t0=12.5, track_length="circuit"):
     """A completed lap of the line n = offset(s) driven at gain·speed(s).
 
     Time follows the path: dt = |dp| / v on a fine polyline. Samples start `start` metres after
@@ -35,9 +34,7 @@ def make_lap(circuit, a, b, *, gain=1.0, lap=1, driver="ann", start=0.2, ds=0.7,
     fine = np.arange(-20.0, length + 20.0, 0.05)
     px, py, _ = circuit.to_cartesian(np.mod(fine, length), offset(fine, length, a, b))
     mid = 0.5 * (fine[1:] + fine[:-1])
-    tf = np.concatenate(
-        [[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)) / (gain * speed(mid, length)))]
-    )
+    tf = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)) / (gain * speed(mid, length)))])
     t_start = np.interp(0.0, fine, tf)
     lap_time = np.interp(length, fine, tf) - t_start
     ss = np.arange(start, length - 0.1, ds)
@@ -50,9 +47,17 @@ def make_lap(circuit, a, b, *, gain=1.0, lap=1, driver="ann", start=0.2, ds=0.7,
     }
     tl = length if track_length == "circuit" else track_length
     return LapData(
-        session="sess", driver=driver, track=circuit.name, vehicle="v", setup_id="base", lap=lap,
-        completed=True, lap_time=lap_time, track_length=tl, samples=samples,
-    )  # fmt: skip
+        session="sess",
+        driver=driver,
+        track=circuit.name,
+        vehicle="v",
+        setup_id="base",
+        lap=lap,
+        completed=True,
+        lap_time=lap_time,
+        track_length=tl,
+        samples=samples,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +70,7 @@ def spread():
 @pytest.fixture(scope="module")
 def laps(circle, spread):
     a, b, gain = spread
-    return [make_lap(circle, a[i], b[i], gain=gain[i], lap=i, start=(0.2, -0.3)[i % 2])
-            for i in range(8)]  # fmt: skip
+    return [make_lap(circle, a[i], b[i], gain=gain[i], lap=i, start=(0.2, -0.3)[i % 2]) for i in range(8)]
 
 
 @pytest.fixture(scope="module")

@@ -13,9 +13,15 @@ from promod.model.policy import PolicyConfig
 from promod.model.train import CHECKPOINT_NAME, train_policy
 
 SMALL = {  # small and quick: 2 cores are shared
-    "hidden": 16, "seq_len": 60, "burn_in": 20, "windows_per_epoch": None, "batch_size": 16,
-    "lr": 1e-2, "threads": 1, "val_fraction": 0.25,
-}  # fmt: skip
+    "hidden": 16,
+    "seq_len": 60,
+    "burn_in": 20,
+    "windows_per_epoch": None,
+    "batch_size": 16,
+    "lr": 1e-2,
+    "threads": 1,
+    "val_fraction": 0.25,
+}
 
 
 def memory_lap(rng, T=300):
@@ -126,8 +132,7 @@ def test_resume_equals_uninterrupted_run(tmp_path, noise):
     resumed = train_policy(laps, tmp_path / "b", cfg)
     assert resumed.curves == whole.curves  # bitwise: same windows, same optimizer state
     assert (resumed.epochs, resumed.best_epoch) == (whole.epochs, whole.best_epoch) == (3, 3)
-    for (k, a), b in zip(whole.module.state_dict().items(), resumed.module.state_dict().values(),
-                         strict=True):  # fmt: skip
+    for (k, a), b in zip(whole.module.state_dict().items(), resumed.module.state_dict().values(), strict=True):
         assert torch.equal(a, b), k
     longer = train_policy(laps, tmp_path / "b", cfg.model_copy(update={"max_epochs": 4}))
     assert longer.epochs == 4 and longer.curves["train_loss"][:3] == whole.curves["train_loss"]

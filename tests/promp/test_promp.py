@@ -99,9 +99,7 @@ def test_std_and_marginal_cov_match_full_psi_sigma_psi(rng):
     for a in range(3):
         assert_allclose(prior.std(s)[:, a], np.sqrt(np.diag(full)[a * m : (a + 1) * m]), rtol=1e-12)
         for b in range(3):
-            assert_allclose(
-                mc[:, a, b], np.diag(full[a * m : (a + 1) * m, b * m : (b + 1) * m]), rtol=1e-10
-            )
+            assert_allclose(mc[:, a, b], np.diag(full[a * m : (a + 1) * m, b * m : (b + 1) * m]), rtol=1e-10)
 
 
 def test_sampling_statistics(rng):

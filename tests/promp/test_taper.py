@@ -51,9 +51,7 @@ def test_compact_taper_is_zero_beyond_bandwidth():
 def test_chordal_distance():
     b = Basis(100.0, 4)  # centres 0, 25, 50, 75
     d = centre_distance(b)
-    assert_allclose(
-        d[0], [0.0, 100 / np.pi * np.sin(np.pi / 4), 100 / np.pi, 100 / np.pi * np.sin(np.pi / 4)]
-    )
+    assert_allclose(d[0], [0.0, 100 / np.pi * np.sin(np.pi / 4), 100 / np.pi, 100 / np.pi * np.sin(np.pi / 4)])
 
 
 @pytest.mark.parametrize("kind", TAPER_KINDS)

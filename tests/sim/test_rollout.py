@@ -57,8 +57,7 @@ def run(model, driver, circuit, **kw):
 
 def test_circle_lap_time_is_analytic(toy, circle):
     speeds = np.array([20.0, 30.0, 45.0])
-    res = run(toy, ConstantDriver(toy.steer_for(1 / 100.0)), circle, batch=3, laps=2,
-              start_speed=speeds)  # fmt: skip
+    res = run(toy, ConstantDriver(toy.steer_for(1 / 100.0)), circle, batch=3, laps=2, start_speed=speeds)
     assert isinstance(res, SimResult) and len(res) == 3 and all(len(car) == 2 for car in res)
     assert res.completed.all() and res.failures == [None] * 3
     # exact arcs: the car drives the R = 100 m circle; the spline's arc length matches 2πR to ~1e-6
@@ -102,8 +101,7 @@ def test_off_track_is_detected_where_the_geometry_says(toy, circle):
     assert [lap.failure for lap in later] == [Failure.NOT_STARTED] * 2
     assert all(len(lap.trace) == 0 and np.isnan(lap.failure_s) for lap in later)
     # a larger margin lets the car go further
-    wider = run(toy, ConstantDriver(toy.steer_for(1 / 90.0)), circle, start_speed=30.0,
-                off_track_margin=3.0)  # fmt: skip
+    wider = run(toy, ConstantDriver(toy.steer_for(1 / 90.0)), circle, start_speed=30.0, off_track_margin=3.0)
     assert wider[0][0].failure_s > first.failure_s + 5.0
 
 
@@ -118,8 +116,13 @@ def test_spin_by_sideslip(circle):
     slider = ToyVehicle(slide=0.8)  # atan(0.8) ≈ 0.67 rad > 0.5 rad
     res = run(slider, ConstantDriver(slider.steer_for(0.01)), circle, start_speed=20.0)
     assert res[0][0].failure is Failure.SPIN
-    loose = run(slider, ConstantDriver(slider.steer_for(0.01)), circle, start_speed=20.0,
-                criteria=FailureCriteria(spin_sideslip=0.8))  # fmt: skip
+    loose = run(
+        slider,
+        ConstantDriver(slider.steer_for(0.01)),
+        circle,
+        start_speed=20.0,
+        criteria=FailureCriteria(spin_sideslip=0.8),
+    )
     assert loose[0][0].completed
 
 
@@ -141,8 +144,9 @@ def test_numerical_failure_on_non_finite_state(toy, circle):
 
 
 def test_timeout(toy, circle):
-    res = run(toy, ConstantDriver(toy.steer_for(0.01)), circle, start_speed=30.0,
-              criteria=FailureCriteria(max_lap_time=5.0))  # fmt: skip
+    res = run(
+        toy, ConstantDriver(toy.steer_for(0.01)), circle, start_speed=30.0, criteria=FailureCriteria(max_lap_time=5.0)
+    )
     assert res[0][0].failure is Failure.TIMEOUT
     assert_allclose(res[0][0].failure_s, 150.0, atol=1.0)
 
@@ -210,8 +214,7 @@ def test_check_driver_accepts_a_good_and_rejects_bad_drivers(toy, circle):
 
     class Unseeded(ConstantDriver):
         def act(self, obs):
-            return np.column_stack([np.random.default_rng().normal(size=obs.s.size),
-                                    np.zeros((obs.s.size, 2))])  # fmt: skip
+            return np.column_stack([np.random.default_rng().normal(size=obs.s.size), np.zeros((obs.s.size, 2))])
 
     class Writes(ConstantDriver):
         def act(self, obs):
@@ -222,8 +225,7 @@ def test_check_driver_accepts_a_good_and_rejects_bad_drivers(toy, circle):
         def act(self, obs):
             return self.out * 2.0
 
-    for bad, match in ((Unseeded(), "same seed"), (Writes(), "read-only"),
-                       (OutOfRange(0.0, 0.8), r"\[0, 1\]")):  # fmt: skip
+    for bad, match in ((Unseeded(), "same seed"), (Writes(), "read-only"), (OutOfRange(0.0, 0.8), r"\[0, 1\]")):
         with pytest.raises(ModelError, match=match):
             check_driver(bad, toy, circle)
 
@@ -248,10 +250,15 @@ def test_simulator_kernels_run_without_jit(toy, circle, tmp_path):
         "                    batch=2, start_speed=np.array([30.0, 35.0]), rng=np.random.default_rng(0))\n"
         "print(json.dumps([res.lap_times.tolist(), res[1][0].trace.n.tolist()]))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=os.environ | {"NUMBA_DISABLE_JIT": "1"}, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+        timeout=300,
+    )
     lap_times, n = json.loads(out.stdout.strip().splitlines()[-1])
-    res = run(toy, ConstantDriver(toy.steer_for(1 / 99.0)), circle, batch=2,
-              start_speed=np.array([30.0, 35.0]))  # fmt: skip
+    res = run(toy, ConstantDriver(toy.steer_for(1 / 99.0)), circle, batch=2, start_speed=np.array([30.0, 35.0]))
     assert_allclose(lap_times, res.lap_times, rtol=1e-12)
     assert_allclose(n, res[1][0].trace.n, rtol=1e-9, atol=1e-9)

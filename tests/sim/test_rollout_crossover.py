@@ -37,8 +37,9 @@ def eight():
 def test_simulator_follows_the_car_through_the_crossover(eight):
     toy = ToyVehicle(a_max=0.0, b_max=0.0)  # constant speed
     driver = OffsetFollower(toy, np.full(eight.n_points, OFFSET))
-    res = simulate_laps(toy, driver, eight, batch=2, laps=2, start_speed=np.array([15.0, 25.0]),
-                        rng=np.random.default_rng(0))  # fmt: skip
+    res = simulate_laps(
+        toy, driver, eight, batch=2, laps=2, start_speed=np.array([15.0, 25.0]), rng=np.random.default_rng(0)
+    )
     assert res.completed.all()
     for car, v in zip(res, (15.0, 25.0), strict=True):
         for lap in car:

@@ -40,8 +40,7 @@ class ToyVehicle:
 
     state_fields = FIELDS
 
-    def __init__(self, *, dt=1e-3, wheelbase=3.0, steering_ratio=15.0, a_max=8.0, b_max=30.0,
-                 slide=0.0):  # fmt: skip
+    def __init__(self, *, dt=1e-3, wheelbase=3.0, steering_ratio=15.0, a_max=8.0, b_max=30.0, slide=0.0):
         self.dt, self.wheelbase, self.steering_ratio = dt, wheelbase, steering_ratio
         self.a_max, self.b_max, self.slide = a_max, b_max, slide
 
@@ -54,8 +53,18 @@ class ToyVehicle:
         return st
 
     def advance_into(self, state, inputs, n_substeps, out):
-        _advance(state, inputs, self.dt, n_substeps, self.wheelbase, self.steering_ratio,
-                 self.a_max, self.b_max, self.slide, out)  # fmt: skip
+        _advance(
+            state,
+            inputs,
+            self.dt,
+            n_substeps,
+            self.wheelbase,
+            self.steering_ratio,
+            self.a_max,
+            self.b_max,
+            self.slide,
+            out,
+        )
 
     def advance(self, state, inputs, n_substeps):
         out = np.empty_like(state)

@@ -28,8 +28,13 @@ def stored_target(tmp_path_factory):
     gen = np.random.default_rng(5)
     shift = gen.normal(0.0, 0.3, (6, 1))
     _, _, psi = circuit.to_cartesian(fixed.s, np.zeros_like(fixed.s))
-    lines = TargetLines(fixed.s, fixed.length, fixed.x - shift * np.sin(psi), fixed.y + shift * np.cos(psi),
-                        0.93 * fixed.v * (1.0 + 0.01 * gen.normal(size=(6, 1))))  # fmt: skip
+    lines = TargetLines(
+        fixed.s,
+        fixed.length,
+        fixed.x - shift * np.sin(psi),
+        fixed.y + shift * np.cos(psi),
+        0.93 * fixed.v * (1.0 + 0.01 * gen.normal(size=(6, 1))),
+    )
     target = TargetTrajectory.fit_lines(lines, circuit, driver="test")
     return target.save(tmp_path_factory.mktemp("target") / "target.npz")
 
@@ -60,17 +65,29 @@ def ray_cluster(tmp_path_factory):
     port = _free_port()
     address = f"127.0.0.1:{port}"
     temp_dir = f"/tmp/promod-ray-{secrets.token_hex(3)}"  # short: Ray's socket paths have a length limit
-    start = [ray_bin, "start", "--head", "--block", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
-             "--node-ip-address=127.0.0.1", "--disable-usage-stats", f"--temp-dir={temp_dir}"]  # fmt: skip
+    start = [
+        ray_bin,
+        "start",
+        "--head",
+        "--block",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--include-dashboard=false",
+        "--node-ip-address=127.0.0.1",
+        "--disable-usage-stats",
+        f"--temp-dir={temp_dir}",
+    ]
     old = os.environ.get("RAY_AUTH_TOKEN_PATH")
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
-    proc = subprocess.Popen(start, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(
+        start, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     try:
         deadline = time.monotonic() + 180.0
         while True:
-            status = subprocess.run([ray_bin, "status", "--address", address], env=env, capture_output=True,
-                                    timeout=60, check=False)  # fmt: skip
+            status = subprocess.run(
+                [ray_bin, "status", "--address", address], env=env, capture_output=True, timeout=60, check=False
+            )
             if status.returncode == 0:
                 break
             if proc.poll() is not None or time.monotonic() > deadline:

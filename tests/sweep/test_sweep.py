@@ -73,8 +73,22 @@ def test_cli_sweep_json_and_errors(tmp_path, stored_target):
     p = tmp_path / "setups.toml"
     p.write_text('[[setups]]\nname = "base"\n')
     out = tmp_path / "s"
-    args = ["sweep", "--setups", p, "--track", TRACK, "--target", stored_target, "--laps", 1, "--out", out,
-            "--workers", 0, "--json"]  # fmt: skip
+    args = [
+        "sweep",
+        "--setups",
+        p,
+        "--track",
+        TRACK,
+        "--target",
+        stored_target,
+        "--laps",
+        1,
+        "--out",
+        out,
+        "--workers",
+        0,
+        "--json",
+    ]
     res = CliRunner().invoke(app, [str(a) for a in args])
     assert res.exit_code == 0, res.output
     info = json.loads(res.stdout)

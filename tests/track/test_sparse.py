@@ -64,8 +64,11 @@ def test_open_line_with_long_segments_does_not_close():
     """The rule compares the gap with the longest segment: a missing half lap is still open."""
     pts = stadium()[:150]
     w = np.full(pts.shape[0], 6.0)
-    with pytest.raises(TrackError, match=r"point 149: the centreline does not close: its last "
-                                         r"point is \d+\.\d m from the first, more than 1\.5 times"):  # fmt: skip
+    with pytest.raises(
+        TrackError,
+        match=r"point 149: the centreline does not close: its last "
+        r"point is \d+\.\d m from the first, more than 1\.5 times",
+    ):
         validate_centerline("half", pts[:, 0], pts[:, 1], w, w)
 
 
@@ -94,9 +97,12 @@ def test_a_line_that_cannot_follow_fails_naming_the_place(tmp_path):
     msg = str(err.value)
     assert "\n" not in msg
     # the worst place is next to a corner (points 0, 8, 15, 23: file lines 2, 10, 17, 25)
-    m = re.match(r"square\.csv line (\d+): the (centreline passes|reference line swings) "
-                 r"\d+\.\d m .* at s ≈ \d+ m, more than the 1\.0 m it may: add points between "
-                 r"line \1 and line (\d+) ", msg)  # fmt: skip
+    m = re.match(
+        r"square\.csv line (\d+): the (centreline passes|reference line swings) "
+        r"\d+\.\d m .* at s ≈ \d+ m, more than the 1\.0 m it may: add points between "
+        r"line \1 and line (\d+) ",
+        msg,
+    )
     assert m, msg
     assert min(abs(int(m.group(1)) - c) for c in (2, 10, 17, 25, 32)) <= 1
 

@@ -73,8 +73,23 @@ def test_qss_on_a_circuit_built_from_its_own_laps(tmp_path):
     from promod.track import load_csv
     from promod.workflows.runs import lap_time_summary
 
-    res = CliRunner().invoke(app, ["demos", "generate", "--drivers", "smooth", "--preset", "cup_car",
-                                   "--tracks", "kestrevale", "--laps", "3", "--out", str(tmp_path / "d")])  # fmt: skip
+    res = CliRunner().invoke(
+        app,
+        [
+            "demos",
+            "generate",
+            "--drivers",
+            "smooth",
+            "--preset",
+            "cup_car",
+            "--tracks",
+            "kestrevale",
+            "--laps",
+            "3",
+            "--out",
+            str(tmp_path / "d"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     times = [lap.lap_time for lap in Dataset.open(tmp_path / "d").laps(completed=True)]
     assert len(times) == 3

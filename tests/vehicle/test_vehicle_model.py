@@ -99,8 +99,9 @@ def test_no_jit_twin_gives_the_same_numbers():
     runs = []
     for flag in ("0", "1"):
         env = dict(os.environ, NUMBA_DISABLE_JIT=flag)
-        out = subprocess.run([sys.executable, "-c", _TWIN], env=env, capture_output=True,
-                             text=True, check=True, timeout=120)
+        out = subprocess.run(
+            [sys.executable, "-c", _TWIN], env=env, capture_output=True, text=True, check=True, timeout=120
+        )
         runs.append(np.array(json.loads(out.stdout)))
     assert np.all(np.isfinite(runs[0]))
     # same IEEE operations in the same order; libm vs LLVM intrinsics may differ in the last ulp
@@ -116,8 +117,13 @@ def test_1ms_matches_a_fine_step_reference(av21):
         n = round(0.01 / dt)
         for k in range(400):
             t = k * 0.01
-            u = np.array([[0.5 * np.sin(t), 1.0, 0.0], [np.sin(1.5 * t), 0.7, 0.0],
-                          [0.3 * np.sin(2 * t), 0.0, 0.3 if t > 3.0 else 0.0]])
+            u = np.array(
+                [
+                    [0.5 * np.sin(t), 1.0, 0.0],
+                    [np.sin(1.5 * t), 0.7, 0.0],
+                    [0.3 * np.sin(2 * t), 0.0, 0.3 if t > 3.0 else 0.0],
+                ]
+            )
             s = m.advance(s, u, n)
         return s
 
@@ -189,9 +195,7 @@ def test_long_random_runs_stay_finite(av21_model, rng):
     s = av21_model.initial_state(rng.uniform(0, 90, b))
     for k in range(3000):
         if k % 25 == 0:
-            u = np.column_stack(
-                [rng.uniform(-5, 5, b), rng.uniform(0, 1, b), rng.uniform(0, 1, b) ** 2]
-            )
+            u = np.column_stack([rng.uniform(-5, 5, b), rng.uniform(0, 1, b), rng.uniform(0, 1, b) ** 2])
         s = av21_model.advance(s, u, 20)
     assert np.all(np.isfinite(s))
     assert np.all(np.abs(s[:, L.VX]) < 120)
@@ -219,10 +223,13 @@ class _Broken(SingleTrack):
         return out
 
 
-@pytest.mark.parametrize(("flaw", "message"), [
-    ("nan", "non-finite state under extreme inputs"),
-    ("mutate", "advance modified its input state"),
-])
+@pytest.mark.parametrize(
+    ("flaw", "message"),
+    [
+        ("nan", "non-finite state under extreme inputs"),
+        ("mutate", "advance modified its input state"),
+    ],
+)
 def test_checker_catches_broken_models(av21, flaw, message):
     from promod.errors import ModelError
 

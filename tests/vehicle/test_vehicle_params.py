@@ -36,7 +36,7 @@ def test_av21_carries_the_design_figures(av21):
     assert a.air_density == 1.225
     assert pt.gear_ratios == (2.9167, 1.875, 1.3809, 1.1154, 0.96, 0.8889) and pt.final_drive == 3.0
     assert max(pt.torque_curve_nm) == 567.0
-    curve = zip(pt.torque_curve_rpm, pt.torque_curve_nm)
+    curve = zip(pt.torque_curve_rpm, pt.torque_curve_nm, strict=True)
     peak_kw = max(rpm * np.pi / 30 * nm for rpm, nm in curve) / 1e3
     assert peak_kw == pytest.approx(353.0, rel=0.01)
     assert (av21.steering.ratio, av21.steering.max_road_wheel_angle) == (15.0, 0.279)
@@ -75,8 +75,8 @@ def test_bad_setup_field_is_one_line_naming_the_field():
 def test_bad_preset_file_names_file_and_field(tmp_path, av21):
     data = av21.model_dump()
     text = (
-        f'name = "x"\n[chassis]\nmass = -1.0\nyaw_inertia = 1.0\nwheelbase = 3.0\n'
-        f"cg_to_front = 1.5\ncg_height = 0.3\ntrack_front = 1.6\ntrack_rear = 1.6\n"
+        'name = "x"\n[chassis]\nmass = -1.0\nyaw_inertia = 1.0\nwheelbase = 3.0\n'
+        "cg_to_front = 1.5\ncg_height = 0.3\ntrack_front = 1.6\ntrack_rear = 1.6\n"
     )
     path = tmp_path / "bad.toml"
     path.write_text(text)
@@ -112,8 +112,7 @@ def test_models_are_frozen(av21):
 
 
 def test_setup_applies_and_revalidates(av21):
-    s = Setup(brake_bias=0.6, aero_balance=0.4, downforce_scale=1.5, grip_scale=1.1,
-              power_scale=0.9, mass=850.0)
+    s = Setup(brake_bias=0.6, aero_balance=0.4, downforce_scale=1.5, grip_scale=1.1, power_scale=0.9, mass=850.0)
     p = load_preset("av21", s)
     total = av21.aero.cla_front + av21.aero.cla_rear
     assert p.brakes.bias_front == 0.6

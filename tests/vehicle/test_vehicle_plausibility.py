@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from promod.vehicle import layout as L
-from promod.vehicle.maneuvers import braking_test, steer_ramp, top_speed_run
 from promod.vehicle.layout import G0
+from promod.vehicle.maneuvers import braking_test, steer_ramp, top_speed_run
 
 LATERAL_RANGES_G = {30.0: (1.6, 2.6), 50.0: (1.8, 2.8), 70.0: (2.0, 3.0)}
 
@@ -18,7 +18,7 @@ LATERAL_RANGES_G = {30.0: (1.6, 2.6), 50.0: (1.8, 2.8), 70.0: (2.0, 3.0)}
 @pytest.fixture(scope="module")
 def lateral(av21_model):
     speeds = np.array(list(LATERAL_RANGES_G))
-    return dict(zip(speeds, steer_ramp(av21_model, speeds) / G0))
+    return dict(zip(speeds, steer_ramp(av21_model, speeds) / G0, strict=True))
 
 
 def test_top_speed(av21_model):

@@ -7,10 +7,10 @@ import pytest
 from typer.testing import CliRunner
 
 from promod.cli import app
-from promod.workflows.bench import closed_loop_promod, synthetic_promod_driver
 from promod.sim import check_driver
 from promod.track import builtin
 from promod.vehicle import SingleTrack, load_preset
+from promod.workflows.bench import closed_loop_promod, synthetic_promod_driver
 
 TRACK = "halvorsund"
 

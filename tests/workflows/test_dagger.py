@@ -12,7 +12,6 @@ from promod.cli import app
 from promod.data import Dataset
 from promod.drivers.blend import BlendedDriver
 from promod.drivers.reference import ReferenceDriver
-from promod.workflows.record_demos import generate_demonstrations
 from promod.model.demonstrations import (
     FAILED_TAIL_S,
     aim_line,
@@ -22,6 +21,7 @@ from promod.model.demonstrations import (
 from promod.sim import check_driver, simulate_laps
 from promod.track import builtin
 from promod.vehicle import SingleTrack, load_preset
+from promod.workflows.record_demos import generate_demonstrations
 
 runner = CliRunner()
 TRACK = "halvorsund"
@@ -84,8 +84,12 @@ def test_a_failed_lap_aims_at_the_mean_line_past_where_it_got(demos):
     (td,) = track_demos(ds, "smooth", {TRACK: circuit})
     lap = ds.laps(driver="smooth", track=TRACK, completed=True)[0]
     k = len(lap) // 2
-    failed = replace(lap, completed=False, lap_time=float("nan"),
-                     samples={name: np.asarray(v)[:k] for name, v in lap.samples.items()})  # fmt: skip
+    failed = replace(
+        lap,
+        completed=False,
+        lap_time=float("nan"),
+        samples={name: np.asarray(v)[:k] for name, v in lap.samples.items()},
+    )
     mean = td.target.mean_lines()
     full = aim_line(lap, circuit, td.target.s)
     half = aim_line(failed, circuit, td.target.s, fill=mean)
@@ -100,16 +104,54 @@ def test_a_failed_lap_aims_at_the_mean_line_past_where_it_got(demos):
 def test_dagger_laps_train_beside_the_demonstrations(demos, tmp_path):
     """`promod demos dagger` → a dataset of labelled learner laps; `promod train --demos --demos`."""
     tiny = tmp_path / "tiny.toml"
-    tiny.write_text("hidden = 8\nseq_len = 60\nburn_in = 10\nwindows_per_epoch = 16\nbatch_size = 8\n"
-                    "val_fraction = 0.34\nthreads = 1\n", encoding="utf-8")  # fmt: skip
+    tiny.write_text(
+        "hidden = 8\nseq_len = 60\nburn_in = 10\nwindows_per_epoch = 16\nbatch_size = 8\n"
+        "val_fraction = 0.34\nthreads = 1\n",
+        encoding="utf-8",
+    )
     model = tmp_path / "m0"
-    res = runner.invoke(app, ["train", "--demos", str(demos), "--driver", "smooth", "--out", str(model),
-                              "--config", str(tiny), "--max-epochs", "1", "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "train",
+            "--demos",
+            str(demos),
+            "--driver",
+            "smooth",
+            "--out",
+            str(model),
+            "--config",
+            str(tiny),
+            "--max-epochs",
+            "1",
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     base = json.loads(res.stdout)
     dagger = tmp_path / "dagger"
-    res = runner.invoke(app, ["demos", "dagger", "--out", str(dagger), "--demos", str(demos), "--model", str(model),
-                              "--tracks", TRACK, "--laps", "4", "--expert-share", "0.6", "--seed", "2", "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "demos",
+            "dagger",
+            "--out",
+            str(dagger),
+            "--demos",
+            str(demos),
+            "--model",
+            str(model),
+            "--tracks",
+            TRACK,
+            "--laps",
+            "4",
+            "--expert-share",
+            "0.6",
+            "--seed",
+            "2",
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["laps"] >= 2
@@ -131,14 +173,43 @@ def test_dagger_laps_train_beside_the_demonstrations(demos, tmp_path):
         elif key in kept:
             seq = next(f for lap_id, f, _ in more.sequences if lap_id.endswith(key))
             assert seq.shape[0] == int(np.sum(np.asarray(lap.t) <= lap.t[-1] - FAILED_TAIL_S))
-    res = runner.invoke(app, ["train", "--demos", str(demos), "--demos", str(dagger), "--driver", "smooth",
-                              "--out", str(tmp_path / "m1"), "--config", str(tiny), "--max-epochs", "1",
-                              "--json"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "train",
+            "--demos",
+            str(demos),
+            "--demos",
+            str(dagger),
+            "--driver",
+            "smooth",
+            "--out",
+            str(tmp_path / "m1"),
+            "--config",
+            str(tiny),
+            "--max-epochs",
+            "1",
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     both = json.loads(res.stdout)
     assert both["laps"] == base["laps"] + len(more.sequences)
     manifest = json.loads((tmp_path / "m1" / "manifest.json").read_text(encoding="utf-8"))
     assert manifest["training_data"]["more_datasets"][0]["dagger"]["expert_share"] == 0.6
-    res = runner.invoke(app, ["demos", "dagger", "--out", str(tmp_path / "x"), "--demos", str(demos),
-                              "--model", str(model), "--tracks", "monza"])  # fmt: skip
+    res = runner.invoke(
+        app,
+        [
+            "demos",
+            "dagger",
+            "--out",
+            str(tmp_path / "x"),
+            "--demos",
+            str(demos),
+            "--model",
+            str(model),
+            "--tracks",
+            "monza",
+        ],
+    )
     assert res.exit_code == 2 and "monza" in res.stderr and len(res.stderr.strip().splitlines()) == 1

@@ -52,8 +52,14 @@ def _json(data: Any) -> str:
     return json.dumps(clean(data), indent=2, allow_nan=False) + "\n"
 
 
-def save_adaptation(path: str | os.PathLike[str], state: AdaptState, *, manifest: dict[str, Any],
-                    config: AdaptConfig, time_s: float = 0.0) -> Path:  # fmt: skip
+def save_adaptation(
+    path: str | os.PathLike[str],
+    state: AdaptState,
+    *,
+    manifest: dict[str, Any],
+    config: AdaptConfig,
+    time_s: float = 0.0,
+) -> Path:
     """Write the adaptation `state` as an artifact directory at `path` (atomically).
 
     Files::
@@ -92,20 +98,32 @@ def save_adaptation(path: str | os.PathLike[str], state: AdaptState, *, manifest
             state.pending["before"].save(tmp / "before_scaling.npz")
             pending = {k: v for k, v in state.pending.items() if k != "before"}
         log = {
-            "format": KIND, "version": VERSION, "track": state.target.track,
+            "format": KIND,
+            "version": VERSION,
+            "track": state.target.track,
             "summary": {k: v for k, v in summary(state, state.target.track, time_s).items() if k != "iterations"},
             "iterations": [r.to_json() for r in state.iterations],
-            "state": {"best_iteration": state.best_iteration, "attempts": state.attempts, "scaled": state.scaled,
-                      "blocked": state.blocked, "envelope_tries": state.envelope_tries, "pending": pending},
+            "state": {
+                "best_iteration": state.best_iteration,
+                "attempts": state.attempts,
+                "scaled": state.scaled,
+                "blocked": state.blocked,
+                "envelope_tries": state.envelope_tries,
+                "pending": pending,
+            },
             "config": config.to_json(),
-        }  # fmt: skip
+        }
         (tmp / LOG).write_text(_json(log), encoding="utf-8")
         arrays = {f"{i}/{k}": v for i, h in enumerate(state.history) for k, v in h.items()}
         with open(tmp / "history.npz", "wb") as fh:
             np.savez_compressed(fh, **arrays)
-        man = {"kind": KIND, "version": VERSION, **manifest,
-               "iterations": len(state.iterations),
-               "files": sorted(p.name for p in tmp.iterdir()) + [MANIFEST]}  # fmt: skip
+        man = {
+            "kind": KIND,
+            "version": VERSION,
+            **manifest,
+            "iterations": len(state.iterations),
+            "files": sorted(p.name for p in tmp.iterdir()) + [MANIFEST],
+        }
         (tmp / MANIFEST).write_text(_json(man), encoding="utf-8")
         for p in tmp.iterdir():
             os.chmod(p, 0o644)
@@ -122,8 +140,10 @@ def _manifest(path: Path) -> dict[str, Any]:
     try:
         man = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ModelError(f"{path}: not an adaptation artifact (no {MANIFEST}); pass a directory "
-                         "`promod adapt --out` wrote, or a target .npz") from None  # fmt: skip
+        raise ModelError(
+            f"{path}: not an adaptation artifact (no {MANIFEST}); pass a directory "
+            "`promod adapt --out` wrote, or a target .npz"
+        ) from None
     except (OSError, ValueError) as exc:
         raise ModelError(f"{path / MANIFEST}: unreadable ({exc}); run promod adapt again") from None
     if not isinstance(man, dict) or man.get("kind") != KIND:

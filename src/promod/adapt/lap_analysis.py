@@ -19,8 +19,16 @@ from promod.sim.results import LapResult, Trace
 from promod.track import Circuit
 from promod.vehicle import VehicleParams
 
-__all__ = ["Corridor", "analyse_driving_line", "balance", "check_in_envelope", "corridor_of",
-           "is_completed", "line_observation", "slip_check"]  # fmt: skip
+__all__ = [
+    "Corridor",
+    "analyse_driving_line",
+    "balance",
+    "check_in_envelope",
+    "corridor_of",
+    "is_completed",
+    "line_observation",
+    "slip_check",
+]
 
 #: Half the car's width plus a little [m]: the CoG this far inside a border keeps the wheels on.
 CAR_MARGIN = 1.0
@@ -115,8 +123,16 @@ def _window(trace: Trace, info: TrackInfo, a: float, b: float) -> np.ndarray:
     return (trace.s - a) % info.length <= info.ahead(a, b)
 
 
-def line_observation(target: TargetTrajectory, tau: MeanTrajectory, corridor: Corridor, circuit: Circuit,
-                     s: float, excursion: float, kind: str, info: dict) -> Observation:  # fmt: skip
+def line_observation(
+    target: TargetTrajectory,
+    tau: MeanTrajectory,
+    corridor: Corridor,
+    circuit: Circuit,
+    s: float,
+    excursion: float,
+    kind: str,
+    info: dict,
+) -> Observation:
     """An observation that moves the mean line at s by −(excursion ± EXTRA_SHIFT), kept inside
     the corridor there, fading to no move `LINE_HALF` before and after (raised cosine).
 
@@ -136,8 +152,9 @@ def line_observation(target: TargetTrajectory, tau: MeanTrajectory, corridor: Co
     pts = np.mod(s + u, tau.length)
     bump = np.where(np.abs(u) <= LINE_HALF, 0.5 + 0.5 * np.cos(np.pi * u / LINE_HALF), 0.0)
     w_left, w_right = circuit.widths(pts)
-    n_new = np.clip(tau.at(tau.n, pts) + shift * bump, CAR_MARGIN - np.asarray(w_right),
-                    np.asarray(w_left) - CAR_MARGIN)
+    n_new = np.clip(
+        tau.at(tau.n, pts) + shift * bump, CAR_MARGIN - np.asarray(w_right), np.asarray(w_left) - CAR_MARGIN
+    )
     x, y, _ = circuit.to_cartesian(pts, n_new)
     dt = tau.at(tau.dt, pts)
     xy = np.full(pts.size, LINE_STD**2)
@@ -148,9 +165,13 @@ def line_observation(target: TargetTrajectory, tau: MeanTrajectory, corridor: Co
 
 
 def analyse_driving_line(
-    lap: LapResult, info: TrackInfo, corridor: Corridor, target: TargetTrajectory,
-    tau: MeanTrajectory, circuit: Circuit,
-) -> Observation | None:  # fmt: skip
+    lap: LapResult,
+    info: TrackInfo,
+    corridor: Corridor,
+    target: TargetTrajectory,
+    tau: MeanTrajectory,
+    circuit: Circuit,
+) -> Observation | None:
     """analyseDL: the largest excursion from the corridor before the apex at or before the
     failure, as a line observation that moves the target back inside; None if there is none.
 
@@ -172,8 +193,11 @@ def analyse_driving_line(
     if corner is None:
         return None
     tr = lap.trace
-    end = corner.apex_s if info.ahead(corner.brake_s, corner.apex_s) <= info.ahead(corner.brake_s, lap.failure_s) \
-        else lap.failure_s  # fmt: skip
+    end = (
+        corner.apex_s
+        if info.ahead(corner.brake_s, corner.apex_s) <= info.ahead(corner.brake_s, lap.failure_s)
+        else lap.failure_s
+    )
     mask = _window(tr, info, corner.brake_s, end) & _before_failure(tr, LOST_TAIL_S)
     if not mask.any():
         return None
@@ -195,14 +219,22 @@ def slip_check(lap: LapResult, params: VehicleParams) -> bool:
     fast = tr.speed[w] > 10.0
     if not fast.any():
         return False
-    return bool(np.max(np.abs(tr.sideslip[w][fast])) > SLIP_SIDESLIP
-                or np.max(np.abs(balance(tr, params)[w][fast])) > SLIP_BALANCE)  # fmt: skip
+    return bool(
+        np.max(np.abs(tr.sideslip[w][fast])) > SLIP_SIDESLIP
+        or np.max(np.abs(balance(tr, params)[w][fast])) > SLIP_BALANCE
+    )
 
 
 def check_in_envelope(
-    lap: LapResult, info: TrackInfo, corridor: Corridor, target: TargetTrajectory,
-    tau: MeanTrajectory, circuit: Circuit, *, max_points: int = 2,
-) -> list[Observation]:  # fmt: skip
+    lap: LapResult,
+    info: TrackInfo,
+    corridor: Corridor,
+    target: TargetTrajectory,
+    tau: MeanTrajectory,
+    circuit: Circuit,
+    *,
+    max_points: int = 2,
+) -> list[Observation]:
     """checkInEnvelope: on a completed lap, the largest excursions from the corridor (at least
     `MIN_EXCURSION_COMPLETED`, one per corner, at most `max_points`) as line observations."""
     tr = lap.trace
@@ -219,8 +251,9 @@ def check_in_envelope(
         if abs(ek) >= MIN_EXCURSION_COMPLETED:
             found[c.index] = (float(tr.s[mask][k]), ek)
     worst = sorted(found.items(), key=lambda kv: -abs(kv[1][1]))[:max_points]
-    return [line_observation(target, tau, corridor, circuit, s, ek, "envelope", {"corner": ci})
-            for ci, (s, ek) in worst]  # fmt: skip
+    return [
+        line_observation(target, tau, corridor, circuit, s, ek, "envelope", {"corner": ci}) for ci, (s, ek) in worst
+    ]
 
 
 def failed_corner(lap: LapResult, info: TrackInfo) -> Corner | None:

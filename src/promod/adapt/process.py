@@ -138,22 +138,45 @@ class IterationLog:
 
     def to_json(self, full: bool = True) -> dict[str, Any]:
         """The issue's per-iteration record; `full` adds what the log keeps besides."""
-        out = {"i": self.i, "completed": self.completed, "failure": self.failure, "failure_s_m": self.failure_s_m,
-               "lap_time_s": self.lap_time_s, "distance_m": self.distance_m,
-               "observations": [o.to_json() if full else {"kind": o.kind, "s_m": o.s_ref}
-                                for o in self.observations]}  # fmt: skip
+        out = {
+            "i": self.i,
+            "completed": self.completed,
+            "failure": self.failure,
+            "failure_s_m": self.failure_s_m,
+            "lap_time_s": self.lap_time_s,
+            "distance_m": self.distance_m,
+            "observations": [o.to_json() if full else {"kind": o.kind, "s_m": o.s_ref} for o in self.observations],
+        }
         if full:
-            out |= {"corner": self.corner, "slip": self.slip, "reverted": self.reverted, "wall_s": self.wall_s,
-                    "samples": self.samples, "samples_completed": self.samples_completed,
-                    "sample_failures": self.sample_failures}  # fmt: skip
+            out |= {
+                "corner": self.corner,
+                "slip": self.slip,
+                "reverted": self.reverted,
+                "wall_s": self.wall_s,
+                "samples": self.samples,
+                "samples_completed": self.samples_completed,
+                "sample_failures": self.sample_failures,
+            }
         return out
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> IterationLog:
-        return cls(d["i"], d["completed"], d["failure"], d["failure_s_m"], d["lap_time_s"], d["distance_m"],
-                   d.get("corner"), d.get("slip"), [Observation.from_json(o) for o in d["observations"]],
-                   list(d.get("reverted", [])), float(d.get("wall_s", 0.0)), int(d.get("samples", 0)),
-                   d.get("samples_completed"), list(d.get("sample_failures", [])))  # fmt: skip
+        return cls(
+            d["i"],
+            d["completed"],
+            d["failure"],
+            d["failure_s_m"],
+            d["lap_time_s"],
+            d["distance_m"],
+            d.get("corner"),
+            d.get("slip"),
+            [Observation.from_json(o) for o in d["observations"]],
+            list(d.get("reverted", [])),
+            float(d.get("wall_s", 0.0)),
+            int(d.get("samples", 0)),
+            d.get("samples_completed"),
+            list(d.get("sample_failures", [])),
+        )
 
 
 @dataclass
@@ -204,15 +227,23 @@ def start_state(target: TargetTrajectory, *, bandwidth: float = DEFAULT_BANDWIDT
     return AdaptState(prior=prior, target=prior)
 
 
-def simulate(target: TargetTrajectory, members: Sequence[Bundle], circuit: Circuit, car: SingleTrack,
-             *, rng: np.random.Generator) -> LapResult:  # fmt: skip
+def simulate(
+    target: TargetTrajectory, members: Sequence[Bundle], circuit: Circuit, car: SingleTrack, *, rng: np.random.Generator
+) -> LapResult:
     """simulate: one flying lap of ProMoD on the target's mean line (the network unchanged)."""
     driver = ProModDriver(list(members), target, circuit, sample_lines=False)
     return simulate_laps(car, driver, circuit, batch=1, laps=1, rng=rng)[0][0]
 
 
-def simulate_samples(target: TargetTrajectory, members: Sequence[Bundle], circuit: Circuit, car: SingleTrack,
-                     size: int, *, rng: np.random.Generator) -> list[LapResult]:  # fmt: skip
+def simulate_samples(
+    target: TargetTrajectory,
+    members: Sequence[Bundle],
+    circuit: Circuit,
+    car: SingleTrack,
+    size: int,
+    *,
+    rng: np.random.Generator,
+) -> list[LapResult]:
     """`size` flying laps of ProMoD, each on a line sampled from the target (one batch)."""
     driver = ProModDriver(list(members), target, circuit, sample_lines=True)
     return [car_laps[0] for car_laps in simulate_laps(car, driver, circuit, batch=size, laps=1, rng=rng)]
@@ -232,8 +263,10 @@ def _worst_sample(laps: Sequence[LapResult], info: TrackInfo) -> LapResult | Non
     if not counts:
         return failed[0]
     top = max(counts, key=lambda k: counts[k])
-    return min((lap for lap, c in zip(failed, corners, strict=True) if c is not None and c.index == top),
-               key=lambda lap: float(lap.failure_s))  # fmt: skip
+    return min(
+        (lap for lap, c in zip(failed, corners, strict=True) if c is not None and c.index == top),
+        key=lambda lap: float(lap.failure_s),
+    )
 
 
 def _distance(lap: LapResult, length: float) -> float:
@@ -247,8 +280,9 @@ def _distance(lap: LapResult, length: float) -> float:
     return float(np.clip(np.sum(ds) + (tr.s[0] + 0.5 * length) % length - 0.5 * length, 0.0, length))
 
 
-def _speed_factor(config: AdaptConfig, attempt: int, tau: MeanTrajectory, info: TrackInfo, corner: Corner,
-                  envelope: Envelope | None) -> float:  # fmt: skip
+def _speed_factor(
+    config: AdaptConfig, attempt: int, tau: MeanTrajectory, info: TrackInfo, corner: Corner, envelope: Envelope | None
+) -> float:
     """The adaptSpeed factor for the `attempt`-th failure (1-based) at `corner`: the configured
     sequence, lower where the target's corner speed is beyond the car's lateral limit."""
     seq = config.speed_factors
@@ -267,12 +301,26 @@ def _speed_factor(config: AdaptConfig, attempt: int, tau: MeanTrajectory, info: 
 
 def _record(lap: LapResult, tau: MeanTrajectory, params: VehicleParams) -> dict[str, np.ndarray]:
     tr = lap.trace
-    cols = {"t": tr.t, "s": tr.s, "n": tr.n, "x": tr.x, "y": tr.y, "speed": tr.speed, "steer": tr.steer,
-            "throttle": tr.throttle, "brake": tr.brake, "sideslip": tr.sideslip,
-            "balance": balance(tr, params) if len(tr) else np.zeros(0)}  # fmt: skip
+    cols = {
+        "t": tr.t,
+        "s": tr.s,
+        "n": tr.n,
+        "x": tr.x,
+        "y": tr.y,
+        "speed": tr.speed,
+        "steer": tr.steer,
+        "throttle": tr.throttle,
+        "brake": tr.brake,
+        "sideslip": tr.sideslip,
+        "balance": balance(tr, params) if len(tr) else np.zeros(0),
+    }
     out = {f"trace_{k}": np.asarray(v, dtype=np.float32) for k, v in cols.items()}
-    out |= {"target_x": tau.x.astype(np.float32), "target_y": tau.y.astype(np.float32),
-            "target_n": tau.n.astype(np.float32), "target_v": tau.v.astype(np.float32)}  # fmt: skip
+    out |= {
+        "target_x": tau.x.astype(np.float32),
+        "target_y": tau.y.astype(np.float32),
+        "target_n": tau.n.astype(np.float32),
+        "target_v": tau.v.astype(np.float32),
+    }
     return out
 
 
@@ -326,8 +374,10 @@ def adapt(
     if iterations < 1:
         raise ModelError(f"adapt: iterations must be ≥ 1, got {iterations}")
     if abs(state.target.length - circuit.length) > 1e-6 * circuit.length:
-        raise ModelError(f"adapt: the target of {state.target.track!r} ({state.target.length:.1f} m) does not fit "
-                         f"circuit {circuit.name!r} ({circuit.length:.1f} m)")  # fmt: skip
+        raise ModelError(
+            f"adapt: the target of {state.target.track!r} ({state.target.length:.1f} m) does not fit "
+            f"circuit {circuit.name!r} ({circuit.length:.1f} m)"
+        )
     car = SingleTrack(params)
     envelope = envelope_from_vehicle(params) if config.envelope_limit else None
     corridor: Corridor = corridor_of(state.prior, circuit)
@@ -340,22 +390,34 @@ def adapt(
         target = state.target
         tau = calc_mean_trajectory(target, circuit)
         lap = simulate(target, members, circuit, car, rng=seeds[k]) if lap_fn is None else lap_fn(target, seeds[k])
-        rec = IterationLog(i, is_completed(lap), None if lap.failure is None else lap.failure.name.lower(),
-                           float(lap.failure_s) if np.isfinite(lap.failure_s) else None,
-                           float(lap.lap_time) if lap.completed else None, _distance(lap, circuit.length))  # fmt: skip
+        rec = IterationLog(
+            i,
+            is_completed(lap),
+            None if lap.failure is None else lap.failure.name.lower(),
+            float(lap.failure_s) if np.isfinite(lap.failure_s) else None,
+            float(lap.lap_time) if lap.completed else None,
+            _distance(lap, circuit.length),
+        )
         state.history.append(_record(lap, tau, params))
         samples: list[LapResult] = []
         if lap.completed and config.samples > 0:
             srng = np.random.default_rng(seeds[k].integers(2**63))
-            samples = simulate_samples(target, members, circuit, car, config.samples, rng=srng) \
-                if sample_fn is None else sample_fn(target, config.samples, srng)  # fmt: skip
+            samples = (
+                simulate_samples(target, members, circuit, car, config.samples, rng=srng)
+                if sample_fn is None
+                else sample_fn(target, config.samples, srng)
+            )
             rec.samples, rec.samples_completed = len(samples), sum(s.completed for s in samples)
             for s in samples:
                 if not s.completed and s.failure is not None:
                     c = failed_corner(s, info)
-                    rec.sample_failures.append({"corner": None if c is None else c.index,
-                                                "failure": s.failure.name.lower(),
-                                                "s_m": float(s.failure_s) if np.isfinite(s.failure_s) else None})
+                    rec.sample_failures.append(
+                        {
+                            "corner": None if c is None else c.index,
+                            "failure": s.failure.name.lower(),
+                            "s_m": float(s.failure_s) if np.isfinite(s.failure_s) else None,
+                        }
+                    )
         if lap.completed:
             rec.lap_time_s = float(lap.lap_time)
             if state.best_iteration is None or _best_key(rec) > _best_key(state.iterations[state.best_iteration]):
@@ -395,15 +457,26 @@ def adapt(
                     rec.observations.append(obs)
         else:
             before = target
-            env = [o for o in check_in_envelope(lap, info, corridor, target, tau, circuit, max_points=len(info.corners))
-                   if state.envelope_tries.get(o.info["corner"], 0) < config.envelope_tries][: config.envelope_points]
+            env = [
+                o
+                for o in check_in_envelope(lap, info, corridor, target, tau, circuit, max_points=len(info.corners))
+                if state.envelope_tries.get(o.info["corner"], 0) < config.envelope_tries
+            ][: config.envelope_points]
             for obs in env:
                 state.envelope_tries[obs.info["corner"]] = state.envelope_tries.get(obs.info["corner"], 0) + 1
                 target = cond(target, [obs])
                 rec.observations.append(obs)
             tau = calc_mean_trajectory(target, circuit) if env else tau
-            scaling = speed_scaling(target, tau, lap, info, scaled=state.scaled, blocked=state.blocked,
-                                    step=config.scale_step, cap=config.scale_max)  # fmt: skip
+            scaling = speed_scaling(
+                target,
+                tau,
+                lap,
+                info,
+                scaled=state.scaled,
+                blocked=state.blocked,
+                step=config.scale_step,
+                cap=config.scale_max,
+            )
             if scaling:
                 target = cond(target, scaling)
                 rec.observations += scaling
@@ -412,8 +485,13 @@ def adapt(
             for c, f in zip(corners, factors, strict=True):
                 state.scaled[c] = state.scaled.get(c, 1.0) * f
             if env or scaling:
-                state.pending = {"iteration": i, "corners": corners, "factors": factors,
-                                 "envelope": [o.info["corner"] for o in env], "before": before}  # fmt: skip
+                state.pending = {
+                    "iteration": i,
+                    "corners": corners,
+                    "factors": factors,
+                    "envelope": [o.info["corner"] for o in env],
+                    "before": before,
+                }
         state.target = target
         rec.wall_s = time.perf_counter() - t0
         state.iterations.append(rec)
@@ -454,5 +532,11 @@ def summary(state: AdaptState, track: str, time_s: float) -> dict[str, Any]:
         for a, b in zip(its, its[1:], strict=False):
             if any(o.kind == "scaling" for o in a.observations) and b.completed and not b.reverted:
                 gain += a.lap_time_s - b.lap_time_s
-    return {"track": track, "iterations": [r.to_json(full=False) for r in its], "first_complete_iteration": first,
-            "final_lap_time_s": final, "scaling_gain_s": gain, "time_s": time_s}  # fmt: skip
+    return {
+        "track": track,
+        "iterations": [r.to_json(full=False) for r in its],
+        "first_complete_iteration": first,
+        "final_lap_time_s": final,
+        "scaling_gain_s": gain,
+        "time_s": time_s,
+    }

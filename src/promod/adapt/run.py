@@ -28,8 +28,14 @@ from promod.vehicle import SingleTrack, VehicleParams, load_preset
 __all__ = ["drive_target", "generalized_target", "run_adaptation", "start_target"]
 
 
-def generalized_target(circuit: Circuit, model: str | os.PathLike[str], params: VehicleParams, *,
-                       rng: np.random.Generator, samples: int = 32) -> TargetTrajectory:  # fmt: skip
+def generalized_target(
+    circuit: Circuit,
+    model: str | os.PathLike[str],
+    params: VehicleParams,
+    *,
+    rng: np.random.Generator,
+    samples: int = 32,
+) -> TargetTrajectory:
     """Track generalization's target on a circuit without demonstrations (Algorithm 1)."""
     try:
         from promod.generalize import generalize_track, load_experience
@@ -39,9 +45,16 @@ def generalized_target(circuit: Circuit, model: str | os.PathLike[str], params: 
     return generalize_track(circuit, experience, params, samples=samples, rng=rng, envelope_fraction=1.0).target
 
 
-def start_target(circuit: Circuit, model: str | os.PathLike[str], params: VehicleParams, *, driver: str,
-                 target: str | os.PathLike[str] | None = None, demos: str | os.PathLike[str] | None = None,
-                 rng: np.random.Generator) -> tuple[TargetTrajectory, dict[str, Any]]:  # fmt: skip
+def start_target(
+    circuit: Circuit,
+    model: str | os.PathLike[str],
+    params: VehicleParams,
+    *,
+    driver: str,
+    target: str | os.PathLike[str] | None = None,
+    demos: str | os.PathLike[str] | None = None,
+    rng: np.random.Generator,
+) -> tuple[TargetTrajectory, dict[str, Any]]:
     """The target an adaptation starts from, and how it was got (for the manifest).
 
     A saved target (`target`); the target fitted on the model's driver's demonstrations on a
@@ -95,31 +108,53 @@ def run_adaptation(
             raise ConfigError("pass either --target or --demos, not both")
         state, man = load_adaptation(target)
         if abs(state.target.length - circuit.length) > 1e-6 * circuit.length:
-            raise ModelError(f"{target}: an adaptation on {state.target.track!r} ({state.target.length:.1f} m), "
-                             f"not on {circuit.name!r} ({circuit.length:.1f} m)")  # fmt: skip
+            raise ModelError(
+                f"{target}: an adaptation on {state.target.track!r} ({state.target.length:.1f} m), "
+                f"not on {circuit.name!r} ({circuit.length:.1f} m)"
+            )
         start = man.get("start", {"kind": "target", "path": str(target)})
         resumed = {"resumed_from": str(target), "runs": int(man.get("runs", 1)) + 1}
     else:
         t, start = start_target(circuit, model, params, driver=driver, target=target, demos=demos, rng=start_rng)
         if abs(t.length - circuit.length) > 1e-6 * circuit.length:
-            raise ModelError(f"target of {t.track!r} ({t.length:.1f} m) does not fit circuit {circuit.name!r} "
-                             f"({circuit.length:.1f} m)")  # fmt: skip
+            raise ModelError(
+                f"target of {t.track!r} ({t.length:.1f} m) does not fit circuit {circuit.name!r} "
+                f"({circuit.length:.1f} m)"
+            )
         state = start_state(t, bandwidth=config.bandwidth)
         resumed = {"runs": 1}
     adapt(state, members, circuit, params, iterations=iterations, rng=loop_rng, config=config, progress=progress)
     elapsed = time.perf_counter() - t0
-    manifest = {"track": circuit.name, "track_spec": track_spec or circuit.name, "model": str(model),
-                "driver": driver, "preset": preset, "start": start, "seed": seed, **resumed}  # fmt: skip
+    manifest = {
+        "track": circuit.name,
+        "track_spec": track_spec or circuit.name,
+        "model": str(model),
+        "driver": driver,
+        "preset": preset,
+        "start": start,
+        "seed": seed,
+        **resumed,
+    }
     save_adaptation(out, state, manifest=manifest, config=config, time_s=elapsed)
     return summary(state, circuit.name, elapsed)
 
 
-def drive_target(circuit: Circuit, target: str | os.PathLike[str], *, model: str | os.PathLike[str],
-                 params: VehicleParams, laps: int = 1, batch: int = 1, seed: int = 0, sample_lines: bool = True,
-                 progress: Callable[[float], None] | None = None) -> SimResult:  # fmt: skip
+def drive_target(
+    circuit: Circuit,
+    target: str | os.PathLike[str],
+    *,
+    model: str | os.PathLike[str],
+    params: VehicleParams,
+    laps: int = 1,
+    batch: int = 1,
+    seed: int = 0,
+    sample_lines: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> SimResult:
     """ProMoD laps on a saved or adapted target (`promod drive --target`): each car draws its
     line per lap from the target's distribution (`sample_lines`), or all follow its mean."""
     t = load_target(target)
     driver = ProModDriver(load_model(model), t, circuit, sample_lines=sample_lines)
-    return simulate_laps(SingleTrack(params), driver, circuit, batch=batch, laps=laps,
-                         rng=np.random.default_rng(seed), progress=progress)
+    return simulate_laps(
+        SingleTrack(params), driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seed), progress=progress
+    )

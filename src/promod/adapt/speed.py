@@ -53,9 +53,17 @@ def factor_profile(offset: FloatArray, total: float, ramp_in: float, ramp_out: f
 
 
 def _window_observation(
-    target: TargetTrajectory, tau: MeanTrajectory, kind: str, start: float, total: float,
-    ramp_in: float, ramp_out: float, factor: float, s_ref: float, info: dict,
-) -> Observation:  # fmt: skip
+    target: TargetTrajectory,
+    tau: MeanTrajectory,
+    kind: str,
+    start: float,
+    total: float,
+    ramp_in: float,
+    ramp_out: float,
+    factor: float,
+    s_ref: float,
+    info: dict,
+) -> Observation:
     """Control points every basis spacing over [start, start + total] (lap-forward, at least 3)
     with dt* = dt / f and (x, y) kept; two more at each end with f = 1 anchor the profile's
     slope there, so that the change does not ripple on beyond the window."""
@@ -94,8 +102,18 @@ def adapt_speed(
     to_fail = info.ahead(start, failure_s)
     end = max(info.ahead(start, corner.exit_s), to_fail if to_fail < 0.5 * info.length else 0.0)
     total = end + HOLD_PAST + RAMP_OUT
-    return _window_observation(target, tau, "speed", start, total, RAMP_IN, RAMP_OUT, factor, corner.brake_s,
-                               {"corner": corner.index, "failure_s_m": float(failure_s)})  # fmt: skip
+    return _window_observation(
+        target,
+        tau,
+        "speed",
+        start,
+        total,
+        RAMP_IN,
+        RAMP_OUT,
+        factor,
+        corner.brake_s,
+        {"corner": corner.index, "failure_s_m": float(failure_s)},
+    )
 
 
 def straight_needs_scaling(lap: LapResult, info: TrackInfo, corner: Corner) -> bool:
@@ -123,9 +141,16 @@ def straight_needs_scaling(lap: LapResult, info: TrackInfo, corner: Corner) -> b
 
 
 def speed_scaling(
-    target: TargetTrajectory, tau: MeanTrajectory, lap: LapResult, info: TrackInfo, *,
-    scaled: dict[int, float], blocked: set[int], step: float = SCALE_STEP, cap: float = SCALE_MAX,
-) -> list[Observation]:  # fmt: skip
+    target: TargetTrajectory,
+    tau: MeanTrajectory,
+    lap: LapResult,
+    info: TrackInfo,
+    *,
+    scaled: dict[int, float],
+    blocked: set[int],
+    step: float = SCALE_STEP,
+    cap: float = SCALE_MAX,
+) -> list[Observation]:
     """speedScaling: raise the target speed on every acceleration interval the completed lap
     under-used (`straight_needs_scaling`), by `step` per lap up to `cap` in all.
 
@@ -158,7 +183,18 @@ def speed_scaling(
         ramp_out = 0.5 * info.ahead(b, nxt.apex_s)
         ramp_in = max(info.ahead(a, c.exit_s), 0.25 * span)
         total = span + ramp_out
-        out.append(_window_observation(target, tau, "scaling", a, total, ramp_in, ramp_out, f, a,
-                                       {"corner": c.index, "straight_m": [float(a), float(b)],
-                                        "cumulative": float(done * f)}))  # fmt: skip
+        out.append(
+            _window_observation(
+                target,
+                tau,
+                "scaling",
+                a,
+                total,
+                ramp_in,
+                ramp_out,
+                f,
+                a,
+                {"corner": c.index, "straight_m": [float(a), float(b)], "cumulative": float(done * f)},
+            )
+        )
     return out

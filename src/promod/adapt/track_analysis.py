@@ -170,8 +170,9 @@ class TrackInfo:
     def accelerations(self) -> list[tuple[float, float, Corner]]:
         """Acceleration intervals (start, end, the corner they leave) at least `MIN_STRAIGHT`
         long: from a corner's apex to the next corner's braking point."""
-        return [(c.apex_s, c.next_brake_s, c) for c in self.corners
-                if self.ahead(c.apex_s, c.next_brake_s) >= MIN_STRAIGHT]  # fmt: skip
+        return [
+            (c.apex_s, c.next_brake_s, c) for c in self.corners if self.ahead(c.apex_s, c.next_brake_s) >= MIN_STRAIGHT
+        ]
 
     def to_json(self) -> list[dict]:
         return [dict(c.__dict__) for c in self.corners]

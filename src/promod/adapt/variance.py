@@ -72,8 +72,9 @@ class Observation:
         var = np.asarray(self.var, dtype=float)
         var = np.broadcast_to(var if var.ndim == 2 else var[None], (s.size, len(self.variables))).copy()
         if not (np.all(np.isfinite(y)) and np.all(var > 0)):
-            raise ModelError(f"{self.kind} observation at s = {self.s_ref:.1f} m: values must be "
-                             "finite and variances > 0")  # fmt: skip
+            raise ModelError(
+                f"{self.kind} observation at s = {self.s_ref:.1f} m: values must be finite and variances > 0"
+            )
         object.__setattr__(self, "s", s)
         object.__setattr__(self, "y", y)
         object.__setattr__(self, "var", var)
@@ -83,15 +84,26 @@ class Observation:
     def to_json(self) -> dict[str, Any]:
         """The log's record: what was conditioned, where, with which observation and variance."""
         return {
-            "kind": self.kind, "s_m": self.s_ref, "points_s_m": self.s.tolist(),
-            "variables": list(self.variables), "y": self.y.tolist(), "variance": self.var.tolist(),
+            "kind": self.kind,
+            "s_m": self.s_ref,
+            "points_s_m": self.s.tolist(),
+            "variables": list(self.variables),
+            "y": self.y.tolist(),
+            "variance": self.var.tolist(),
             **({"info": self.info} if self.info else {}),
-        }  # fmt: skip
+        }
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Observation:
-        return cls(d["kind"], np.array(d["points_s_m"]), tuple(d["variables"]), np.array(d["y"]),
-                   np.array(d["variance"]), d["s_m"], dict(d.get("info", {})))  # fmt: skip
+        return cls(
+            d["kind"],
+            np.array(d["points_s_m"]),
+            tuple(d["variables"]),
+            np.array(d["y"]),
+            np.array(d["variance"]),
+            d["s_m"],
+            dict(d.get("info", {})),
+        )
 
 
 def process_variance(
@@ -146,8 +158,9 @@ def variances(target: TargetTrajectory, s: FloatArray | float, variables: Sequen
 REL_VAR = 0.05
 
 
-def observation_variance(target: TargetTrajectory, s: FloatArray, variables: Sequence[str],
-                         ceiling: Sequence[float] | FloatArray) -> FloatArray:  # fmt: skip
+def observation_variance(
+    target: TargetTrajectory, s: FloatArray, variables: Sequence[str], ceiling: Sequence[float] | FloatArray
+) -> FloatArray:
     """Per point and variable min(ceiling, REL_VAR × the target's variance there), shape (m, q),
     floored at 1e-12 of the ceiling (a variance never reaches zero)."""
     ceiling = np.broadcast_to(np.asarray(ceiling, dtype=float), (np.size(s), len(variables)))

@@ -17,9 +17,7 @@ from promod.errors import DataError
 
 __all__ = ["lap_records_from_sim"]
 
-_FROM_TRACE = tuple(
-    f for f in SAMPLE_FIELDS if f not in BOOL_FIELDS and not f.startswith("aim_")
-)
+_FROM_TRACE = tuple(f for f in SAMPLE_FIELDS if f not in BOOL_FIELDS and not f.startswith("aim_"))
 
 
 def lap_records_from_sim(
@@ -73,10 +71,16 @@ def lap_records_from_sim(
             samples = {f: np.asarray(getattr(trace, f), dtype=float) for f in _FROM_TRACE}
             out.append(
                 LapRecord(
-                    session=sess, driver=drivers[b], track=name, vehicle=vehicle,
-                    setup_id=setup_id, lap=k, completed=done,
+                    session=sess,
+                    driver=drivers[b],
+                    track=name,
+                    vehicle=vehicle,
+                    setup_id=setup_id,
+                    lap=k,
+                    completed=done,
                     lap_time=float(lap.lap_time) if done else np.nan,
-                    track_length=length, samples=samples,
-                )  # fmt: skip
+                    track_length=length,
+                    samples=samples,
+                )
             )
     return out

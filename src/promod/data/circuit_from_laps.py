@@ -45,19 +45,23 @@ def _lap_path(lap: LapData) -> FloatArray:
     xy = xy[keep]
     d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
     if xy.shape[0] < 4 or d[-1] < 100.0:
-        raise DataError(f"lap {lap.lap} of {lap.driver!r}/{lap.track!r}: too short a path "
-                        f"({d[-1]:.0f} m) to build a circuit from")  # fmt: skip
+        raise DataError(
+            f"lap {lap.lap} of {lap.driver!r}/{lap.track!r}: too short a path ({d[-1]:.0f} m) to build a circuit from"
+        )
     gap = float(np.hypot(*(xy[-1] - xy[0])))
     if gap > CLOSE_TOL_M:
-        raise DataError(f"lap {lap.lap} of {lap.driver!r}/{lap.track!r} ends {gap:.0f} m from "
-                        f"where it starts (> {CLOSE_TOL_M:g} m): not a closed lap; use completed "
-                        "laps")  # fmt: skip
+        raise DataError(
+            f"lap {lap.lap} of {lap.driver!r}/{lap.track!r} ends {gap:.0f} m from "
+            f"where it starts (> {CLOSE_TOL_M:g} m): not a closed lap; use completed "
+            "laps"
+        )
     g = np.arange(0.0, d[-1], STEP_M)
     return np.column_stack([np.interp(g, d, xy[:, 0]), np.interp(g, d, xy[:, 1])])
 
 
-def _build(name: str, x: FloatArray, y: FloatArray, w_right: FloatArray, w_left: FloatArray,
-           smoothing: float) -> Circuit:  # fmt: skip
+def _build(
+    name: str, x: FloatArray, y: FloatArray, w_right: FloatArray, w_left: FloatArray, smoothing: float
+) -> Circuit:
     with warnings.catch_warnings():  # an inside edge narrowed on a guessed width is no news
         warnings.simplefilter("ignore", TrackWarning)
         return from_centerline(name, x, y, w_right, w_left, ds=KNOT_DS, smoothing=smoothing)
@@ -142,8 +146,7 @@ def circuit_from_laps(
         "laps_used": len(paths),
         "line_spread_m": float(np.median(spread)),
         "line_spread_p90_m": float(np.quantile(spread, 0.9)),
-        "half_width_m": {"min": float(min(left.min(), right.min())),
-                         "median": float(np.median(0.5 * (left + right)))},  # fmt: skip
+        "half_width_m": {"min": float(min(left.min(), right.min())), "median": float(np.median(0.5 * (left + right)))},
     }
     return circuit, figures
 
@@ -168,8 +171,9 @@ def write_circuit_from_laps(
     tracks = data.tracks
     if track is None:
         if len(tracks) != 1:
-            raise DataError(f"{dataset}: holds laps of {len(tracks)} circuits ({', '.join(tracks)}); "
-                            "choose one with --track")  # fmt: skip
+            raise DataError(
+                f"{dataset}: holds laps of {len(tracks)} circuits ({', '.join(tracks)}); choose one with --track"
+            )
         track = tracks[0]
     elif track not in tracks:
         raise DataError(f"{dataset}: no laps on {track!r}; it has {', '.join(tracks)}")

@@ -45,64 +45,95 @@ class Column:
 
 COLUMNS: tuple[Column, ...] = (
     # lap metadata: constant within a lap
-    Column("session", pa.string(), "-",
-           "Session id (one log file, one simulation run or one car of it)."),
+    Column("session", pa.string(), "-", "Session id (one log file, one simulation run or one car of it)."),
     Column("driver", pa.string(), "-", "Driver name; a hive partition key (`driver=NAME/`)."),
     Column("track", pa.string(), "-", "Circuit name; a hive partition key (`track=NAME/`)."),
     Column("vehicle", pa.string(), "-", "Vehicle preset or car name."),
     Column("setup_id", pa.string(), "-", "Setup id of the vehicle."),
-    Column("lap", pa.int32(), "-",
-           "Lap number, unique within (session, driver, track, vehicle, setup_id)."),
-    Column("completed", pa.bool_(), "-",
-           "True for a clean lap, start line to start line with no gap in the positions."),
+    Column("lap", pa.int32(), "-", "Lap number, unique within (session, driver, track, vehicle, setup_id)."),
+    Column(
+        "completed", pa.bool_(), "-", "True for a clean lap, start line to start line with no gap in the positions."
+    ),
     Column("lap_time", pa.float64(), "s", "Start-line to start-line time; NaN unless completed."),
-    Column("track_length", pa.float64(), "m",
-           "Lap length of the track's reference line (the period of `s`); NaN when `s` is "
-           "distance travelled (no track associated)."),
+    Column(
+        "track_length",
+        pa.float64(),
+        "m",
+        "Lap length of the track's reference line (the period of `s`); NaN when `s` is "
+        "distance travelled (no track associated).",
+    ),
     # samples
-    Column("t", pa.float64(), "s",
-           "Time since the lap began (the start-line crossing, interpolated between samples; the "
-           "log's first sample for a lap the log starts inside). Strictly increasing within a "
-           "lap."),
-    Column("s", pa.float64(), "m",
-           "Distance along the track's reference line, wrapping at `track_length`; without a "
-           "track, distance travelled since the lap began."),
-    Column("n", pa.float64(), "m",
-           "Lateral offset from the reference line, > 0 left of the driving direction; NaN "
-           "without a track."),
-    Column("x", pa.float64(), "m",
-           "Position, east (GPS logs: local tangent plane, see importers)."),
+    Column(
+        "t",
+        pa.float64(),
+        "s",
+        "Time since the lap began (the start-line crossing, interpolated between samples; the "
+        "log's first sample for a lap the log starts inside). Strictly increasing within a "
+        "lap.",
+    ),
+    Column(
+        "s",
+        pa.float64(),
+        "m",
+        "Distance along the track's reference line, wrapping at `track_length`; without a "
+        "track, distance travelled since the lap began.",
+    ),
+    Column(
+        "n",
+        pa.float64(),
+        "m",
+        "Lateral offset from the reference line, > 0 left of the driving direction; NaN without a track.",
+    ),
+    Column("x", pa.float64(), "m", "Position, east (GPS logs: local tangent plane, see importers)."),
     Column("y", pa.float64(), "m", "Position, north."),
-    Column("psi", pa.float64(), "rad",
-           "Yaw angle, counter-clockwise from +x (continuous, not wrapped); course over ground "
-           "when a log has no heading channel."),
-    Column("vx", pa.float64(), "m/s",
-           "Body-frame longitudinal velocity (speed over ground when a log has no speed channel)."),
+    Column(
+        "psi",
+        pa.float64(),
+        "rad",
+        "Yaw angle, counter-clockwise from +x (continuous, not wrapped); course over ground "
+        "when a log has no heading channel.",
+    ),
+    Column(
+        "vx",
+        pa.float64(),
+        "m/s",
+        "Body-frame longitudinal velocity (speed over ground when a log has no speed channel).",
+    ),
     Column("vy", pa.float64(), "m/s", "Body-frame lateral velocity, > 0 to the left."),
     Column("r", pa.float64(), "rad/s", "Yaw rate, > 0 counter-clockwise."),
     Column("ax", pa.float64(), "m/s²", "Body-frame longitudinal acceleration."),
     Column("ay", pa.float64(), "m/s²", "Body-frame lateral acceleration, > 0 to the left."),
-    Column("steer", pa.float64(), "rad",
-           "Steering-wheel angle (road-wheel angle × steering ratio), > 0 to the left."),
+    Column("steer", pa.float64(), "rad", "Steering-wheel angle (road-wheel angle × steering ratio), > 0 to the left."),
     Column("throttle", pa.float64(), "0..1", "Throttle pedal position."),
-    Column("brake", pa.float64(), "0..1",
-           "Brake pedal (or brake pressure / configured maximum pressure)."),
-    Column("aim_x", pa.float64(), "m",
-           "Where the driver aimed at this sample: the position of the lap's target line at the "
-           "car's place (recorded by the reference drivers; NaN in imported logs).",
-           nullable=True),
+    Column("brake", pa.float64(), "0..1", "Brake pedal (or brake pressure / configured maximum pressure)."),
+    Column(
+        "aim_x",
+        pa.float64(),
+        "m",
+        "Where the driver aimed at this sample: the position of the lap's target line at the "
+        "car's place (recorded by the reference drivers; NaN in imported logs).",
+        nullable=True,
+    ),
     Column("aim_y", pa.float64(), "m", "North coordinate of the aim (see `aim_x`).", nullable=True),
     Column("aim_v", pa.float64(), "m/s", "Target speed at the aim (see `aim_x`).", nullable=True),
-    Column("gear", pa.int16(), "-", "Engaged gear; null when unknown (read back as NaN).",
-           nullable=True),
-    Column("gap", pa.bool_(), "-",
-           "True where a logged channel had no data within the importer's gap limit; the "
-           "sample's values from that channel are NaN."),
-    Column("vx_derived", pa.bool_(), "-",
-           "True where `vx` is the speed over ground derived from the positions (no speed "
-           "channel, or a hole in it); null in datasets written before the column (read as "
-           "false).", nullable=True),
-)  # fmt: skip
+    Column("gear", pa.int16(), "-", "Engaged gear; null when unknown (read back as NaN).", nullable=True),
+    Column(
+        "gap",
+        pa.bool_(),
+        "-",
+        "True where a logged channel had no data within the importer's gap limit; the "
+        "sample's values from that channel are NaN.",
+    ),
+    Column(
+        "vx_derived",
+        pa.bool_(),
+        "-",
+        "True where `vx` is the speed over ground derived from the positions (no speed "
+        "channel, or a hole in it); null in datasets written before the column (read as "
+        "false).",
+        nullable=True,
+    ),
+)
 
 #: The pyarrow schema of a dataset's rows (all columns, in this order).
 SCHEMA: pa.Schema = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c in COLUMNS])
@@ -113,9 +144,7 @@ LAP_KEYS: tuple[str, ...] = ("driver", "track", "session", "vehicle", "setup_id"
 #: Per-sample columns, the arrays of a `LapRecord`.
 SAMPLE_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[9:])
 #: Sample columns stored as float64 (all but gear and the flags).
-FLOAT_FIELDS: tuple[str, ...] = tuple(
-    c.name for c in COLUMNS[9:] if pa.types.is_floating(c.type)
-)
+FLOAT_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[9:] if pa.types.is_floating(c.type))
 #: Per-sample flags (bool; a missing `vx_derived` reads as false).
 BOOL_FIELDS: tuple[str, ...] = tuple(c.name for c in COLUMNS[9:] if pa.types.is_boolean(c.type))
 _PEDALS = ("throttle", "brake")
@@ -151,7 +180,7 @@ def schema_markdown() -> str:
         "the time in which every mapped channel has data. A grid point between two samples of a "
         "channel at most `sampling.max_gap_s` apart (default 0.5 s) is interpolated (linearly; "
         "gear holds the earlier value). Inside a longer hole the channel's value is "
-        "NaN and the row's `gap` is true (or, with `on_gap = \"error\"`, the import fails). "
+        'NaN and the row\'s `gap` is true (or, with `on_gap = "error"`, the import fails). '
         "Each channel is read at its own rate: a hole within `sampling.gap_intervals` (2.5) of "
         "the channel's median sample interval is interpolated too (a 1 Hz channel is not in a "
         "gap between two of its samples), and a channel's own `max_gap_s` overrides the limit "
@@ -163,7 +192,7 @@ def schema_markdown() -> str:
         "- Repairs: empty/NaN cells are missing samples; a repeated sample (same stamp, same "
         "value) is dropped; several values at one stamp (a logger stamping on receipt) are "
         "spread back from the stamp at the channel's sample interval (`sampling.bursts = "
-        "\"first\"` keeps the first); pedal values within 0.05 outside 0..1 are clipped "
+        '"first"` keeps the first); pedal values within 0.05 outside 0..1 are clipped '
         "(further is an error).",
         "- Long-format CSV (`[long]` names the channel-name and value columns, `[time]` the time "
         "column): pivoted, each mapped channel from the rows carrying its name.",
@@ -205,9 +234,7 @@ def conform_table(table: pa.Table, where: str = "table") -> pa.Table:
     missing = [c.name for c in COLUMNS if c.name not in names]
     extra = sorted(names - set(SCHEMA.names))
     if missing or extra:
-        raise DataError(
-            f"{where}: columns do not match the schema: missing {missing}, extra {extra}"
-        )
+        raise DataError(f"{where}: columns do not match the schema: missing {missing}, extra {extra}")
     cols = []
     for c in COLUMNS:
         col = table.column(c.name)
@@ -246,8 +273,7 @@ def _check_values(table: pa.Table, where: str) -> None:
         bad = np.flatnonzero(np.isinf(table.column(name).to_numpy()))
         if bad.size:
             raise DataError(
-                f"{where}, {_lap_of_row(table, bad[0])}: column '{name}' has infinite values "
-                "(use NaN for unknown)"
+                f"{where}, {_lap_of_row(table, bad[0])}: column '{name}' has infinite values (use NaN for unknown)"
             )
     if np.any(~np.isfinite(table.column("t").to_numpy())):
         raise DataError(f"{where}: column 't' must be finite")

@@ -35,7 +35,7 @@ from promod.data.schema import (
     SAMPLE_FIELDS,
     SCHEMA,
     conform_table,
-)  # fmt: skip
+)
 from promod.errors import DataError
 
 __all__ = ["MANIFEST_NAME", "Dataset", "check_target", "dataset_info", "write_dataset"]
@@ -141,13 +141,17 @@ class Dataset:
         for key in ("drivers", "tracks"):
             names = manifest.get(key)
             if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-                raise DataError(f"{mpath}: '{key}' must be a list of names, got {names!r}; "
-                                "the manifest is damaged: regenerate the dataset")  # fmt: skip
+                raise DataError(
+                    f"{mpath}: '{key}' must be a list of names, got {names!r}; "
+                    "the manifest is damaged: regenerate the dataset"
+                )
         try:
             arrow = pads.dataset(
-                path, format="parquet", partitioning=_PARTITIONING,
+                path,
+                format="parquet",
+                partitioning=_PARTITIONING,
                 ignore_prefixes=[".", "_", MANIFEST_NAME],
-            )  # fmt: skip
+            )
         except (pa.ArrowException, OSError) as exc:
             raise DataError(f"{path}: unreadable dataset: {_first_line(exc)}") from None
         _check_parts(path, mpath, manifest, arrow.files)
@@ -234,13 +238,16 @@ def _check_parts(path: Path, mpath: Path, manifest: dict[str, Any], files: Seque
             schema = pq.read_schema(file)
         except (pa.ArrowException, OSError) as exc:
             why = _first_line(exc).rsplit("': ", 1)[-1].split(". ")[0]  # arrow names the file
-            raise DataError(f"{file}: not a readable Parquet part ({why}); the dataset is damaged: "
-                            "regenerate it") from None  # fmt: skip
+            raise DataError(
+                f"{file}: not a readable Parquet part ({why}); the dataset is damaged: regenerate it"
+            ) from None
         # partition columns live in the directory names, not in the file
         missing = [n for n in required if n not in schema.names and n not in ("driver", "track")]
         if missing:
-            raise DataError(f"{file}: not a promod dataset part (no column {', '.join(missing[:3])}"
-                            f"{', ...' if len(missing) > 3 else ''}); regenerate the dataset")  # fmt: skip
+            raise DataError(
+                f"{file}: not a promod dataset part (no column {', '.join(missing[:3])}"
+                f"{', ...' if len(missing) > 3 else ''}); regenerate the dataset"
+            )
         keys = dict(seg.split("=", 1) for seg in file.parent.relative_to(path).parts if "=" in seg)
         found.add((unquote(keys.get("driver", "")), unquote(keys.get("track", ""))))
     laps = manifest.get("laps")
@@ -250,8 +257,10 @@ def _check_parts(path: Path, mpath: Path, manifest: dict[str, Any], files: Seque
     for drv, trk in expected:
         if (drv, trk) not in found:
             part = path / quote(f"driver={drv}", safe="=") / quote(f"track={trk}", safe="=")
-            raise DataError(f"{part}: missing; {mpath.name} lists laps of driver {drv!r} on {trk!r} "
-                            "but no Parquet part holds them: regenerate the dataset")  # fmt: skip
+            raise DataError(
+                f"{part}: missing; {mpath.name} lists laps of driver {drv!r} on {trk!r} "
+                "but no Parquet part holds them: regenerate the dataset"
+            )
 
 
 def dataset_info(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -405,10 +414,15 @@ def _full_manifest(table: pa.Table, manifest: dict[str, Any], path: Path) -> dic
 
 def _write_parquet(table: pa.Table, directory: Path) -> None:
     pads.write_dataset(
-        table, directory, format="parquet", partitioning=_PARTITIONING,
-        basename_template="part-{i}.parquet", existing_data_behavior="overwrite_or_ignore",
-        max_partitions=1 << 20, use_threads=False,
-    )  # fmt: skip
+        table,
+        directory,
+        format="parquet",
+        partitioning=_PARTITIONING,
+        basename_template="part-{i}.parquet",
+        existing_data_behavior="overwrite_or_ignore",
+        max_partitions=1 << 20,
+        use_threads=False,
+    )
 
 
 def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:

@@ -108,8 +108,9 @@ def steering_sweep(
     pv, a_thr, a_brk = (np.ascontiguousarray(a, dtype=float) for a in pedal)
     beta_max = np.zeros(v_t.size)
     for k in range(n_steps):
-        _hold_speed(state, d, v_t, cols, ratio, min(k / n_ramp, 1.0), pv, THROTTLE_LEVELS, a_thr,
-                    BRAKE_LEVELS, a_brk, u)  # fmt: skip
+        _hold_speed(
+            state, d, v_t, cols, ratio, min(k / n_ramp, 1.0), pv, THROTTLE_LEVELS, a_thr, BRAKE_LEVELS, a_brk, u
+        )
         model.advance_into(state, u, n_sub, out)
         state, out = out, state
         if k >= n_ramp:

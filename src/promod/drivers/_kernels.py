@@ -15,8 +15,23 @@ from promod.track.frenet import eval_line, project_point
 from promod.track.frenet import interp_knots as _interp_periodic
 
 # gains vector entries
-(G_T_PREVIEW, G_L_MIN, G_ZETA, G_T_LEAD, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_K_SPEED,
- G_RATIO, G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB) = range(15)  # fmt: skip
+(
+    G_T_PREVIEW,
+    G_L_MIN,
+    G_ZETA,
+    G_T_LEAD,
+    G_K_INT,
+    G_INT_MAX,
+    G_K_YAW,
+    G_T_SPEED,
+    G_K_SPEED,
+    G_RATIO,
+    G_MAX_STEER,
+    G_T_PRED,
+    G_SLIP_0,
+    G_SLIP_1,
+    G_WB,
+) = range(15)
 N_GAINS = 15
 # state columns
 C_X, C_Y, C_YAW, C_VX, C_VY, C_R = range(6)
@@ -144,8 +159,14 @@ def read_car(state, b, cols):
     vx = state[b, cols[C_VX]]
     vy = state[b, cols[C_VY]]
     r = state[b, cols[C_R]]
-    ok = (np.isfinite(x) and np.isfinite(y) and np.isfinite(yaw) and np.isfinite(vx)
-          and np.isfinite(vy) and np.isfinite(r))  # fmt: skip
+    ok = (
+        np.isfinite(x)
+        and np.isfinite(y)
+        and np.isfinite(yaw)
+        and np.isfinite(vx)
+        and np.isfinite(vy)
+        and np.isfinite(r)
+    )
     return x, y, yaw, vx, vy, r, ok
 
 
@@ -259,8 +280,21 @@ def act_batch(state, dt, cols, line, maps, profile, gains, mem, out):
         ei = integrate(e_int[b], e, v, dt, lp, gains[G_INT_MAX])
         e_int[b] = ei
         e_p, dpsi_p = predict_errors(e, dpsi, r, v, kappa_at(line, s), gains[G_T_PRED])
-        delta = steer_law(k_ff, e_p, dpsi_p, ei, r, v, lp, maps, gains[G_ZETA], gains[G_K_INT],
-                          gains[G_K_YAW], gains[G_WB], gains[G_MAX_STEER])  # fmt: skip
+        delta = steer_law(
+            k_ff,
+            e_p,
+            dpsi_p,
+            ei,
+            r,
+            v,
+            lp,
+            maps,
+            gains[G_ZETA],
+            gains[G_K_INT],
+            gains[G_K_YAW],
+            gains[G_WB],
+            gains[G_MAX_STEER],
+        )
         out[b, 0] = delta * gains[G_RATIO]
         # longitudinal: the acceleration that reaches the profile's speed one preview ahead
         dsp = max(gains[G_T_SPEED] * v, 2.0)
@@ -276,8 +310,9 @@ def act_batch(state, dt, cols, line, maps, profile, gains, mem, out):
 @njit(cache=True)
 def pedals(a_cmd, speed, maps):
     """Throttle and brake [0, 1] that give net acceleration a_cmd at this speed (`_pedals`)."""
-    return _pedals(a_cmd, speed, maps.pedal_speeds, maps.throttle_levels, maps.a_throttle,
-                   maps.brake_levels, maps.a_brake)  # fmt: skip
+    return _pedals(
+        a_cmd, speed, maps.pedal_speeds, maps.throttle_levels, maps.a_throttle, maps.brake_levels, maps.a_brake
+    )
 
 
 @njit(cache=True)

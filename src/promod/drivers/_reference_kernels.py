@@ -27,10 +27,35 @@ from promod.drivers._kernels import (
 from promod.track.frenet import eval_line, project_point
 
 # gains vector entries
-(G_T_NEAR, G_L_MIN, G_ZETA, G_T_FAR, G_K_INT, G_INT_MAX, G_K_YAW, G_T_SPEED, G_RATIO,
- G_MAX_STEER, G_T_PRED, G_SLIP_0, G_SLIP_1, G_WB, G_DELAY_STEPS, G_LAG_STEER, G_LAG_PEDAL,
- G_NOISE_A, G_NOISE_STEER, G_NOISE_STEER_0, G_NOISE_PEDAL, G_THR_RATE, G_BRK_RELEASE,
- G_T_YAW, G_P_ACCEL, G_P_BRAKE, G_CLAMP_R0) = range(27)  # fmt: skip
+(
+    G_T_NEAR,
+    G_L_MIN,
+    G_ZETA,
+    G_T_FAR,
+    G_K_INT,
+    G_INT_MAX,
+    G_K_YAW,
+    G_T_SPEED,
+    G_RATIO,
+    G_MAX_STEER,
+    G_T_PRED,
+    G_SLIP_0,
+    G_SLIP_1,
+    G_WB,
+    G_DELAY_STEPS,
+    G_LAG_STEER,
+    G_LAG_PEDAL,
+    G_NOISE_A,
+    G_NOISE_STEER,
+    G_NOISE_STEER_0,
+    G_NOISE_PEDAL,
+    G_THR_RATE,
+    G_BRK_RELEASE,
+    G_T_YAW,
+    G_P_ACCEL,
+    G_P_BRAKE,
+    G_CLAMP_R0,
+) = range(27)
 N_GAINS = 27
 # per-corner geometry entries (local coordinates from the corner's start, m)
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
@@ -316,8 +341,9 @@ def act_batch(state, dt, cols, line, maps, v_ref, env, corners, gains, noise, me
         ei = integrate(e_int[b], e_p, v, dt, lp, gains[G_INT_MAX])
         e_int[b] = ei
         # the shared law; yaw-rate damping on the internal model's yaw rate (vestibular cue)
-        delta = steer_law(k_ff, e_p, dpsi_p, ei, r_p, v, lp, maps, gains[G_ZETA], gains[G_K_INT],
-                          gains[G_K_YAW], gains[G_WB], mx)  # fmt: skip
+        delta = steer_law(
+            k_ff, e_p, dpsi_p, ei, r_p, v, lp, maps, gains[G_ZETA], gains[G_K_INT], gains[G_K_YAW], gains[G_WB], mx
+        )
 
         # ---- speed: this lap's target one preview ahead
         dsp = max(gains[G_T_SPEED] * v, 2.0)

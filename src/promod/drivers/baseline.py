@@ -56,9 +56,16 @@ class CarMaps:
         self.steer = np.ascontiguousarray(steer, dtype=float)
         self.lateral_capacity = np.ascontiguousarray(lateral_capacity, dtype=float)
         #: The maps as the compiled laws read them.
-        self.kernel = K.Maps(self.steer_speeds, self.steer_ay, self.steer, self.pedal_speeds,
-                             _identify.THROTTLE_LEVELS, self.a_throttle, _identify.BRAKE_LEVELS,
-                             self.a_brake)  # fmt: skip
+        self.kernel = K.Maps(
+            self.steer_speeds,
+            self.steer_ay,
+            self.steer,
+            self.pedal_speeds,
+            _identify.THROTTLE_LEVELS,
+            self.a_throttle,
+            _identify.BRAKE_LEVELS,
+            self.a_brake,
+        )
 
 
 def _model_key(model: VehicleModel) -> Any:
@@ -191,8 +198,10 @@ class BaselineDriver:
         g[K.G_WB] = float(model.wheelbase)
         self._gains = g
         self._line = K.kernel_line(self.line)
-        self._profile = K.Profile(np.ascontiguousarray(self.speed_profile.v, dtype=float),
-                                  np.ascontiguousarray(self.speed_profile.ax, dtype=float))  # fmt: skip
+        self._profile = K.Profile(
+            np.ascontiguousarray(self.speed_profile.v, dtype=float),
+            np.ascontiguousarray(self.speed_profile.ax, dtype=float),
+        )
         self.reset(1, rng=np.random.default_rng(0))
 
     def reset(self, batch: int, *, rng: np.random.Generator) -> None:

@@ -49,8 +49,14 @@ class ProModDriver:
         Draw a line per car and lap (True, ProMoD); False: every car follows the mean line.
     """
 
-    def __init__(self, bundle: Bundle | Sequence[Bundle] | str | os.PathLike[str], target: TargetTrajectory,
-                 circuit: Circuit, *, sample_lines: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        bundle: Bundle | Sequence[Bundle] | str | os.PathLike[str],
+        target: TargetTrajectory,
+        circuit: Circuit,
+        *,
+        sample_lines: bool = True,
+    ) -> None:
         if isinstance(bundle, Bundle):
             members = [bundle]
         elif isinstance(bundle, (str, os.PathLike)):
@@ -68,8 +74,10 @@ class ProModDriver:
             raise ModelError(f"{self.bundle.path}: {exc}; retrain the bundle") from None
         self.v_min = float(self.bundle.extra.get("v_min", 5.0))
         if abs(target.length - circuit.length) > 1e-6 * circuit.length:
-            raise ModelError(f"target trajectory of {target.track!r} ({target.length:.1f} m) does not fit "
-                             f"circuit {circuit.name!r} ({circuit.length:.1f} m)")  # fmt: skip
+            raise ModelError(
+                f"target trajectory of {target.track!r} ({target.length:.1f} m) does not fit "
+                f"circuit {circuit.name!r} ({circuit.length:.1f} m)"
+            )
         self.target = target
         self.circuit = circuit
         self.sample_lines = sample_lines
@@ -84,16 +92,18 @@ class ProModDriver:
         self.lines = self._draw(batch)
         self.laps_started = np.zeros(batch, dtype=np.int64)
         self.policy.reset(batch)
-        self._features = LiveFeatures(batch, self._columns, preview_times=self.preview_times,
-                                      v_min=self.v_min)  # fmt: skip
+        self._features = LiveFeatures(batch, self._columns, preview_times=self.preview_times, v_min=self.v_min)
         self._prev = np.zeros((batch, 3))
         self._out = np.zeros((batch, 3))
         self._t_prev: float | None = None
 
     def _draw(self, size: int) -> TargetLines:
         if not self.sample_lines:
-            return TargetLines(self.mean_line.s, self.mean_line.length, *(np.repeat(a, size, axis=0) for a in
-                               (self.mean_line.x, self.mean_line.y, self.mean_line.v)))  # fmt: skip
+            return TargetLines(
+                self.mean_line.s,
+                self.mean_line.length,
+                *(np.repeat(a, size, axis=0) for a in (self.mean_line.x, self.mean_line.y, self.mean_line.v)),
+            )
         return self.target.sample(size, rng=self._rng)
 
     def _new_laps(self, cars: np.ndarray) -> None:

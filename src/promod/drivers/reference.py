@@ -103,8 +103,9 @@ def persona_envelope(envelope: Envelope, persona: Persona) -> Envelope:
         k = np.where(v > 0.0, ay / v**2, np.inf)  # the curvature the limit allows at each speed
     low = v <= LOCK_SPEED
     ay_p = np.where(low & (k >= 0.97 * lock_curvature(envelope)), ay, ay * persona.grip_use)
-    return replace(envelope, ay_max=ay_p, ax_min=envelope.ax_min * persona.brake_use,
-                   exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
+    return replace(
+        envelope, ay_max=ay_p, ax_min=envelope.ax_min * persona.brake_use, exponent=p_brake, exponent_accel=p_accel
+    )
 
 
 def lock_curvature(envelope: Envelope) -> float:
@@ -173,8 +174,11 @@ def _find_corners(line: Circuit, profile: SpeedProfile, circuit: Circuit) -> lis
         direction = 1 if float(np.mean(line.curvature[seg])) >= 0.0 else -1
         x, y, _ = line.to_cartesian(apex_s[c], 0.0)
         s_track, _ = circuit.to_frenet(x, y)
-        corners.append(Corner(float(start), float(end), float(brake[c]), float(apex_s[c]), float(exit_[c]),
-                              direction, float(s_track)))  # fmt: skip
+        corners.append(
+            Corner(
+                float(start), float(end), float(brake[c]), float(apex_s[c]), float(exit_[c]), direction, float(s_track)
+            )
+        )
     return corners
 
 
@@ -188,8 +192,9 @@ def _knot_times(circuit: Circuit, n: FloatArray, envelope: Envelope, persona: Pe
     return t, np.abs(line.interp(line.curvature, s_line))
 
 
-def _shift_apexes(circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], persona: Persona,
-                  envelope: Envelope) -> FloatArray:  # fmt: skip
+def _shift_apexes(
+    circuit: Circuit, n: FloatArray, line: Circuit, corners: list[Corner], persona: Persona, envelope: Envelope
+) -> FloatArray:
     """The line n (at the circuit's knots) with each corner's shape moved `apex_shift` m along s.
 
     The offsets move along the circuit's reference line, n(s − shift·w_c(s)) with w_c a raised
@@ -369,8 +374,9 @@ class ReferenceDriver:
         # respect never asks for more than full lock: where the line is near the turning circle
         # (a hairpin at walking pace) the corner is already as slow as it can be driven
         k_max = np.maximum(np.abs(kappa), 0.97 * lock_curvature(self.target_envelope))
-        prof = speed_profile(np.sign(kappa) * np.minimum(np.abs(kappa) * scale, k_max), ds,
-                             self.target_envelope, closed=True)  # fmt: skip
+        prof = speed_profile(
+            np.sign(kappa) * np.minimum(np.abs(kappa) * scale, k_max), ds, self.target_envelope, closed=True
+        )
         self.speed_profile = replace(prof, ay=prof.v**2 * kappa)
         if not hasattr(self, "_v_ref"):
             self._v_ref = np.ascontiguousarray(prof.v, dtype=float)
@@ -387,8 +393,9 @@ class ReferenceDriver:
         from promod.sim.rollout import simulate_laps
 
         for _ in range(runs):
-            res = simulate_laps(self.model, self, self.circuit, batch=PRACTICE_CARS, laps=1,
-                                rng=np.random.default_rng(PRACTICE_SEED))  # fmt: skip
+            res = simulate_laps(
+                self.model, self, self.circuit, batch=PRACTICE_CARS, laps=1, rng=np.random.default_rng(PRACTICE_SEED)
+            )
             self.practice_laps += PRACTICE_CARS
             trouble = np.zeros(len(self.corners), dtype=bool)
             for car in res.laps:
@@ -549,8 +556,9 @@ class ReferenceDriver:
             self._kick_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
         if self.pedal_disturbance > 0.0:
             self._pedal_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
-        self._mem = K.Memory(self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf,
-                             self._pos)  # fmt: skip
+        self._mem = K.Memory(
+            self._s_line, self._prog, self._e_int, self._init, self._cmd, self._nz, self._buf, self._pos
+        )
 
     #: Keep where every car aimed and what it commanded at every step (`aims`, `commands`): the
     #: targets a demonstration lap was driven to and the driver's own inputs, what the policy
@@ -606,8 +614,21 @@ class ReferenceDriver:
             self._refill_noise()
         noise = self._noise[self._k_noise]
         self._k_noise += 1
-        self._act(obs.state, self._dt, self._cols, self._line, self.maps.kernel, self._v_ref, self._env,
-                  self._corners, self._gains, noise, self._mem, self._out, self._aim)  # fmt: skip
+        self._act(
+            obs.state,
+            self._dt,
+            self._cols,
+            self._line,
+            self.maps.kernel,
+            self._v_ref,
+            self._env,
+            self._corners,
+            self._gains,
+            noise,
+            self._mem,
+            self._out,
+            self._aim,
+        )
         if self.record_aims:
             self._aim_log.append((float(t), self._aim.copy(), self._out.copy()))
         # a car that has started lap k needs lap k + 1 drawn (corners ahead switch to it)

@@ -65,8 +65,10 @@ def _adapted_corner(log: dict[str, Any]) -> tuple[int, int, int | None] | None:
 
 def _corner_window(log: dict[str, Any], i: int, circuit: Circuit) -> tuple[float, float]:
     obs = log["iterations"][i]["observations"]
-    pts = np.concatenate([np.asarray(o["points_s_m"], dtype=float) for o in obs] +
-                         [[log["iterations"][i]["failure_s_m"] or obs[0]["s_m"]]])  # fmt: skip
+    pts = np.concatenate(
+        [np.asarray(o["points_s_m"], dtype=float) for o in obs]
+        + [[log["iterations"][i]["failure_s_m"] or obs[0]["s_m"]]]
+    )
     ref = float(pts[0])
     u = _unwrap(pts, ref, circuit.length)
     return ref + float(u.min()) - 60.0, ref + float(u.max()) + 60.0
@@ -110,10 +112,16 @@ def _line_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | None
     runs = ((i, "k", f"iteration {i} (before)"), (after, "tab:red", f"iteration {after} (after)"))
     for k, color, label in runs:
         h = hist[k]
-        axes[0].plot(h["target_x"][keep][order], h["target_y"][keep][order], color=color, lw=1.6,
-                     label=("prior" if k == i else "posterior") + f" target, {label}")  # fmt: skip
-        axes[2].plot(ug[keep][order], h["target_n"][keep][order], color=color, lw=1.6, ls="--",
-                     label=f"target, {label}")  # fmt: skip
+        axes[0].plot(
+            h["target_x"][keep][order],
+            h["target_y"][keep][order],
+            color=color,
+            lw=1.6,
+            label=("prior" if k == i else "posterior") + f" target, {label}",
+        )
+        axes[2].plot(
+            ug[keep][order], h["target_n"][keep][order], color=color, lw=1.6, ls="--", label=f"target, {label}"
+        )
         ut = _unwrap(h["trace_s"], a, circuit.length)
         m = (ut >= 0) & (ut <= b - a)
         _, bx, by, bn = _broken(ut, m, h["trace_x"], h["trace_y"], h["trace_n"])
@@ -126,8 +134,15 @@ def _line_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | None
         if o["kind"] == "line":
             p = np.asarray(o["y"], dtype=float)
             axes[0].plot(p[:, 0], p[:, 1], ".", color="tab:red", ms=4, label="line control points")
-            axes[2].plot(_unwrap(np.array([o["s_m"]]), a, circuit.length), [o["info"]["n_to_m"]], "o",
-                         color="tab:red", mfc="none", ms=9, label="line observation (centre)")  # fmt: skip
+            axes[2].plot(
+                _unwrap(np.array([o["s_m"]]), a, circuit.length),
+                [o["info"]["n_to_m"]],
+                "o",
+                color="tab:red",
+                mfc="none",
+                ms=9,
+                label="line observation (centre)",
+            )
     axes[0].set_title(f"(a) target line at T{corner + 1}")
     axes[1].set_title("(b) driven paths before and after")
     axes[2].set_title("(c) lateral offset n (> 0 left) of targets and driven paths")
@@ -156,8 +171,9 @@ def _profile_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | N
         axes[0].plot(ug[g][og], 3.6 * h["target_v"][g][og], color=color, ls="--", lw=1.0, label=f"target {tag}")
         ut = _unwrap(h["trace_s"], a, circuit.length)
         m = (ut >= 0) & (ut <= b - a)
-        bu, sp, th, br, st, ba = _broken(ut, m, h["trace_speed"], h["trace_throttle"], h["trace_brake"],
-                                         h["trace_steer"], h["trace_balance"])  # fmt: skip
+        bu, sp, th, br, st, ba = _broken(
+            ut, m, h["trace_speed"], h["trace_throttle"], h["trace_brake"], h["trace_steer"], h["trace_balance"]
+        )
         axes[0].plot(bu, 3.6 * sp, color=color, lw=1.4, label=f"speed {tag}")
         axes[1].plot(bu, th, color=color, lw=1.2, label=f"throttle {tag}")
         axes[1].plot(bu, -br, color=color, lw=1.2, ls=":", label=f"−brake {tag}")
@@ -173,8 +189,11 @@ def _profile_figure(circuit: Circuit, log, hist, corner: int, i: int, j: int | N
     axes[3].set_ylabel("balance [mrad]")
     axes[3].axhline(0.0, color="0.5", lw=0.8)
     axes[3].set_xlabel(f"distance from s = {a % circuit.length:.0f} m [m]")
-    axes[0].set_title(f"{circuit.name}: T{corner + 1} before and after adaptation ({wheelbase_note})\n"
-                      "ticks: speed control points; balance > 0 understeer, < 0 oversteer", fontsize=10)  # fmt: skip
+    axes[0].set_title(
+        f"{circuit.name}: T{corner + 1} before and after adaptation ({wheelbase_note})\n"
+        "ticks: speed control points; balance > 0 understeer, < 0 oversteer",
+        fontsize=10,
+    )
     for ax in axes:
         ax.legend(fontsize=7, loc="best", ncol=2)
         ax.grid(alpha=0.3)
@@ -194,8 +213,9 @@ def _scaling_figure(circuit: Circuit, log, hist) -> Figure | None:
     axes = fig.subplots(2, 1, sharex=True)
     for k, color, tag in ((i0, "k", f"before scaling (it. {i0})"), (best, "tab:red", f"after scaling (it. {best})")):
         h = hist[k]
-        axes[0].plot(h["trace_s"], 3.6 * h["trace_speed"], color=color, lw=1.0, label=f"{tag}, "
-                     f"{its[k]['lap_time_s']:.3f} s")  # fmt: skip
+        axes[0].plot(
+            h["trace_s"], 3.6 * h["trace_speed"], color=color, lw=1.0, label=f"{tag}, {its[k]['lap_time_s']:.3f} s"
+        )
         axes[1].plot(h["trace_s"], h["trace_throttle"], color=color, lw=0.9, label=tag)
     shown = set()
     for r in scaled:
@@ -253,8 +273,12 @@ def adaptation_figures(artifact: str | Path) -> list[tuple[str, Figure]]:
     if found is not None and hist:
         corner, i, j = found
         out.append((f"line_T{corner + 1}", _line_figure(circuit, log, hist, corner, i, j)))
-        out.append((f"speed_T{corner + 1}", _profile_figure(circuit, log, hist, corner, i, j,
-                                                            f"car: {man.get('preset', '?')}")))  # fmt: skip
+        out.append(
+            (
+                f"speed_T{corner + 1}",
+                _profile_figure(circuit, log, hist, corner, i, j, f"car: {man.get('preset', '?')}"),
+            )
+        )
     fig = _scaling_figure(circuit, log, hist) if hist else None
     if fig is not None:
         out.append(("scaling", fig))
@@ -280,13 +304,23 @@ def write_adaptation_report(report: str | Path, artifacts: Sequence[str | Path],
         runs.append((label, log, circuit.length))
         s = log["summary"]
         first, gain = s["first_complete_iteration"], s["scaling_gain_s"]
-        rows.append([man["track"], man.get("preset", "?"), man.get("start", {}).get("kind", "?"),
-                     len(log["iterations"]), "–" if first is None else first, s["final_lap_time_s"] or "–",
-                     "–" if gain is None else gain])  # fmt: skip
-    rep.paragraph("Each iteration ProMoD drives one lap on the mean of the current target; the policy is never "
-                  "changed. After a failure the target line moves back into the corridor before the apex and the "
-                  "target speed drops into the corner; after a completed lap smaller corridor excursions are "
-                  "corrected and the target speed rises on under-used straights.")  # fmt: skip
+        rows.append(
+            [
+                man["track"],
+                man.get("preset", "?"),
+                man.get("start", {}).get("kind", "?"),
+                len(log["iterations"]),
+                "–" if first is None else first,
+                s["final_lap_time_s"] or "–",
+                "–" if gain is None else gain,
+            ]
+        )
+    rep.paragraph(
+        "Each iteration ProMoD drives one lap on the mean of the current target; the policy is never "
+        "changed. After a failure the target line moves back into the corridor before the apex and the "
+        "target speed drops into the corner; after a completed lap smaller corridor excursions are "
+        "corrected and the target speed rises on under-used straights."
+    )
     rep.table(["track", "car", "start", "iterations", "first complete", "final lap [s]", "scaling gain [s]"], rows)
     figs = [("progress", _progress_figure(runs))]
     rep.figure(figs[0][1], alt="adaptation progress")

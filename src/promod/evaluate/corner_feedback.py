@@ -165,8 +165,15 @@ def _phase(mask: np.ndarray, bal: FloatArray, slip: FloatArray, direction: int) 
 def _one_lap(lap: LapResult, c: Corner, length: float, params: VehicleParams, prev_exit: float) -> dict:
     tr = lap.trace
     if len(tr) < 2:
-        return {"entry": None, "apex": None, "exit": None, "min": None, "brake_point": None, "peak": None,
-                "balance": {k: PhaseBalance(None, None, "–") for k in ("entry", "apex", "exit")}}
+        return {
+            "entry": None,
+            "apex": None,
+            "exit": None,
+            "min": None,
+            "brake_point": None,
+            "peak": None,
+            "balance": {k: PhaseBalance(None, None, "–") for k in ("entry", "apex", "exit")},
+        }
     su = _unwrapped_s(tr, length)
     corner = _window(su, c.entry_s, c.exit_s, length)
     search_from = c.brake_s - min(BRAKE_SEARCH_M, _ahead(prev_exit, c.brake_s, length))
@@ -236,13 +243,29 @@ def corner_feedback(lap: LapResult, ref: LapResult, info: TrackInfo, params: Veh
         bp = None
         if a["brake_point"] is not None and b["brake_point"] is not None:
             bp = float((a["brake_point"] - b["brake_point"] + 0.5 * length) % length - 0.5 * length)
-        out.append(CornerFeedback(
-            corner=c.index + 1, direction="left" if c.direction > 0 else "right",
-            brake_s_m=float(c.brake_s), apex_s_m=float(c.apex_s), exit_s_m=float(c.exit_s),
-            entry_speed=a["entry"], entry_speed_ref=b["entry"], apex_speed=a["apex"], apex_speed_ref=b["apex"],
-            exit_speed=a["exit"], exit_speed_ref=b["exit"], min_speed=a["min"], min_speed_ref=b["min"],
-            brake_point_m=a["brake_point"], brake_point_ref_m=b["brake_point"], brake_point_delta_m=bp,
-            peak_brake=a["peak"], peak_brake_ref=b["peak"], delta_time_s=_corner_delta(lap, ref, c, length),
-            balance=a["balance"], balance_ref=b["balance"],
-        ))  # fmt: skip
+        out.append(
+            CornerFeedback(
+                corner=c.index + 1,
+                direction="left" if c.direction > 0 else "right",
+                brake_s_m=float(c.brake_s),
+                apex_s_m=float(c.apex_s),
+                exit_s_m=float(c.exit_s),
+                entry_speed=a["entry"],
+                entry_speed_ref=b["entry"],
+                apex_speed=a["apex"],
+                apex_speed_ref=b["apex"],
+                exit_speed=a["exit"],
+                exit_speed_ref=b["exit"],
+                min_speed=a["min"],
+                min_speed_ref=b["min"],
+                brake_point_m=a["brake_point"],
+                brake_point_ref_m=b["brake_point"],
+                brake_point_delta_m=bp,
+                peak_brake=a["peak"],
+                peak_brake_ref=b["peak"],
+                delta_time_s=_corner_delta(lap, ref, c, length),
+                balance=a["balance"],
+                balance_ref=b["balance"],
+            )
+        )
     return out

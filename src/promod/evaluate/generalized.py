@@ -33,8 +33,15 @@ from promod.sim.results import LapResult
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, load_preset
 
-__all__ = ["corridor_coverage", "corridor_profile", "distribution_map", "evaluate_generalized", "source_map",
-           "warmup_figure", "write_generalization_figures"]
+__all__ = [
+    "corridor_coverage",
+    "corridor_profile",
+    "distribution_map",
+    "evaluate_generalized",
+    "source_map",
+    "warmup_figure",
+    "write_generalization_figures",
+]
 
 ACTIONS = ("steer", "throttle", "brake")
 #: Reference and predicted lines drawn per map (the paper's Fig. 7 shows 25 of each).
@@ -62,13 +69,21 @@ def _band(ax, circuit: Circuit, s: np.ndarray, lo: np.ndarray, hi: np.ndarray) -
     a = np.stack([np.column_stack([xl, yl]), np.column_stack([xh, yh])], axis=1)  # (K, 2, 2)
     b = np.roll(a, -1, axis=0)
     quads = np.concatenate([a, b[:, ::-1]], axis=1)  # lo_k, hi_k, hi_k+1, lo_k+1
-    ax.add_collection(PolyCollection(quads, facecolor="tab:red", edgecolor="none", alpha=0.25,
-                                     label="predicted 2σ corridor"))
+    ax.add_collection(
+        PolyCollection(quads, facecolor="tab:red", edgecolor="none", alpha=0.25, label="predicted 2σ corridor")
+    )
 
 
-def distribution_map(circuit: Circuit, gen: Generalization, reference: Sequence[np.ndarray] = (), *,
-                     rng: np.random.Generator | None = None, corners: np.ndarray | None = None, zoom: float = 70.0,
-                     title: str | None = None) -> Figure:
+def distribution_map(
+    circuit: Circuit,
+    gen: Generalization,
+    reference: Sequence[np.ndarray] = (),
+    *,
+    rng: np.random.Generator | None = None,
+    corners: np.ndarray | None = None,
+    zoom: float = 70.0,
+    title: str | None = None,
+) -> Figure:
     """The predicted line distribution (mean, 2σ corridor, sampled lines) against the reference
     driver's laps: the whole circuit, then a zoom on each of the sharpest corners (Fig. 7).
 
@@ -89,13 +104,31 @@ def distribution_map(circuit: Circuit, gen: Generalization, reference: Sequence[
         _edges(ax, circuit)
         _band(ax, circuit, s, lo, hi)
         for i, xy in enumerate(reference[:SHOWN_LINES]):
-            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.5, alpha=0.7,
-                    label="reference laps" if i == 0 and ax is overview else None)
+            ax.plot(
+                xy[:, 0],
+                xy[:, 1],
+                color="k",
+                lw=0.5,
+                alpha=0.7,
+                label="reference laps" if i == 0 and ax is overview else None,
+            )
         for i in range(lines.batch):
-            ax.plot(lines.x[i], lines.y[i], color="tab:red", lw=0.4, alpha=0.6,
-                    label="predicted lines" if i == 0 and ax is overview else None)
-        ax.plot(np.append(mx, mx[0]), np.append(my, my[0]), color="darkred", lw=0.8, ls="--",
-                label="predicted mean" if ax is overview else None)
+            ax.plot(
+                lines.x[i],
+                lines.y[i],
+                color="tab:red",
+                lw=0.4,
+                alpha=0.6,
+                label="predicted lines" if i == 0 and ax is overview else None,
+            )
+        ax.plot(
+            np.append(mx, mx[0]),
+            np.append(my, my[0]),
+            color="darkred",
+            lw=0.8,
+            ls="--",
+            label="predicted mean" if ax is overview else None,
+        )
         ax.set_aspect("equal")
     cx, cy, _ = circuit.to_cartesian(corners, np.zeros_like(corners))
     for i, (ax, x, y) in enumerate(zip(zooms, cx, cy, strict=True)):
@@ -107,13 +140,15 @@ def distribution_map(circuit: Circuit, gen: Generalization, reference: Sequence[
     x0, y0, _ = circuit.to_cartesian(np.array([0.0]), np.array([0.0]))
     overview.plot(x0, y0, ">", color="tab:blue", ms=9, label="start / finish")
     overview.legend(loc="best", fontsize=7)
-    overview.set_title(title or f"predicted line distribution on {circuit.name} "
-                       f"(σ median {np.median(gen.line_std_m):.2f} m)")
+    overview.set_title(
+        title or f"predicted line distribution on {circuit.name} (σ median {np.median(gen.line_std_m):.2f} m)"
+    )
     return fig
 
 
-def corridor_profile(circuit: Circuit, gen: Generalization, reference: Sequence[Any] = (), *,
-                     title: str | None = None) -> Figure:
+def corridor_profile(
+    circuit: Circuit, gen: Generalization, reference: Sequence[Any] = (), *, title: str | None = None
+) -> Figure:
     """The reference laps' lateral offset from the predicted mean line over s, with the predicted
     ±2σ corridor: where the corridor holds the reference's points and where the mean misses."""
     fig = Figure(figsize=(12, 4.5))
@@ -124,8 +159,14 @@ def corridor_profile(circuit: Circuit, gen: Generalization, reference: Sequence[
     for i, lap in enumerate(reference[:SHOWN_LINES]):
         tr = lap.trace if isinstance(lap, LapResult) else lap
         n_ref = line_offsets(circuit, np.asarray(tr.s, float), np.asarray(tr.n, float))
-        ax.plot(circuit.s, n_ref - np.interp(circuit.s, s, n_mean, period=circuit.length), color="k", lw=0.5,
-                alpha=0.6, label="reference laps" if i == 0 else None)
+        ax.plot(
+            circuit.s,
+            n_ref - np.interp(circuit.s, s, n_mean, period=circuit.length),
+            color="k",
+            lw=0.5,
+            alpha=0.6,
+            label="reference laps" if i == 0 else None,
+        )
     ax.axhline(0.0, color="darkred", lw=0.8, ls="--", label="predicted mean")
     ax.set_xlabel("distance s [m]")
     ax.set_ylabel("offset from the predicted mean [m] (> 0 left)")
@@ -297,8 +338,16 @@ def evaluate_generalized(
         known = experience.without([track])  # held out: the track's own laps never feed its target
         r_gen, r_warm, r_laps = (np.random.default_rng(s) for s in seeds[i].spawn(3))
         ceiling = known.envelope_ceiling()
-        gen = generalize_track(circuit, known, params, samples=samples, rng=r_gen, envelope_fraction=ceiling,
-                               envelope=env, mean_offset=mean_offset)
+        gen = generalize_track(
+            circuit,
+            known,
+            params,
+            samples=samples,
+            rng=r_gen,
+            envelope_fraction=ceiling,
+            envelope=env,
+            mean_offset=mean_offset,
+        )
         sched = schedule or WarmUpSchedule(ceiling=ceiling)
         warm, gen_final = warm_up(gen, circuit, members, params, schedule=sched, rng=r_warm, envelope=env)
         pm = ProModDriver(members, gen_final.target, circuit)
@@ -316,21 +365,24 @@ def evaluate_generalized(
             "completed_pct": 100.0 * len(done) / laps,
             "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
             "reference_median_s": ref_med,
-            "lap_time_ratio": None, "line_rms_m": None, "line_std_ratio": None,
+            "lap_time_ratio": None,
+            "line_rms_m": None,
+            "line_std_ratio": None,
             "action_similarity": dict.fromkeys(ACTIONS),
             "laps": laps,
             "trained_on": track in trained,
             "real_time_factor": driven_s / wall if wall > 0 else None,
             "corridor_coverage_pct": _none(corridor_coverage(circuit, gen_final, ref_laps)),
-            "predicted_spread_ratio": (_none(float(np.median(gen_final.line_std_m)) / ref_spread)
-                                       if ref_spread > 0 else None),
+            "predicted_spread_ratio": (
+                _none(float(np.median(gen_final.line_std_m)) / ref_spread) if ref_spread > 0 else None
+            ),
             "warmup_laps": len(warm.laps),
             "warmup": [lap.as_dict() for lap in warm.laps],
             "envelope_fraction": gen_final.envelope_fraction,
             "qss_lap_time_s": gen_final.qss_lap_time_s,
             "generalize_s": gen.time_s,
             "failures": lap_failures(mine_laps),
-        }  # fmt: skip
+        }
         if done:
             mine = _profiles(circuit, done)
             row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
@@ -357,8 +409,15 @@ def _box_plot(results: dict[str, Any], shown: dict[str, tuple]) -> Figure:
         data += [ref_times / med, mine / med if mine.size else np.array([np.nan])]
         pos += [3 * k, 3 * k + 1]
         colors += ["tab:gray", "tab:red"]
-    parts = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True, whis=(0, 100),
-                       medianprops={"color": "k", "lw": 2.0})
+    parts = ax.boxplot(
+        data,
+        positions=pos,
+        widths=0.8,
+        patch_artist=True,
+        showfliers=True,
+        whis=(0, 100),
+        medianprops={"color": "k", "lw": 2.0},
+    )
     for patch, c in zip(parts["boxes"], colors, strict=True):
         patch.set_facecolor(c)
         patch.set_alpha(0.5)
@@ -385,15 +444,40 @@ def _two_colours(fig: Figure, n_ref: int) -> None:
 def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Path) -> None:
     path.mkdir(parents=True, exist_ok=True)
     rep = Report(f"Track generalization: ProMoD ({model.name}) on unseen tracks, against '{driver}'")
-    rep.paragraph("Each track: the target comes from Algorithm 1 (the experience of the other tracks, the "
-                  "circuit's boundaries, the envelope) and a warm-up; the reference driver's laps are only "
-                  "the yardstick.")
-    header = ["track", "trained on", "completed %", "ratio", "corridor %", "pred. spread ratio",
-              "driven spread ratio", "line RMS [m]", "warm-up laps", "share", "generalize [s]"]
-    rows = [[t, "yes" if r["trained_on"] else "no", r["completed_pct"], r["lap_time_ratio"] or "–",
-             r["corridor_coverage_pct"] or "–", r["predicted_spread_ratio"] or "–", r["line_std_ratio"] or "–",
-             r["line_rms_m"] or "–", r["warmup_laps"], r["envelope_fraction"], r["generalize_s"]]
-            for t, r in results.items()]  # fmt: skip
+    rep.paragraph(
+        "Each track: the target comes from Algorithm 1 (the experience of the other tracks, the "
+        "circuit's boundaries, the envelope) and a warm-up; the reference driver's laps are only "
+        "the yardstick."
+    )
+    header = [
+        "track",
+        "trained on",
+        "completed %",
+        "ratio",
+        "corridor %",
+        "pred. spread ratio",
+        "driven spread ratio",
+        "line RMS [m]",
+        "warm-up laps",
+        "share",
+        "generalize [s]",
+    ]
+    rows = [
+        [
+            t,
+            "yes" if r["trained_on"] else "no",
+            r["completed_pct"],
+            r["lap_time_ratio"] or "–",
+            r["corridor_coverage_pct"] or "–",
+            r["predicted_spread_ratio"] or "–",
+            r["line_std_ratio"] or "–",
+            r["line_rms_m"] or "–",
+            r["warmup_laps"],
+            r["envelope_fraction"],
+            r["generalize_s"],
+        ]
+        for t, r in results.items()
+    ]
     rep.table(header, rows)
 
     def figure(fig: Figure, name: str, alt: str) -> None:
@@ -408,15 +492,33 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         figure(source_map(circuit, gen), f"{track}_sources.png", f"matched sources on {track}")
         figure(corridor_profile(circuit, gen, ref_laps), f"{track}_corridor.png", f"corridor on {track}")
         pm = [carl[0] for carl in res.laps if len(carl[0].trace)][:5]
-        traces = [{"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake,
-                   "steer": lap.steer} for lap in ref_laps[:5]] + [
-            {"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle, "brake": lap.trace.brake,
-             "steer": lap.trace.steer} for lap in pm]  # fmt: skip
+        traces = [
+            {
+                "s": lap.s,
+                "v": np.hypot(lap.vx, lap.vy),
+                "throttle": lap.throttle,
+                "brake": lap.brake,
+                "steer": lap.steer,
+            }
+            for lap in ref_laps[:5]
+        ] + [
+            {
+                "s": lap.trace.s,
+                "v": lap.trace.speed,
+                "throttle": lap.trace.throttle,
+                "brake": lap.trace.brake,
+                "steer": lap.trace.steer,
+            }
+            for lap in pm
+        ]
         labels = [f"reference lap {lap.lap}" for lap in ref_laps[:5]] + [f"ProMoD {k + 1}" for k in range(len(pm))]
         fig = action_traces(traces, labels=labels, title=f"{track}: reference (grey) and generalized ProMoD (red)")
         _two_colours(fig, len(ref_laps[:5]))
         figure(fig, f"{track}_actions.png", f"actions on {track}")
-        figure(warmup_figure(warm, title=f"{track}: warm-up (kept share {warm.fraction:.3f})"),
-               f"{track}_warmup.png", f"warm-up on {track}")
+        figure(
+            warmup_figure(warm, title=f"{track}: warm-up (kept share {warm.fraction:.3f})"),
+            f"{track}_warmup.png",
+            f"warm-up on {track}",
+        )
     rep.write(path / "report.html")
     write_json(path / "evaluation.json", results)  # strict: NaN is null

@@ -60,8 +60,11 @@ def lap_failures(laps: Sequence[LapResult]) -> list[dict[str, Any]]:
 def _failure_marks(laps: Sequence[LapResult]) -> list[tuple[str, float, float, float]]:
     """(kind, s, x, y) of each failed lap's last sample, for the driving-line map."""
     marks = []
-    for lap, f in zip((lap for lap in laps if not lap.completed and lap.failure is not None
-                       and lap.failure != Failure.NOT_STARTED), lap_failures(laps), strict=True):  # fmt: skip
+    for lap, f in zip(
+        (lap for lap in laps if not lap.completed and lap.failure is not None and lap.failure != Failure.NOT_STARTED),
+        lap_failures(laps),
+        strict=True,
+    ):
         if len(lap.trace):
             s = f["s_m"] if f["s_m"] is not None else float(lap.trace.s[-1])
             marks.append((f["kind"], s, float(lap.trace.x[-1]), float(lap.trace.y[-1])))
@@ -159,13 +162,15 @@ def evaluate_model(
             "completed_pct": 100.0 * len(done) / laps,
             "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
             "reference_median_s": ref_med,
-            "lap_time_ratio": None, "line_rms_m": None, "line_std_ratio": None,
+            "lap_time_ratio": None,
+            "line_rms_m": None,
+            "line_std_ratio": None,
             "action_similarity": dict.fromkeys(ACTIONS),
             "laps": laps,
             "trained_on": track in trained,
             "real_time_factor": driven_s / wall if wall > 0 else None,
             "failures": lap_failures([carl[0] for carl in res.laps]),
-        }  # fmt: skip
+        }
         if done:
             mine = _stats(circuit, done)
             row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
@@ -208,15 +213,37 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         "Each track: the reference driver's demonstrations give the target trajectory "
         "ProMoD samples its lines from, and the yardsticks below."
     )
-    header = ["track", "trained on", "completed %", "median [s]", "reference [s]", "ratio",
-              "line RMS [m]", "spread ratio", "steer sim.", "throttle sim.", "brake sim.", "failures"]  # fmt: skip
+    header = [
+        "track",
+        "trained on",
+        "completed %",
+        "median [s]",
+        "reference [s]",
+        "ratio",
+        "line RMS [m]",
+        "spread ratio",
+        "steer sim.",
+        "throttle sim.",
+        "brake sim.",
+        "failures",
+    ]
     rows = []
     for track, r in results.items():
         sim = r["action_similarity"]
-        rows.append([track, "yes" if r["trained_on"] else "no", r["completed_pct"], r["lap_time_median_s"] or "–",
-                     r["reference_median_s"], r["lap_time_ratio"] or "–", r["line_rms_m"] or "–",
-                     r["line_std_ratio"] or "–", *(sim[a] if sim[a] is not None else "–" for a in ACTIONS),
-                     _failure_summary(r["failures"])])  # fmt: skip
+        rows.append(
+            [
+                track,
+                "yes" if r["trained_on"] else "no",
+                r["completed_pct"],
+                r["lap_time_median_s"] or "–",
+                r["reference_median_s"],
+                r["lap_time_ratio"] or "–",
+                r["line_rms_m"] or "–",
+                r["line_std_ratio"] or "–",
+                *(sim[a] if sim[a] is not None else "–" for a in ACTIONS),
+                _failure_summary(r["failures"]),
+            ]
+        )
     rep.table(header, rows)
     rep.figure(_box_plot(results, shown), alt="lap-time box plots")
     for track, (circuit, demo_laps, res, _) in shown.items():
@@ -228,12 +255,29 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         ]
         labels = [f"reference lap {lap.lap}" for lap in refs] + [f"ProMoD {k + 1}" for k in range(len(pm))]
         marks = _failure_marks([carl[0] for carl in res.laps])
-        rep.figure(driving_line_map(circuit, paths, labels=labels, failures=marks),
-                   alt=f"driving lines on {track}, failure places marked")  # fmt: skip
-        traces = [{"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake,
-                   "steer": lap.steer} for lap in refs] + [
-            {"s": lap.trace.s, "v": lap.trace.speed, "throttle": lap.trace.throttle, "brake": lap.trace.brake,
-             "steer": lap.trace.steer} for lap in pm]  # fmt: skip
+        rep.figure(
+            driving_line_map(circuit, paths, labels=labels, failures=marks),
+            alt=f"driving lines on {track}, failure places marked",
+        )
+        traces = [
+            {
+                "s": lap.s,
+                "v": np.hypot(lap.vx, lap.vy),
+                "throttle": lap.throttle,
+                "brake": lap.brake,
+                "steer": lap.steer,
+            }
+            for lap in refs
+        ] + [
+            {
+                "s": lap.trace.s,
+                "v": lap.trace.speed,
+                "throttle": lap.trace.throttle,
+                "brake": lap.trace.brake,
+                "steer": lap.trace.steer,
+            }
+            for lap in pm
+        ]
         rep.figure(action_traces(traces, labels=labels), alt=f"action traces on {track}")
     path.mkdir(parents=True, exist_ok=True)
     rep.write(path / "report.html")

@@ -45,10 +45,7 @@ class Report:
 
     def table(self, header: list[str], rows: list[list[object]]) -> None:
         head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-        body = "".join(
-            "<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in row) + "</tr>"
-            for row in rows
-        )
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in row) + "</tr>" for row in rows)
         self._parts.append(f"<table><tr>{head}</tr>{body}</table>")
 
     def figure(self, fig: Figure, *, alt: str, dpi: int = 110, caption: str | None = None) -> None:
@@ -70,9 +67,7 @@ class Report:
         title = html.escape(self.title)
         return (
             f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{title}</title>"
-            f"<style>{_STYLE}</style></head><body><h1>{title}</h1>"
-            + "\n".join(self._parts)
-            + "</body></html>"
+            f"<style>{_STYLE}</style></head><body><h1>{title}</h1>" + "\n".join(self._parts) + "</body></html>"
         )
 
     def write(self, path: Path) -> Path:

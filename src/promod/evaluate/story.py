@@ -18,8 +18,14 @@ from promod.adapt import MeanTrajectory, TrackInfo
 from promod.evaluate.corner_feedback import CornerFeedback
 from promod.track import Circuit
 
-__all__ = ["adapted_corners", "corner_change_figure", "corner_delta_figure", "delta_time_figure",
-           "lap_time_boxes", "progress_figure"]
+__all__ = [
+    "adapted_corners",
+    "corner_change_figure",
+    "corner_delta_figure",
+    "delta_time_figure",
+    "lap_time_boxes",
+    "progress_figure",
+]
 
 
 def progress_figure(warmup: Sequence[dict], iterations: Sequence[dict], length: float) -> Figure:
@@ -58,14 +64,27 @@ def progress_figure(warmup: Sequence[dict], iterations: Sequence[dict], length: 
     for k, r in zip(k_a, iterations, strict=True):
         kinds = sorted({o["kind"] for o in r["observations"]})
         if kinds and np.isfinite(t_a[k - nw - 1]):
-            ax_t.annotate(",".join(kinds), (k, t_a[k - nw - 1]), textcoords="offset points", xytext=(0, 6),
-                          ha="center", fontsize=6, color="0.3")
+            ax_t.annotate(
+                ",".join(kinds),
+                (k, t_a[k - nw - 1]),
+                textcoords="offset points",
+                xytext=(0, 6),
+                ha="center",
+                fontsize=6,
+                color="0.3",
+            )
     ax_t.set_ylabel("lap time [s]")
     ax_t.set_xlabel("lap (orange: warm-up, green: adaptation)")
     if nw:
         ax_f = ax_t.twinx()
-        ax_f.step(k_w, [w["envelope_fraction"] for w in warmup], where="mid", color="tab:brown", lw=1.0,
-                  label="warm-up envelope share")
+        ax_f.step(
+            k_w,
+            [w["envelope_fraction"] for w in warmup],
+            where="mid",
+            color="tab:brown",
+            lw=1.0,
+            label="warm-up envelope share",
+        )
         ax_f.set_ylabel("envelope share [-]", color="tab:brown")
         h1, l1 = ax_t.get_legend_handles_labels()
         h2, l2 = ax_f.get_legend_handles_labels()
@@ -96,8 +115,16 @@ def adapted_corners(prior: MeanTrajectory, post: MeanTrajectory, info: TrackInfo
     return sorted(i for score, i in top if score > 0.05)
 
 
-def corner_change_figure(circuit: Circuit, prior: MeanTrajectory, post: MeanTrajectory, info: TrackInfo,
-                         corner: int, *, before: dict | None = None, after: dict | None = None) -> Figure:
+def corner_change_figure(
+    circuit: Circuit,
+    prior: MeanTrajectory,
+    post: MeanTrajectory,
+    info: TrackInfo,
+    corner: int,
+    *,
+    before: dict | None = None,
+    after: dict | None = None,
+) -> Figure:
     """At one corner: (a) the prior (before adaptation) and posterior (adapted) target line on
     the track; (b) their lateral offsets; (c) their target speeds with the speeds driven on the
     first and the last adaptation lap (`before`, `after`: {s, n, x, y, speed} arrays)."""
@@ -175,8 +202,16 @@ def lap_time_boxes(groups: Sequence[tuple[str, Sequence[float]]], reference_medi
     return fig
 
 
-def delta_time_figure(s: np.ndarray, delta: np.ndarray, info: TrackInfo, *, speed: np.ndarray | None = None,
-                      speed_ref: np.ndarray | None = None, label: str = "", ref_label: str = "") -> Figure:
+def delta_time_figure(
+    s: np.ndarray,
+    delta: np.ndarray,
+    info: TrackInfo,
+    *,
+    speed: np.ndarray | None = None,
+    speed_ref: np.ndarray | None = None,
+    label: str = "",
+    ref_label: str = "",
+) -> Figure:
     """Δt(s) of one lap against another (> 0: behind) with the corners shaded and labelled, and
     both laps' speeds below."""
     fig = Figure(figsize=(13, 6.5))
@@ -187,12 +222,19 @@ def delta_time_figure(s: np.ndarray, delta: np.ndarray, info: TrackInfo, *, spee
     ax.axhline(0.0, color="k", lw=0.7)
     top = np.nanmax(np.abs(delta)) if np.isfinite(delta).any() else 1.0
     for c in info.corners:
-        spans = ([(c.brake_s, c.exit_s)] if c.brake_s <= c.exit_s else [(c.brake_s, info.length), (0.0, c.exit_s)])
+        spans = [(c.brake_s, c.exit_s)] if c.brake_s <= c.exit_s else [(c.brake_s, info.length), (0.0, c.exit_s)]
         for a, b in spans:
             for axx in (ax, ax_v):
                 axx.axvspan(a, b, color="0.5", alpha=0.10, lw=0)
-        ax.annotate(f"T{c.index + 1}", (c.apex_s, 1.02), xycoords=("data", "axes fraction"), ha="center",
-                    fontsize=8, weight="bold", color="0.25")
+        ax.annotate(
+            f"T{c.index + 1}",
+            (c.apex_s, 1.02),
+            xycoords=("data", "axes fraction"),
+            ha="center",
+            fontsize=8,
+            weight="bold",
+            color="0.25",
+        )
     ax.set_ylim(-1.15 * top - 1e-3, 1.15 * top + 1e-3)
     ax.set_ylabel("delta time [s]")
     ax.legend(loc="upper left", fontsize=8)
@@ -205,8 +247,7 @@ def delta_time_figure(s: np.ndarray, delta: np.ndarray, info: TrackInfo, *, spee
     ax_v.set_xlabel("distance s [m] (shaded: corners, braking point to exit)")
     ax_v.legend(loc="lower right", fontsize=8)
     ax_v.grid(alpha=0.3)
-    ax.set_title(f"delta time: {label or 'ProMoD'} against {ref_label or 'the reference'} (> 0: ProMoD behind)",
-                 pad=16)
+    ax.set_title(f"delta time: {label or 'ProMoD'} against {ref_label or 'the reference'} (> 0: ProMoD behind)", pad=16)
     return fig
 
 
@@ -225,10 +266,20 @@ def corner_delta_figure(feedback: Sequence[CornerFeedback]) -> Figure:
         return np.array([np.nan if x is None else 3.6 * x for x in v])
 
     w = 0.38
-    ax_v.bar(k - w / 2, kph([f.min_speed for f in feedback]) - kph([f.min_speed_ref for f in feedback]), w,
-             color="tab:blue", label="minimum speed")
-    ax_v.bar(k + w / 2, kph([f.exit_speed for f in feedback]) - kph([f.exit_speed_ref for f in feedback]), w,
-             color="tab:purple", label="exit speed")
+    ax_v.bar(
+        k - w / 2,
+        kph([f.min_speed for f in feedback]) - kph([f.min_speed_ref for f in feedback]),
+        w,
+        color="tab:blue",
+        label="minimum speed",
+    )
+    ax_v.bar(
+        k + w / 2,
+        kph([f.exit_speed for f in feedback]) - kph([f.exit_speed_ref for f in feedback]),
+        w,
+        color="tab:purple",
+        label="exit speed",
+    )
     ax_v.axhline(0.0, color="k", lw=0.7)
     ax_v.set_ylabel("ProMoD − reference [km/h]")
     ax_v.legend(fontsize=8, loc="best")

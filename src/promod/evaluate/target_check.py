@@ -48,8 +48,10 @@ def _driver_laps(data: Dataset, circuit: Circuit, driver: str | None) -> tuple[s
     drivers = sorted({lap.driver for lap in laps})
     if driver is None:
         if len(drivers) != 1:
-            raise DataError(f"{data.path}: {len(drivers)} drivers on {circuit.name!r} "
-                            f"({', '.join(drivers) or 'none'}); choose one with --driver")  # fmt: skip
+            raise DataError(
+                f"{data.path}: {len(drivers)} drivers on {circuit.name!r} "
+                f"({', '.join(drivers) or 'none'}); choose one with --driver"
+            )
         driver = drivers[0]
     laps = [lap for lap in laps if lap.driver == driver]
     if not laps:
@@ -98,9 +100,11 @@ def fit_target_file(
     data = Dataset.open(demos)
     driver, laps = _driver_laps(data, circuit, driver)
     if not 0 <= holdout_laps <= len(laps) - 2:
-        raise DataError(f"{data.path}: {len(laps)} completed laps of {driver!r} on {circuit.name!r}: "
-                        f"--holdout-laps must leave at least 2 to fit (0..{len(laps) - 2}), "
-                        f"got {holdout_laps}")  # fmt: skip
+        raise DataError(
+            f"{data.path}: {len(laps)} completed laps of {driver!r} on {circuit.name!r}: "
+            f"--holdout-laps must leave at least 2 to fit (0..{len(laps) - 2}), "
+            f"got {holdout_laps}"
+        )
     fit_laps = laps[: len(laps) - holdout_laps]
     if driven:
         fit_laps = [_without_aims(lap) for lap in fit_laps]
@@ -108,18 +112,27 @@ def fit_target_file(
     has_aims = all(np.isfinite(lap.aim_x).mean() > 0.9 for lap in fit_laps)
     out = Path(out)
     target.save(out)
-    write_json(sidecar_path(out), {
-        "demos": str(Path(demos).resolve()), "track": circuit.name, "driver": driver,
-        "fitted_on": "aims" if has_aims else "paths", "laps": [_lap_id(lap) for lap in fit_laps],
-    })  # fmt: skip
+    write_json(
+        sidecar_path(out),
+        {
+            "demos": str(Path(demos).resolve()),
+            "track": circuit.name,
+            "driver": driver,
+            "fitted_on": "aims" if has_aims else "paths",
+            "laps": [_lap_id(lap) for lap in fit_laps],
+        },
+    )
     _, lo, hi = target.corridor(circuit, 1.0)
     sigma = 0.5 * (hi - lo)
     return {
-        "track": circuit.name, "driver": driver, "laps_fit": len(fit_laps),
-        "laps_held_out": holdout_laps, "fitted_on": "aims" if has_aims else "paths",
+        "track": circuit.name,
+        "driver": driver,
+        "laps_fit": len(fit_laps),
+        "laps_held_out": holdout_laps,
+        "fitted_on": "aims" if has_aims else "paths",
         "line_std_m": {"median": float(np.median(sigma)), "p90": float(np.quantile(sigma, 0.9))},
         "out": str(out),
-    }  # fmt: skip
+    }
 
 
 def heldout_coverage(
@@ -183,32 +196,39 @@ def check_target(
         meta = json.loads(side.read_text(encoding="utf-8"))
         fitted = {tuple(x) for x in meta["laps"]}
     except FileNotFoundError:
-        raise ModelError(f"{side}: missing; fit the target with `promod target fit` so that "
-                         "the laps it used are known") from None  # fmt: skip
+        raise ModelError(
+            f"{side}: missing; fit the target with `promod target fit` so that the laps it used are known"
+        ) from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ModelError(f"{side}: unreadable ({exc}); fit the target again") from None
     data = Dataset.open(demos)
     _, laps = _driver_laps(data, circuit, target.driver)
     if not 1 <= holdout_laps <= len(laps):
-        raise DataError(f"{data.path}: --holdout-laps must be in 1..{len(laps)} (completed laps of "
-                        f"{target.driver!r} on {circuit.name!r}), got {holdout_laps}")  # fmt: skip
+        raise DataError(
+            f"{data.path}: --holdout-laps must be in 1..{len(laps)} (completed laps of "
+            f"{target.driver!r} on {circuit.name!r}), got {holdout_laps}"
+        )
     held = laps[len(laps) - holdout_laps :]
     seen = [lap.lap for lap in held if tuple(_lap_id(lap)) in fitted]
     if seen:
-        raise DataError(f"{file}: held-out laps {seen} were fitted on; fit with --holdout-laps "
-                        f"{holdout_laps} (or more) and check again")  # fmt: skip
+        raise DataError(
+            f"{file}: held-out laps {seen} were fitted on; fit with --holdout-laps "
+            f"{holdout_laps} (or more) and check again"
+        )
     points = meta.get("fitted_on", "paths")
     if points == "aims":
         if not all(np.isfinite(lap.aim_x).mean() > 0.9 for lap in held):
-            raise DataError(f"{file}: fitted on aims, but the held-out laps recorded none; fit "
-                            "with --driven")  # fmt: skip
-        held = [LapData(**lap.meta, samples={**lap.samples, "x": lap.aim_x, "y": lap.aim_y})
-                for lap in held]  # fmt: skip
+            raise DataError(f"{file}: fitted on aims, but the held-out laps recorded none; fit with --driven")
+        held = [LapData(**lap.meta, samples={**lap.samples, "x": lap.aim_x, "y": lap.aim_y}) for lap in held]
     pct, sigma = heldout_coverage(target, circuit, held, k=k)
     key = "coverage_2sigma_pct" if k == 2.0 else f"coverage_{k:g}sigma_pct"
     return {
         key: pct,
         "line_std_m": {"median": float(np.median(sigma)), "p90": float(np.quantile(sigma, 0.9))},
-        "laps_fit": len(fitted), "laps_held_out": len(held), "track": circuit.name,
-        "driver": target.driver, "k": k, "points": points,
-    }  # fmt: skip
+        "laps_fit": len(fitted),
+        "laps_held_out": len(held),
+        "track": circuit.name,
+        "driver": target.driver,
+        "k": k,
+        "points": points,
+    }

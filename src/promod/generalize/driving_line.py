@@ -121,7 +121,17 @@ def build_driving_line(circuit: Circuit, *, spacing: float = DEFAULT_SPACING, **
     k = max(8, round(line.length / GRID_DS))
     s = np.arange(k) * (line.length / k)
     x, y = line.position(s)
-    mean = MeanLine(circuit, n, line, basis, s, np.asarray(x), np.asarray(y), np.asarray(line.heading_at(s)),
-                    np.asarray(line.curvature_at(s)), np.zeros(basis.n_basis))
+    mean = MeanLine(
+        circuit,
+        n,
+        line,
+        basis,
+        s,
+        np.asarray(x),
+        np.asarray(y),
+        np.asarray(line.heading_at(s)),
+        np.asarray(line.curvature_at(s)),
+        np.zeros(basis.n_basis),
+    )
     object.__setattr__(mean, "mu_kappa", mean.fit_weights(mean.kappa))
     return mean

@@ -33,8 +33,17 @@ from promod.model.target_trajectory import TargetTrajectory
 from promod.promp import Basis, ProMP
 from promod.track import Circuit
 
-__all__ = ["EXPERIENCE_FILE", "Experience", "TrackExperience", "attach_experience", "build_experience",
-           "build_promp", "experience_from_dataset", "experience_path", "load_experience"]
+__all__ = [
+    "EXPERIENCE_FILE",
+    "Experience",
+    "TrackExperience",
+    "attach_experience",
+    "build_experience",
+    "build_promp",
+    "experience_from_dataset",
+    "experience_path",
+    "load_experience",
+]
 
 EXPERIENCE_FILE = "experience.npz"
 EXPERIENCE_KEY = "experience"
@@ -177,14 +186,28 @@ class Experience:
         1 mm resolution at ±2 m): a dozen tracks stay within a few hundred kB.
         """
         path = Path(path)
-        meta = {"format": FORMAT, "version": FORMAT_VERSION, "driver": self.driver, "spacing": self.spacing,
-                "band": self.band, "tracks": []}
+        meta = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "driver": self.driver,
+            "spacing": self.spacing,
+            "band": self.band,
+            "tracks": [],
+        }
         arrays: dict[str, np.ndarray] = {}
         for i, t in enumerate(self.tracks):
             b = t.basis
-            meta["tracks"].append({"name": t.name, "length": b.length, "n_basis": b.n_basis, "width": b.width,
-                                   "envelope_fraction": _json_float(t.envelope_fraction),
-                                   "lap_time_s": _json_float(t.lap_time_s), "laps": t.laps})
+            meta["tracks"].append(
+                {
+                    "name": t.name,
+                    "length": b.length,
+                    "n_basis": b.n_basis,
+                    "width": b.width,
+                    "envelope_fraction": _json_float(t.envelope_fraction),
+                    "lap_time_s": _json_float(t.lap_time_s),
+                    "laps": t.laps,
+                }
+            )
             arrays[f"t{i}_mu_dy"] = t.mu_dy.astype(np.float32)
             arrays[f"t{i}_dev_dy"] = (t.w_dy - t.mu_dy).astype(np.float16)
             arrays[f"t{i}_mu_kappa"] = t.mu_kappa.astype(np.float32)
@@ -217,16 +240,26 @@ class Experience:
             fmt = meta.get("format") if isinstance(meta, dict) else None
             raise ModelError(f"{path}: not an experience file (format {fmt!r})")
         if meta.get("version") != FORMAT_VERSION:
-            raise ModelError(f"{path}: experience format version {meta.get('version')}, this promod reads "
-                             f"{FORMAT_VERSION}; build it again")
+            raise ModelError(
+                f"{path}: experience format version {meta.get('version')}, this promod reads "
+                f"{FORMAT_VERSION}; build it again"
+            )
         try:
             tracks = []
             for i, tm in enumerate(meta["tracks"]):
                 basis = Basis(float(tm["length"]), int(tm["n_basis"]), float(tm["width"]), True)
                 w = arrays[f"t{i}_mu_dy"][None] + arrays[f"t{i}_dev_dy"]
-                tracks.append(TrackExperience(
-                    str(tm["name"]), basis, w, arrays[f"t{i}_mu_kappa"], arrays[f"t{i}_s_circuit"],
-                    _nan(tm.get("envelope_fraction")), _nan(tm.get("lap_time_s"))))
+                tracks.append(
+                    TrackExperience(
+                        str(tm["name"]),
+                        basis,
+                        w,
+                        arrays[f"t{i}_mu_kappa"],
+                        arrays[f"t{i}_s_circuit"],
+                        _nan(tm.get("envelope_fraction")),
+                        _nan(tm.get("lap_time_s")),
+                    )
+                )
             return cls(str(meta["driver"]), tuple(tracks), float(meta["spacing"]), dict(meta.get("band") or {}))
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"{path}: experience file is incomplete ({exc!r}); build it again") from exc
@@ -243,8 +276,13 @@ def _nan(x: Any) -> float:
 # ----------------------------------------------------------------------------------- building
 
 
-def build_promp(mean_line: MeanLine, lines_xy: Sequence[tuple[FloatArray, FloatArray]], *,
-                lap_time_s: float = float("nan"), envelope: Envelope | None = None) -> TrackExperience:
+def build_promp(
+    mean_line: MeanLine,
+    lines_xy: Sequence[tuple[FloatArray, FloatArray]],
+    *,
+    lap_time_s: float = float("nan"),
+    envelope: Envelope | None = None,
+) -> TrackExperience:
     """BuildProMP of Algorithm 1 on one known track.
 
     dy is each line's offset along the band's normal at the band's own arc length, which is how
@@ -275,8 +313,15 @@ def build_promp(mean_line: MeanLine, lines_xy: Sequence[tuple[FloatArray, FloatA
     fraction = float("nan")
     if envelope is not None and np.isfinite(lap_time_s):
         fraction = pace_fraction(line, envelope, lap_time_s)
-    return TrackExperience(mean_line.circuit.name, mean_line.basis, w, mean_line.mu_kappa,
-                           mean_line.circuit_s_at(mean_line.basis.centres), fraction, float(lap_time_s))
+    return TrackExperience(
+        mean_line.circuit.name,
+        mean_line.basis,
+        w,
+        mean_line.mu_kappa,
+        mean_line.circuit_s_at(mean_line.basis.centres),
+        fraction,
+        float(lap_time_s),
+    )
 
 
 def _offsets_on(line: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
@@ -319,16 +364,24 @@ def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[
     if done and all(a is not None for a in aims):
         times = [float(a.steps()[1].sum()) for a in aims]
         return [(a.x[0], a.y[0]) for a in aims], float(np.median(times))
-    return ([(np.asarray(lap.x, float), np.asarray(lap.y, float)) for lap in done],
-            float(np.median([lap.lap_time for lap in done])) if done else float("nan"))
+    return (
+        [(np.asarray(lap.x, float), np.asarray(lap.y, float)) for lap in done],
+        float(np.median([lap.lap_time for lap in done])) if done else float("nan"),
+    )
 
 
 Lines = Sequence[tuple[FloatArray, FloatArray]]
 
 
-def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Lines, float]],
-                     *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING,
-                     bendings: Sequence[float] = BENDINGS, **band) -> Experience:
+def build_experience(
+    driver: str,
+    per_track: Mapping[str, tuple[Circuit, Lines, float]],
+    *,
+    envelope: Envelope | None = None,
+    spacing: float = DEFAULT_SPACING,
+    bendings: Sequence[float] = BENDINGS,
+    **band,
+) -> Experience:
     """The experience of `driver` from {track: (circuit, lines, lap_time_s)}.
 
     The mean line's stiffness is part of the experience: of `bendings` (the elastic band's
@@ -354,8 +407,14 @@ def build_experience(driver: str, per_track: Mapping[str, tuple[Circuit, Lines, 
     return Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
 
 
-def experience_from_dataset(dataset: Dataset | str | os.PathLike[str], driver: str, circuits: Mapping[str, Circuit],
-                            *, envelope: Envelope | None = None, spacing: float = DEFAULT_SPACING) -> Experience:
+def experience_from_dataset(
+    dataset: Dataset | str | os.PathLike[str],
+    driver: str,
+    circuits: Mapping[str, Circuit],
+    *,
+    envelope: Envelope | None = None,
+    spacing: float = DEFAULT_SPACING,
+) -> Experience:
     """The experience of `driver` on each of `circuits` (track name → circuit) from a dataset."""
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     per_track = {}
@@ -385,8 +444,10 @@ def experience_path(model_path: str | os.PathLike[str]) -> Path:
             name = spec.get(EXPERIENCE_KEY) if isinstance(spec, dict) else None
             if name:
                 return path / str(name)
-            raise ModelError(f"{path}: the model carries no experience (no {EXPERIENCE_KEY!r} in {spec_name}); "
-                             "build it with `promod models experience`")
+            raise ModelError(
+                f"{path}: the model carries no experience (no {EXPERIENCE_KEY!r} in {spec_name}); "
+                "build it with `promod models experience`"
+            )
     raise ModelError(f"{path}: not a model (no ensemble.json, no manifest.json)")
 
 
@@ -423,10 +484,15 @@ def attach_experience(model_path: str | os.PathLike[str], experience: Experience
     return out
 
 
-def experience_for_model(model_path: str | os.PathLike[str], demos: str | os.PathLike[str], *,
-                         driver: str | None = None,
-                         tracks: Sequence[str] | None = None, track_files: Sequence[str] = (),
-                         envelope: Envelope | None = None) -> dict[str, Any]:
+def experience_for_model(
+    model_path: str | os.PathLike[str],
+    demos: str | os.PathLike[str],
+    *,
+    driver: str | None = None,
+    tracks: Sequence[str] | None = None,
+    track_files: Sequence[str] = (),
+    envelope: Envelope | None = None,
+) -> dict[str, Any]:
     """Build the experience of a model's driver from its demonstrations and store it beside the
     model (`attach_experience`). Default driver and tracks: those the model was trained on.
 
@@ -450,5 +516,11 @@ def experience_for_model(model_path: str | os.PathLike[str], demos: str | os.Pat
         raise DataError(f"{ds.path}: no laps on {missing[0]!r}; tracks: {', '.join(ds.tracks)}")
     exp = experience_from_dataset(ds, driver, dataset_circuits(ds, names, track_files), envelope=envelope)
     out = attach_experience(path, exp)
-    return {"path": str(out), "driver": driver, "tracks": exp.names, "laps": sum(t.laps for t in exp.tracks),
-            "bytes": out.stat().st_size, "envelope_ceiling": exp.envelope_ceiling()}
+    return {
+        "path": str(out),
+        "driver": driver,
+        "tracks": exp.names,
+        "laps": sum(t.laps for t in exp.tracks),
+        "bytes": out.stat().st_size,
+        "envelope_ceiling": exp.envelope_ceiling(),
+    }

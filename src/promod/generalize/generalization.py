@@ -95,29 +95,50 @@ class Generalization:
     def samples(self) -> int:
         return int(self.lines_x.shape[0])
 
-    def with_envelope(self, circuit: Circuit, fraction: float, params: VehicleParams | None = None, *,
-                      envelope: Envelope | None = None) -> Generalization:
+    def with_envelope(
+        self,
+        circuit: Circuit,
+        fraction: float,
+        params: VehicleParams | None = None,
+        *,
+        envelope: Envelope | None = None,
+    ) -> Generalization:
         """The same lines on `circuit` with the speeds of another envelope share (EstimateSpeed
         again, no new samples): what each warm-up lap drives."""
         if not np.isclose(circuit.length, self.target.length, rtol=1e-6):
-            raise ModelError(f"generalization of {self.track!r} ({self.target.length:.1f} m) does not fit "
-                             f"{circuit.name!r} ({circuit.length:.1f} m)")
+            raise ModelError(
+                f"generalization of {self.track!r} ({self.target.length:.1f} m) does not fit "
+                f"{circuit.name!r} ({circuit.length:.1f} m)"
+            )
         env = envelope if envelope is not None else vehicle_envelope(_need(params))
-        target, laps = _fit_target(circuit, self.target.s, self.lines_x, self.lines_y, self.line_kappa,
-                                   self.line_step, self.line_s, reduced_envelope(env, fraction), self.driver)
+        target, laps = _fit_target(
+            circuit,
+            self.target.s,
+            self.lines_x,
+            self.lines_y,
+            self.line_kappa,
+            self.line_step,
+            self.line_s,
+            reduced_envelope(env, fraction),
+            self.driver,
+        )
         return replace(self, target=target, envelope_fraction=float(fraction), qss_lap_time_s=float(np.median(laps)))
 
     def summary(self) -> dict[str, Any]:
         """JSON figures of `promod generalize` (less its time, which the caller measures)."""
         std = np.asarray(self.line_std_m)
         return {
-            "track": self.track, "length_m": float(self.target.length), "samples": self.samples,
+            "track": self.track,
+            "length_m": float(self.target.length),
+            "samples": self.samples,
             "windows": self.windows,
             "line_std_m": {"median": float(np.median(std)), "p90": float(np.percentile(std, 90))},
             "qss_lap_time_s": float(self.qss_lap_time_s),
             "envelope_fraction": float(self.envelope_fraction),
-            "matches": [{k: m[k] for k in ("s_start_m", "s_end_m", "source_track", "source_s_m", "mirrored")}
-                        for m in self.matches],
+            "matches": [
+                {k: m[k] for k in ("s_start_m", "s_end_m", "source_track", "source_s_m", "mirrored")}
+                for m in self.matches
+            ],
         }
 
     # ------------------------------------------------------------------------------- files
@@ -130,12 +151,27 @@ class Generalization:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
         try:
             self.target.save(tmp / TARGET_FILE)
-            np.savez_compressed(tmp / LINES_FILE, x=self.lines_x, y=self.lines_y, line_std_m=self.line_std_m,
-                                mean_n=self.mean_n, kappa=self.line_kappa, step=self.line_step, s=self.line_s)
-            meta = {"format": FORMAT, "version": FORMAT_VERSION, "track": self.track, "driver": self.driver,
-                    "envelope_fraction": self.envelope_fraction, "qss_lap_time_s": self.qss_lap_time_s,
-                    "windows": self.windows, "matches": self.matches,
-                    "time_s": self.time_s if np.isfinite(self.time_s) else None}
+            np.savez_compressed(
+                tmp / LINES_FILE,
+                x=self.lines_x,
+                y=self.lines_y,
+                line_std_m=self.line_std_m,
+                mean_n=self.mean_n,
+                kappa=self.line_kappa,
+                step=self.line_step,
+                s=self.line_s,
+            )
+            meta = {
+                "format": FORMAT,
+                "version": FORMAT_VERSION,
+                "track": self.track,
+                "driver": self.driver,
+                "envelope_fraction": self.envelope_fraction,
+                "qss_lap_time_s": self.qss_lap_time_s,
+                "windows": self.windows,
+                "matches": self.matches,
+                "time_s": self.time_s if np.isfinite(self.time_s) else None,
+            }
             (tmp / META_FILE).write_text(dumps_json(meta, indent=2) + "\n", encoding="utf-8")
             if path.exists():
                 if not (path / META_FILE).is_file():
@@ -167,11 +203,23 @@ class Generalization:
         try:
             with np.load(path / LINES_FILE, allow_pickle=False) as z:
                 arrays = {k: np.asarray(z[k], dtype=float) for k in z.files}
-            return cls(meta["track"], target, list(meta["matches"]), arrays["line_std_m"],
-                       float(meta["envelope_fraction"]), float(meta["qss_lap_time_s"]), int(meta["windows"]),
-                       arrays["x"], arrays["y"], arrays["kappa"], arrays["step"], arrays["s"], arrays["mean_n"],
-                       str(meta["driver"]),
-                       float("nan") if meta.get("time_s") is None else float(meta["time_s"]))
+            return cls(
+                meta["track"],
+                target,
+                list(meta["matches"]),
+                arrays["line_std_m"],
+                float(meta["envelope_fraction"]),
+                float(meta["qss_lap_time_s"]),
+                int(meta["windows"]),
+                arrays["x"],
+                arrays["y"],
+                arrays["kappa"],
+                arrays["step"],
+                arrays["s"],
+                arrays["mean_n"],
+                str(meta["driver"]),
+                float("nan") if meta.get("time_s") is None else float(meta["time_s"]),
+            )
         except (OSError, KeyError, ValueError) as exc:
             raise ModelError(f"{path}: generalization is incomplete ({exc!r}); generalize again") from exc
 
@@ -182,13 +230,22 @@ def _need(params: VehicleParams | None) -> VehicleParams:
     return params
 
 
-def _fit_target(circuit: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray, kappa: FloatArray,
-                step: FloatArray, s_line: FloatArray, envelope: Envelope, driver: str
-                ) -> tuple[TargetTrajectory, FloatArray]:
+def _fit_target(
+    circuit: Circuit,
+    s_grid: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    kappa: FloatArray,
+    step: FloatArray,
+    s_line: FloatArray,
+    envelope: Envelope,
+    driver: str,
+) -> tuple[TargetTrajectory, FloatArray]:
     """EstimateSpeed on each line, its speeds put on the circuit's grid, and the target fitted."""
     v, laps = estimate_speed(kappa, step, envelope)
-    lines = TargetLines(np.asarray(s_grid, float), float(circuit.length), x, y,
-                        to_grid(s_line, v, s_grid, circuit.length))
+    lines = TargetLines(
+        np.asarray(s_grid, float), float(circuit.length), x, y, to_grid(s_line, v, s_grid, circuit.length)
+    )
     return TargetTrajectory.fit_lines(lines, circuit, driver=driver, track=circuit.name), laps
 
 
@@ -244,8 +301,9 @@ def generalize_track(
     s_grid = TargetTrajectory.grid(float(circuit.length))
     x, y, _, s_line = lines_on_grid(mean_line, dy, s_grid)
     kappa, step = offset_geometry(mean_line, dy)
-    target, laps = _fit_target(circuit, s_grid, x, y, kappa, step, s_line, reduced_envelope(env, envelope_fraction),
-                               experience.driver)
+    target, laps = _fit_target(
+        circuit, s_grid, x, y, kappa, step, s_line, reduced_envelope(env, envelope_fraction), experience.driver
+    )
     # σ of dy at the band's knots, put on the circuit's grid
     phi = mean_line.design
     std_line = np.sqrt(np.clip(np.einsum("ij,ij->i", phi @ promp.cov, phi), 0.0, None))
@@ -256,9 +314,23 @@ def generalize_track(
         _, _, mean_n, _ = lines_on_grid(mean_line, (mean_line.design @ est.mean_dy)[None], s_grid)
         mean_n = mean_n[0]
     matches = _matches(mean_line, experience, est)
-    return Generalization(circuit.name, target, matches, std, float(envelope_fraction), float(np.median(laps)),
-                          len(est.matches), x, y, kappa, step, s_line, mean_n, experience.driver,
-                          time.perf_counter() - t0)
+    return Generalization(
+        circuit.name,
+        target,
+        matches,
+        std,
+        float(envelope_fraction),
+        float(np.median(laps)),
+        len(est.matches),
+        x,
+        y,
+        kappa,
+        step,
+        s_line,
+        mean_n,
+        experience.driver,
+        time.perf_counter() - t0,
+    )
 
 
 def _matches(mean_line, experience: Experience, est) -> list[dict[str, Any]]:
@@ -272,9 +344,17 @@ def _matches(mean_line, experience: Experience, est) -> list[dict[str, Any]]:
         a = (m.start + lead) % nb
         b = (m.start + lead + est.stride) % nb
         src = experience.tracks[m.source]
-        s0, s1 = mean_line.circuit_s_at(np.array([centres[a] - 0.5 * mean_line.basis.spacing,
-                                                   centres[b] - 0.5 * mean_line.basis.spacing]))
-        out.append({"s_start_m": float(s0), "s_end_m": float(s1), "source_track": src.name,
-                    "source_s_m": float(src.s_circuit[(m.source_start + lead) % src.basis.n_basis]),
-                    "mirrored": bool(m.mirrored), "distance": float(m.distance)})
+        s0, s1 = mean_line.circuit_s_at(
+            np.array([centres[a] - 0.5 * mean_line.basis.spacing, centres[b] - 0.5 * mean_line.basis.spacing])
+        )
+        out.append(
+            {
+                "s_start_m": float(s0),
+                "s_end_m": float(s1),
+                "source_track": src.name,
+                "source_s_m": float(src.s_circuit[(m.source_start + lead) % src.basis.n_basis]),
+                "mirrored": bool(m.mirrored),
+                "distance": float(m.distance),
+            }
+        )
     return out

@@ -45,8 +45,9 @@ def sample_dy(promp: ProMP, mean_line: MeanLine, size: int, *, rng: np.random.Ge
     return promp.sample(size, rng=rng) @ mean_line.design.T
 
 
-def lines_on_grid(mean_line: MeanLine, dy: FloatArray, s_grid: FloatArray
-                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def lines_on_grid(
+    mean_line: MeanLine, dy: FloatArray, s_grid: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Reconstructed lines at the circuit's grid `s_grid`.
 
     Each line is reconstructed at the mean line's grid, projected on the circuit's reference

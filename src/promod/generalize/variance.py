@@ -78,8 +78,14 @@ def _taper(window: int) -> FloatArray:
     return np.sin(np.pi * (np.arange(window) + 0.5) / window)
 
 
-def estimate_variance(mean_line: MeanLine, experience: Experience, *, window_m: float = DEFAULT_WINDOW_M,
-                      stride_m: float = DEFAULT_STRIDE_M, mirror: bool = True) -> VarianceEstimate:
+def estimate_variance(
+    mean_line: MeanLine,
+    experience: Experience,
+    *,
+    window_m: float = DEFAULT_WINDOW_M,
+    stride_m: float = DEFAULT_STRIDE_M,
+    mirror: bool = True,
+) -> VarianceEstimate:
     """EstimateVariance of Algorithm 1.
 
     Windows of `window` basis centres, `stride` apart, slide over the new mean line's fitted
@@ -118,9 +124,11 @@ def estimate_variance(mean_line: MeanLine, experience: Experience, *, window_m: 
     basis = mean_line.basis
     nb = basis.n_basis
     if not np.isclose(basis.spacing, experience.spacing, rtol=0.1):
-        raise ModelError(f"estimate variance on {mean_line.circuit.name!r}: basis spacing {basis.spacing:.1f} m, the "
-                         f"experience's is {experience.spacing:.1f} m; build the mean line with "
-                         f"spacing={experience.spacing}")
+        raise ModelError(
+            f"estimate variance on {mean_line.circuit.name!r}: basis spacing {basis.spacing:.1f} m, the "
+            f"experience's is {experience.spacing:.1f} m; build the mean line with "
+            f"spacing={experience.spacing}"
+        )
     window = int(np.clip(round(window_m / basis.spacing), 2, nb))
     stride = int(np.clip(round(stride_m / basis.spacing), 1, window))
     tau = _taper(window)

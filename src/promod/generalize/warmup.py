@@ -70,8 +70,10 @@ class WarmUpSchedule:
 
     def __post_init__(self) -> None:
         if not (0.0 < self.floor <= self.start <= 1.5 and self.floor <= self.ceiling <= 1.5):
-            raise ConfigError(f"warm-up: need 0 < floor ≤ start ≤ 1.5 and floor ≤ ceiling ≤ 1.5, got floor "
-                              f"{self.floor}, start {self.start}, ceiling {self.ceiling}")
+            raise ConfigError(
+                f"warm-up: need 0 < floor ≤ start ≤ 1.5 and floor ≤ ceiling ≤ 1.5, got floor "
+                f"{self.floor}, start {self.start}, ceiling {self.ceiling}"
+            )
         if not (self.step > 0 and self.back > 0 and self.patience >= 1 and self.max_laps >= 1 and self.min_gain >= 0):
             raise ConfigError("warm-up: step and back must be > 0, patience and max_laps ≥ 1, min_gain ≥ 0")
 
@@ -96,8 +98,11 @@ class WarmUpLap:
     lap_time_s: float
 
     def as_dict(self) -> dict:
-        return {"envelope_fraction": float(self.envelope_fraction), "completed": bool(self.completed),
-                "lap_time_s": float(self.lap_time_s) if math.isfinite(self.lap_time_s) else None}
+        return {
+            "envelope_fraction": float(self.envelope_fraction),
+            "completed": bool(self.completed),
+            "lap_time_s": float(self.lap_time_s) if math.isfinite(self.lap_time_s) else None,
+        }
 
 
 @dataclass(frozen=True)
@@ -147,9 +152,16 @@ def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bo
     return WarmUpResult(laps, float(kept))
 
 
-def warm_up(generalization: Generalization, circuit: Circuit, members: list[Bundle], params: VehicleParams, *,
-            schedule: WarmUpSchedule, rng: np.random.Generator, envelope: Envelope | None = None
-            ) -> tuple[WarmUpResult, Generalization]:
+def warm_up(
+    generalization: Generalization,
+    circuit: Circuit,
+    members: list[Bundle],
+    params: VehicleParams,
+    *,
+    schedule: WarmUpSchedule,
+    rng: np.random.Generator,
+    envelope: Envelope | None = None,
+) -> tuple[WarmUpResult, Generalization]:
     """The warm-up with ProMoD on `circuit`: one flying lap per share, on the generalized lines
     with that share's speeds. Returns the laps and the generalization at the share kept."""
     env = envelope if envelope is not None else vehicle_envelope(params)

@@ -87,38 +87,62 @@ class RaceEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, track: str | Circuit = "halvorsund", *, vehicle: VehicleModel | None = None,
-                 preset: str = "av21", target: TargetTrajectory | TargetLines | None = None, laps: int = 1,
-                 max_time: float | None = None, control_hz: float = 100.0, off_track_margin: float = 1.0,
-                 criteria: FailureCriteria | None = None, preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES,
-                 v_min: float = DEFAULT_V_MIN, render_mode: str | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        track: str | Circuit = "halvorsund",
+        *,
+        vehicle: VehicleModel | None = None,
+        preset: str = "av21",
+        target: TargetTrajectory | TargetLines | None = None,
+        laps: int = 1,
+        max_time: float | None = None,
+        control_hz: float = 100.0,
+        off_track_margin: float = 1.0,
+        criteria: FailureCriteria | None = None,
+        preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES,
+        v_min: float = DEFAULT_V_MIN,
+        render_mode: str | None = None,
+    ) -> None:
         if render_mode is not None:
             raise ConfigError(f"RaceEnv: render_mode {render_mode!r} is not supported; use None")
         self.circuit = track if isinstance(track, Circuit) else load_track(track)
         self.vehicle = vehicle if vehicle is not None else SingleTrack(load_preset(preset))
         length = self.circuit.length
         if isinstance(target, TargetTrajectory | TargetLines) and abs(target.length - length) > 1e-6 * length:
-            raise ConfigError(f"RaceEnv: target of length {target.length:.1f} m does not fit circuit "
-                              f"{self.circuit.name!r} ({self.circuit.length:.1f} m)")  # fmt: skip
+            raise ConfigError(
+                f"RaceEnv: target of length {target.length:.1f} m does not fit circuit "
+                f"{self.circuit.name!r} ({self.circuit.length:.1f} m)"
+            )
         if isinstance(target, TargetLines) and target.batch != 1:
             raise ConfigError(f"RaceEnv: a fixed target must be one line, got a batch of {target.batch}")
         self.target = target if target is not None else baseline_target(self.vehicle, self.circuit)
         if max_time is not None and not max_time > 0:
             raise ConfigError(f"RaceEnv: max_time must be > 0 s, got {max_time}")
         base = criteria or FailureCriteria()
-        criteria = FailureCriteria(base.spin_sideslip, base.spin_min_speed, base.stall_speed, base.stall_time,
-                                   max_lap_time=max_time)  # fmt: skip
+        criteria = FailureCriteria(
+            base.spin_sideslip, base.spin_min_speed, base.stall_speed, base.stall_time, max_lap_time=max_time
+        )
         self.laps = int(laps)
-        self._stepper = Stepper(self.vehicle, self.circuit, batch=1, laps=self.laps, control_hz=control_hz,
-                                off_track_margin=off_track_margin, criteria=criteria)  # fmt: skip
+        self._stepper = Stepper(
+            self.vehicle,
+            self.circuit,
+            batch=1,
+            laps=self.laps,
+            control_hz=control_hz,
+            off_track_margin=off_track_margin,
+            criteria=criteria,
+        )
         self.preview_times, self.v_min = tuple(float(t) for t in preview_times), float(v_min)
         self.feature_names = _feature_names(self.preview_times)
         self.state_fields = tuple(self.vehicle.state_fields)
         #: What each observation column is: the state fields, s and n, then the features.
         self.observation_names: tuple[str, ...] = (*self.state_fields, "s", "n", *self.feature_names)
         lock = float(self.vehicle.max_steer * self.vehicle.steering_ratio)
-        self.action_space = spaces.Box(np.array([-lock, 0.0, 0.0], dtype=np.float32),
-                                       np.array([lock, 1.0, 1.0], dtype=np.float32), dtype=np.float32)  # fmt: skip
+        self.action_space = spaces.Box(
+            np.array([-lock, 0.0, 0.0], dtype=np.float32),
+            np.array([lock, 1.0, 1.0], dtype=np.float32),
+            dtype=np.float32,
+        )
         self.observation_space = spaces.Box(-_BIG, _BIG, shape=(len(self.observation_names),), dtype=np.float32)
         self._lines: TargetLines | None = None
         self._prev = np.zeros((1, 3))
@@ -185,8 +209,11 @@ class RaceEnv(gymnasium.Env):
         obs, failure = self._obs, self._stepper.failures[0]
         times = self._stepper.lap_times[0]
         return {
-            "t": float(obs.t), "s": float(obs.s[0]), "n": float(obs.n[0]), "lap": int(obs.lap[0]),
+            "t": float(obs.t),
+            "s": float(obs.s[0]),
+            "n": float(obs.n[0]),
+            "lap": int(obs.lap[0]),
             "progress": float(obs.progress[0]),
             "failure": None if failure is None else failure.name.lower(),
             "lap_times": [float(t) for t in times if np.isfinite(t)],
-        }  # fmt: skip
+        }

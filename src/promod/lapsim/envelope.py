@@ -17,13 +17,34 @@ from promod._types import FloatArray
 from promod.errors import ConfigError
 from promod.vehicle import VehicleParams, params_to_array
 from promod.vehicle.layout import (
-    G0, P_BRAKE_BIAS, P_BRAKE_TORQUE, P_G, P_INERTIA_F, P_INERTIA_R, P_IZ, P_LF, P_LR, P_MASS,
-    P_MAX_STEER, P_N_GEARS, P_RADIUS, P_REV_LIMIT, P_TRACK_F, P_TRACK_R,
-)  # fmt: skip
+    G0,
+    P_BRAKE_BIAS,
+    P_BRAKE_TORQUE,
+    P_G,
+    P_INERTIA_F,
+    P_INERTIA_R,
+    P_IZ,
+    P_LF,
+    P_LR,
+    P_MASS,
+    P_MAX_STEER,
+    P_N_GEARS,
+    P_RADIUS,
+    P_REV_LIMIT,
+    P_TRACK_F,
+    P_TRACK_R,
+)
 from promod.vehicle.physics import (
-    aero_forces, gear_ratio, initial_gear, rolling_resistance, slip_denominator, tc_factor,
-    tire_forces, wheel_loads, wheel_torque,
-)  # fmt: skip
+    aero_forces,
+    gear_ratio,
+    initial_gear,
+    rolling_resistance,
+    slip_denominator,
+    tc_factor,
+    tire_forces,
+    wheel_loads,
+    wheel_torque,
+)
 
 __all__ = ["Envelope", "envelope_from_vehicle", "vehicle_summary"]
 
@@ -547,8 +568,9 @@ def _combined_table(speeds, fractions, p, lat, acc0, dec0, acc, dec):
             dec[i, j] = _longitudinal_limit(v, an, z, _BRAKE, p, True)
 
 
-def combined_limits(params: VehicleParams, speeds: FloatArray | None = None,
-                    fractions: FloatArray | None = None) -> dict[str, FloatArray]:  # fmt: skip
+def combined_limits(
+    params: VehicleParams, speeds: FloatArray | None = None, fractions: FloatArray | None = None
+) -> dict[str, FloatArray]:
     """The car's combined (ax, ay) limits in quasi-steady state, the points the exponents fit.
 
     For each speed (default FIT_SPEEDS) and lateral fraction f (default FIT_FRACTIONS): the
@@ -564,8 +586,15 @@ def combined_limits(params: VehicleParams, speeds: FloatArray | None = None,
     lat, acc0, dec0 = np.empty(v.size), np.empty(v.size), np.empty(v.size)
     acc, dec = np.empty((v.size, f.size)), np.empty((v.size, f.size))
     _combined_table(v, f, p, lat, acc0, dec0, acc, dec)
-    return {"v": v.copy(), "fraction": f.copy(), "lateral": lat, "accel_straight": acc0,
-            "decel_straight": dec0, "accel": acc, "decel": dec}  # fmt: skip
+    return {
+        "v": v.copy(),
+        "fraction": f.copy(),
+        "lateral": lat,
+        "accel_straight": acc0,
+        "decel_straight": dec0,
+        "accel": acc,
+        "decel": dec,
+    }
 
 
 def _superellipse_exponent(fraction: FloatArray, share: FloatArray) -> float:
@@ -655,8 +684,9 @@ def envelope_from_vehicle(params: VehicleParams, *, v_grid: FloatArray | None = 
         p_brake = _superellipse_exponent(f, lim["decel"] / lim["decel_straight"][:, None])
         if len(_CACHE) >= CACHE_SIZE:
             del _CACHE[next(iter(_CACHE))]  # oldest first
-        _CACHE[key] = Envelope(v=v.copy(), ay_max=np.maximum(ay, AY_FLOOR), ax_max=ax, ax_min=axn,
-                               exponent=p_brake, exponent_accel=p_accel)  # fmt: skip
+        _CACHE[key] = Envelope(
+            v=v.copy(), ay_max=np.maximum(ay, AY_FLOOR), ax_max=ax, ax_min=axn, exponent=p_brake, exponent_accel=p_accel
+        )
     return _CACHE[key]
 
 

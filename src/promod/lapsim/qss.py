@@ -298,11 +298,24 @@ def speed_profile(
     m = kappa.size
     vlat, vf, vb, v = (np.empty(m) for _ in range(4))
     _profile(
-        kappa, float(ds), ev, _grid_hinv(ev), eay, eax, eaxn, float(envelope.exponent),
-        envelope.accel_exponent, cap, bool(closed),
-        np.inf if v_start is None else float(v_start), np.inf if v_end is None else float(v_end),
-        vlat, vf, vb, v,
-    )  # fmt: skip
+        kappa,
+        float(ds),
+        ev,
+        _grid_hinv(ev),
+        eay,
+        eax,
+        eaxn,
+        float(envelope.exponent),
+        envelope.accel_exponent,
+        cap,
+        bool(closed),
+        np.inf if v_start is None else float(v_start),
+        np.inf if v_end is None else float(v_end),
+        vlat,
+        vf,
+        vb,
+        v,
+    )
     return _assemble(kappa, float(ds), v, closed)
 
 

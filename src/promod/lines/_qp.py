@@ -99,9 +99,9 @@ def solve_qp(
         except RuntimeError as err:  # an exactly singular Newton matrix
             raise ModelError(f"{what}: singular Newton system in the QP ({err})") from err
 
-        def direction(r_c: FloatArray, solve=solve, r_d=r_d, r_p=r_p, s=s, z=z) -> tuple[
-            FloatArray, FloatArray, FloatArray
-        ]:
+        def direction(
+            r_c: FloatArray, solve=solve, r_d=r_d, r_p=r_p, s=s, z=z
+        ) -> tuple[FloatArray, FloatArray, FloatArray]:
             """Newton step (Δx, Δs, Δz) for the complementarity residual s∘z - target = r_c."""
             dx = solve(-r_d - gt @ ((r_c + z * r_p) / s))
             ds = g @ dx + r_p

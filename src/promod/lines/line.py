@@ -46,9 +46,7 @@ class DrivingLine:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         n = np.array(self.n, dtype=float)  # a private copy, frozen like the dataclass
         if n.ndim != 1 or not np.all(np.isfinite(n)):
-            raise ConfigError(
-                f"{self.circuit_name}: n must be a finite 1-d array, got shape {n.shape}"
-            )
+            raise ConfigError(f"{self.circuit_name}: n must be a finite 1-d array, got shape {n.shape}")
         n.setflags(write=False)
         object.__setattr__(self, "n", n)
 

@@ -159,12 +159,7 @@ def curvature_terms(
     root = np.sqrt(corr.ds) / speed2**1.25
     rho = root * (d1[0] * d2[1] - d1[1] * d2[0])
     diag = sp.diags_array
-    cross = (
-        diag(d2[1]) @ jac_d1[:m]
-        - diag(d2[0]) @ jac_d1[m:]
-        + diag(d1[0]) @ jac_d2[m:]
-        - diag(d1[1]) @ jac_d2[:m]
-    )
+    cross = diag(d2[1]) @ jac_d1[:m] - diag(d2[0]) @ jac_d1[m:] + diag(d1[0]) @ jac_d2[m:] - diag(d1[1]) @ jac_d2[:m]
     dot = diag(d1[0]) @ jac_d1[:m] + diag(d1[1]) @ jac_d1[m:]
     jac = diag(root) @ cross - diag(2.5 * rho / speed2) @ dot
     js = sp.csr_array(jac @ corr.basis)

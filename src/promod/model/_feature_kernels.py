@@ -13,14 +13,38 @@ from promod.track.frenet import PROJECT_WINDOW
 
 #: Columns of the packed car array (see `promod.model.car_state.CarState`).
 CAR_FIELDS: tuple[str, ...] = (
-    "x", "y", "psi", "vx", "vy", "r", "ax", "ay", "gear", "s", "n",
-    "prev_steer", "prev_throttle", "prev_brake",
-)  # fmt: skip
+    "x",
+    "y",
+    "psi",
+    "vx",
+    "vy",
+    "r",
+    "ax",
+    "ay",
+    "gear",
+    "s",
+    "n",
+    "prev_steer",
+    "prev_throttle",
+    "prev_brake",
+)
 N_CAR = len(CAR_FIELDS)
 (
-    C_X, C_Y, C_PSI, C_VX, C_VY, C_R, C_AX, C_AY, C_GEAR, C_S, C_N,
-    C_PREV_STEER, C_PREV_THROTTLE, C_PREV_BRAKE,
-) = range(N_CAR)  # fmt: skip
+    C_X,
+    C_Y,
+    C_PSI,
+    C_VX,
+    C_VY,
+    C_R,
+    C_AX,
+    C_AY,
+    C_GEAR,
+    C_S,
+    C_N,
+    C_PREV_STEER,
+    C_PREV_THROTTLE,
+    C_PREV_BRAKE,
+) = range(N_CAR)
 
 # Segment rows, one per knot interval, so that evaluating a segment touches one or two cache
 # lines (B lines × 250 kB do not fit a cache; the track's (4, M) coefficient layout would touch
@@ -43,10 +67,10 @@ X_MIN = 1.0  # m, smallest forward reach of the path polynomial
 MAX_REL_HEADING = 1.3  # rad, end heading of the path polynomial clamped to ±this (tan ≈ 3.6)
 
 # 5-point Gauss-Legendre on [0, 1]
-_GL_T = np.array([0.04691007703066800, 0.23076534494715845, 0.5, 0.76923465505284155,
-                  0.95308992296933200])  # fmt: skip
-_GL_W = np.array([0.11846344252809454, 0.23931433524968324, 0.28444444444444444,
-                  0.23931433524968324, 0.11846344252809454])  # fmt: skip
+_GL_T = np.array([0.04691007703066800, 0.23076534494715845, 0.5, 0.76923465505284155, 0.95308992296933200])
+_GL_W = np.array(
+    [0.11846344252809454, 0.23931433524968324, 0.28444444444444444, 0.23931433524968324, 0.11846344252809454]
+)
 
 
 # ------------------------------------------------------------------ building the rows
@@ -294,8 +318,9 @@ def _local_path(car, b, c, sn, rows, t_ds, t_len, preview, v_min, out, col0):
     vy = car[b, C_VY]
     s0 = car[b, C_S]
     n_prev = preview.shape[0]
-    if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(c) and np.isfinite(vx)
-            and np.isfinite(vy) and np.isfinite(s0)):  # fmt: skip
+    if not (
+        np.isfinite(x) and np.isfinite(y) and np.isfinite(c) and np.isfinite(vx) and np.isfinite(vy) and np.isfinite(s0)
+    ):
         for j in range(N_LP_NOW + N_PER_PREVIEW * n_prev):
             out[b, col0 + j] = np.nan
         return
@@ -388,8 +413,19 @@ def _perception(car, b, c, sn, rows, c_ds, c_len, out, col0):
 
 @njit(cache=True)
 def features_batch(
-    car, t_rows, t_ds, t_len, preview, v_min, c_rows, c_ds, c_len, out, lp_col, p_col,
-):  # fmt: skip
+    car,
+    t_rows,
+    t_ds,
+    t_len,
+    preview,
+    v_min,
+    c_rows,
+    c_ds,
+    c_len,
+    out,
+    lp_col,
+    p_col,
+):
     """Features of every car into out (B, F): local path from column lp_col, perception from
     p_col (a negative column skips that part). t_rows: (1, M, 12) shared by all cars, or
     (B, M, 12), car b on line b."""
@@ -399,17 +435,31 @@ def features_batch(
         c = np.cos(psi)
         sn = np.sin(psi)
         if lp_col >= 0:
-            _local_path(car, b, c, sn, t_rows[0] if shared else t_rows[b], t_ds, t_len, preview,
-                        v_min, out, lp_col)  # fmt: skip
+            _local_path(car, b, c, sn, t_rows[0] if shared else t_rows[b], t_ds, t_len, preview, v_min, out, lp_col)
         if p_col >= 0:
             _perception(car, b, c, sn, c_rows, c_ds, c_len, out, p_col)
 
 
 @njit(cache=True)
 def live_batch(
-    state, state_cols, s, n, prev, t_rows, t_ds, t_len, preview, v_min, c_rows, c_ds, c_len,
-    columns, car, f, x,
-):  # fmt: skip
+    state,
+    state_cols,
+    s,
+    n,
+    prev,
+    t_rows,
+    t_ds,
+    t_len,
+    preview,
+    v_min,
+    c_rows,
+    c_ds,
+    c_len,
+    columns,
+    car,
+    f,
+    x,
+):
     """One closed-loop step in one call: pack B cars into car (B, N_CAR), all features into
     f (B, F) by `features_batch`, and f's `columns` into x (B, len(columns)).
 

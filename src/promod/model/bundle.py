@@ -70,9 +70,13 @@ class Bundle:
         """The policy for closed-loop stepping (numpy, batched; float32 as trained, or float64)."""
         c = self.config
         return NumpyPolicy(
-            self.weights, cell=c.cell, hidden=c.hidden, layers=c.layers,
-            steer_scale=c.steer_scale, dtype=dtype,
-        )  # fmt: skip
+            self.weights,
+            cell=c.cell,
+            hidden=c.hidden,
+            layers=c.layers,
+            steer_scale=c.steer_scale,
+            dtype=dtype,
+        )
 
     def torch_module(self) -> RecurrentPolicy:
         """The policy as a torch module (float32, eval mode)."""
@@ -81,9 +85,7 @@ class Bundle:
             module.load_state_dict({k: torch.from_numpy(v) for k, v in self.weights.items()})
         except RuntimeError as exc:
             first = str(exc).strip().splitlines()[-1].strip()
-            raise ModelError(
-                f"{self.path / 'weights.npz'}: does not fit the config: {first}"
-            ) from None
+            raise ModelError(f"{self.path / 'weights.npz'}: does not fit the config: {first}") from None
         return module.eval()
 
 
@@ -175,8 +177,7 @@ def save_bundle(
         "files": list(_FILES),
     }
     texts = {}
-    for name, doc in (("config.json", config_doc), ("curves.json", curves),
-                      ("manifest.json", manifest)):  # fmt: skip
+    for name, doc in (("config.json", config_doc), ("curves.json", curves), ("manifest.json", manifest)):
         try:
             texts[name] = dumps_json(doc, indent=2, sort_keys=True) + "\n"
         except (TypeError, ValueError) as exc:
@@ -198,14 +199,9 @@ def load_bundle(path: str | os.PathLike[str]) -> Bundle:
         raise ModelError(f"{path}: no such bundle directory")
     manifest = _read_json(path / "manifest.json")
     if manifest.get("kind") != BUNDLE_KIND:
-        raise ModelError(f"{path / 'manifest.json'}: not a promod policy bundle "
-                         f"(kind {manifest.get('kind')!r})")  # fmt: skip
+        raise ModelError(f"{path / 'manifest.json'}: not a promod policy bundle (kind {manifest.get('kind')!r})")
     version = manifest.get("format_version")
-    if (
-        not isinstance(version, int)
-        or isinstance(version, bool)
-        or not 1 <= version <= BUNDLE_FORMAT
-    ):
+    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= BUNDLE_FORMAT:
         raise ModelError(
             f"{path / 'manifest.json'}: format_version {version!r} is not supported (this promod "
             f"reads 1 to {BUNDLE_FORMAT}); use a matching promod version"
@@ -232,8 +228,7 @@ def load_bundle(path: str | os.PathLike[str]) -> Bundle:
     except ModelError as exc:
         raise ModelError(f"{path / 'weights.npz'}: {exc}") from None
     if policy.n_features != n_features:
-        raise ModelError(f"{path / 'weights.npz'}: {policy.n_features} inputs, config.json "
-                         f"says {n_features}")  # fmt: skip
+        raise ModelError(f"{path / 'weights.npz'}: {policy.n_features} inputs, config.json says {n_features}")
     return bundle
 
 

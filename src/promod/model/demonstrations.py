@@ -27,8 +27,18 @@ from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
-__all__ = ["TrackDemos", "aim_line", "dataset_circuits", "dataset_track_specs", "demonstrated_target", "fit_target",
-           "input_columns", "lap_sequence", "policy_inputs", "track_demos"]
+__all__ = [
+    "TrackDemos",
+    "aim_line",
+    "dataset_circuits",
+    "dataset_track_specs",
+    "demonstrated_target",
+    "fit_target",
+    "input_columns",
+    "lap_sequence",
+    "policy_inputs",
+    "track_demos",
+]
 
 #: Features the policy does not read by default: the previous actions. With them a network fits
 #: the demonstrations by copying its last command (a_t ≈ a_t−1, the "copycat" shortcut) and
@@ -69,8 +79,10 @@ def dataset_track_specs(dataset: Dataset, tracks: Sequence[str], track_files: Se
     for track in tracks:
         spec = track if track in builtin_names() else specs.get(track)
         if spec is None or (spec != track and not Path(spec).is_file()):
-            raise DataError(f"{dataset.path}: track {track!r} is not built in and no CSV of it is known; "
-                            "pass its file with --track-file")
+            raise DataError(
+                f"{dataset.path}: track {track!r} is not built in and no CSV of it is known; "
+                "pass its file with --track-file"
+            )
         out[track] = spec
     return out
 
@@ -89,7 +101,9 @@ def demonstrated_target(dataset: Dataset, driver: str, circuit: Circuit) -> tupl
     return laps, fit_target(laps, circuit, driver=driver, track=circuit.name)
 
 
-def fit_target(laps: Sequence[LapData], circuit: Circuit, *, driver: str, track: str, spacing: float | None = None) -> TargetTrajectory:
+def fit_target(
+    laps: Sequence[LapData], circuit: Circuit, *, driver: str, track: str, spacing: float | None = None
+) -> TargetTrajectory:
     """The target trajectory of a driver's completed `laps`: fitted on the lines they aimed at
     when every lap recorded its aim (a reference driver), else on the paths driven (a log).
 
@@ -104,7 +118,9 @@ def fit_target(laps: Sequence[LapData], circuit: Circuit, *, driver: str, track:
         s = TargetTrajectory.grid(float(circuit.length))
         aims = [aim_line(lap, circuit, s) for lap in done]
         if all(a is not None for a in aims):
-            lines = TargetLines(s, float(circuit.length), *(np.concatenate([getattr(a, k) for a in aims]) for k in "xyv"))
+            lines = TargetLines(
+                s, float(circuit.length), *(np.concatenate([getattr(a, k) for a in aims]) for k in "xyv")
+            )
             return TargetTrajectory.fit_lines(lines, circuit, driver=driver, track=track, **kw)
     return TargetTrajectory.fit(done, circuit, driver=driver, track=track, **kw)
 
@@ -163,8 +179,13 @@ def lap_sequence(lap: LapData, target_line, circuit: Circuit) -> tuple[np.ndarra
 
 
 def track_demos(
-    dataset: Dataset, driver: str, circuits: Mapping[str, Circuit], *, tracks: Sequence[str] | None = None,
-    spacing: float | None = None, targets: Mapping[str, TargetTrajectory] | None = None,
+    dataset: Dataset,
+    driver: str,
+    circuits: Mapping[str, Circuit],
+    *,
+    tracks: Sequence[str] | None = None,
+    spacing: float | None = None,
+    targets: Mapping[str, TargetTrajectory] | None = None,
 ) -> list[TrackDemos]:
     """Target trajectories and training sequences of `driver` on each of `tracks`.
 

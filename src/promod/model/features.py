@@ -130,9 +130,15 @@ class LiveFeatures:
         As in `compute_features` and `car_state_from_state`.
     """
 
-    def __init__(self, batch: int, columns: np.ndarray, *,
-                 preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES,
-                 v_min: float = DEFAULT_V_MIN, fields: tuple[str, ...] = STATE_FIELDS) -> None:  # fmt: skip
+    def __init__(
+        self,
+        batch: int,
+        columns: np.ndarray,
+        *,
+        preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES,
+        v_min: float = DEFAULT_V_MIN,
+        fields: tuple[str, ...] = STATE_FIELDS,
+    ) -> None:
         missing = [f for f in _REQUIRED_STATE if f not in fields]
         if missing:
             raise ModelError(f"state fields {fields} lack {missing}")
@@ -150,22 +156,46 @@ class LiveFeatures:
         self._target: TargetLines | None = None
         self._circuit: Circuit | None = None
 
-    def __call__(self, state: FloatArray, s: FloatArray, n: FloatArray, prev_actions: FloatArray,
-                 target: TargetLines, circuit: Circuit) -> FloatArray:  # fmt: skip
+    def __call__(
+        self,
+        state: FloatArray,
+        s: FloatArray,
+        n: FloatArray,
+        prev_actions: FloatArray,
+        target: TargetLines,
+        circuit: Circuit,
+    ) -> FloatArray:
         """Features `columns` of B cars, shape (B, K), from the arguments of
         `car_state_from_state` and `compute_features`. The array is a buffer that the next
         call overwrites."""
         if target is not self._target or circuit is not self._circuit:
             self._bind(target, circuit)
         nb = self._car.shape[0]
-        if (state.shape != (nb, self._n_state) or s.shape != (nb,) or n.shape != (nb,)
-                or prev_actions.shape != (nb, 3)):  # fmt: skip
-            raise ModelError(f"LiveFeatures of {nb} cars: state {state.shape}, s {s.shape}, "
-                             f"n {n.shape}, prev_actions {prev_actions.shape}")  # fmt: skip
+        if state.shape != (nb, self._n_state) or s.shape != (nb,) or n.shape != (nb,) or prev_actions.shape != (nb, 3):
+            raise ModelError(
+                f"LiveFeatures of {nb} cars: state {state.shape}, s {s.shape}, "
+                f"n {n.shape}, prev_actions {prev_actions.shape}"
+            )
         geo, crows = self._geo, self._crows
-        K.live_batch(state, self._state_cols, s, n, prev_actions, geo.rows, geo.ds, geo.length,
-                     self._preview, self._v_min, crows.rows, crows.ds, crows.length,
-                     self._columns, self._car, self._f, self._x)  # fmt: skip
+        K.live_batch(
+            state,
+            self._state_cols,
+            s,
+            n,
+            prev_actions,
+            geo.rows,
+            geo.ds,
+            geo.length,
+            self._preview,
+            self._v_min,
+            crows.rows,
+            crows.ds,
+            crows.length,
+            self._columns,
+            self._car,
+            self._f,
+            self._x,
+        )
         return self._x
 
     def _bind(self, target: TargetLines, circuit: Circuit) -> None:

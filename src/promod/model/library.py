@@ -44,6 +44,7 @@ def resolve_model(spec: str | os.PathLike[str] | None) -> Path:
     path = Path(spec)
     if not is_model(path):
         names = ", ".join(m["name"] for m in models) or "none"
-        raise ModelError(f"{path}: not a model bundle (no manifest.json of kind promod.policy, no ensemble.json); "
-                         f"shipped: {names}")
+        raise ModelError(
+            f"{path}: not a model bundle (no manifest.json of kind promod.policy, no ensemble.json); shipped: {names}"
+        )
     return path

@@ -96,9 +96,7 @@ def _build_geometry(target: TargetLines) -> TargetGeometry:
     x, y, v = (np.ascontiguousarray(a, dtype=float) for a in (target.x, target.y, target.v))
     shortest = K.build_target_rows(x, y, v, float(target.ds), rows)
     if not shortest > 0.0:
-        raise ModelError(
-            "target lines: a line has repeated points (no arc length between grid points)"
-        )
+        raise ModelError("target lines: a line has repeated points (no arc length between grid points)")
     rows.setflags(write=False)
     return TargetGeometry(rows, float(target.ds), float(target.length))
 
@@ -107,9 +105,7 @@ def _build_geometry(target: TargetLines) -> TargetGeometry:
 def _preview_array(preview_times: tuple[float, ...]) -> FloatArray:
     p = np.asarray(preview_times, dtype=float)
     if p.ndim != 1 or p.size == 0 or not np.all(np.isfinite(p) & (p > 0.0)):
-        raise ModelError(
-            f"preview_times must be a non-empty sequence of times > 0 s, got {preview_times}"
-        )
+        raise ModelError(f"preview_times must be a non-empty sequence of times > 0 s, got {preview_times}")
     p.setflags(write=False)
     return p
 
@@ -139,17 +135,13 @@ def local_path_names(preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES) -
     return tuple(names)
 
 
-def check_target(
-    car: CarState, target: TargetLines, circuit: Circuit
-) -> tuple[TargetGeometry, CircuitRows]:
+def check_target(car: CarState, target: TargetLines, circuit: Circuit) -> tuple[TargetGeometry, CircuitRows]:
     """Validate that `target` fits the batch of `car` and the circuit; both in kernel form."""
     if not isinstance(target, TargetLines):
         raise ModelError(f"target must be TargetLines, got {type(target).__name__}")
     nb, bt = car.packed.shape[0], target.x.shape[0]
     if bt != 1 and bt != nb:
-        raise ModelError(
-            f"target lines: batch {bt} does not fit {nb} cars; give one line for all or one per car"
-        )
+        raise ModelError(f"target lines: batch {bt} does not fit {nb} cars; give one line for all or one per car")
     crows = circuit_rows(circuit)
     if abs(target.length - crows.length) > _LENGTH_RTOL * crows.length:
         raise ModelError(
@@ -212,11 +204,29 @@ def local_path_features(
     return out
 
 
-def run_features(car: CarState, geo: TargetGeometry, preview: FloatArray, v_min: float,
-                 crows: CircuitRows, out: FloatArray, lp_col: int, p_col: int) -> None:  # fmt: skip
+def run_features(
+    car: CarState,
+    geo: TargetGeometry,
+    preview: FloatArray,
+    v_min: float,
+    crows: CircuitRows,
+    out: FloatArray,
+    lp_col: int,
+    p_col: int,
+) -> None:
     """The one kernel call behind the features, on checked inputs: local path into out[:, lp_col:]
     and, unless p_col < 0, perception into out[:, p_col:]."""
     K.features_batch(
-        car.packed, geo.rows, geo.ds, geo.length, preview, v_min, crows.rows, crows.ds,
-        crows.length, out, lp_col, p_col,
-    )  # fmt: skip
+        car.packed,
+        geo.rows,
+        geo.ds,
+        geo.length,
+        preview,
+        v_min,
+        crows.rows,
+        crows.ds,
+        crows.length,
+        out,
+        lp_col,
+        p_col,
+    )

@@ -85,10 +85,9 @@ def circuit_rows(circuit: Circuit) -> CircuitRows:
     if entry is None:
         rows = np.empty((circuit.n_points, K.N_ROW))
         K.build_circuit_rows(
-            *(np.ascontiguousarray(a, dtype=float)
-              for a in (circuit.cx, circuit.cy, circuit.w_left, circuit.w_right)),
+            *(np.ascontiguousarray(a, dtype=float) for a in (circuit.cx, circuit.cy, circuit.w_left, circuit.w_right)),
             rows,
-        )  # fmt: skip
+        )
         rows.setflags(write=False)
         entry = CircuitRows(rows, float(circuit.ds), float(circuit.length))
         _CACHE[circuit] = entry
@@ -98,6 +97,4 @@ def circuit_rows(circuit: Circuit) -> CircuitRows:
 def run_perception(car: CarState, circuit: Circuit, out: FloatArray, col0: int) -> None:
     """Kernel call of `perception_features` into out[:, col0:col0 + 15]."""
     rows, ds, length = circuit_rows(circuit)
-    K.features_batch(
-        car.packed, _NO_TARGET, 1.0, length, _NO_PREVIEW, 1.0, rows, ds, length, out, -1, col0
-    )
+    K.features_batch(car.packed, _NO_TARGET, 1.0, length, _NO_PREVIEW, 1.0, rows, ds, length, out, -1, col0)

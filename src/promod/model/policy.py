@@ -84,18 +84,23 @@ class PolicyConfig(BaseModel):
     )
     patience: int = Field(10, ge=1, description="epochs without improvement before stopping")
     min_delta: float = Field(0.0, ge=0, description="smallest loss decrease that counts")
-    val_fraction: float = Field(
-        0.1, ge=0, lt=1, description="share of laps held out for validation (split by lap)"
-    )
+    val_fraction: float = Field(0.1, ge=0, lt=1, description="share of laps held out for validation (split by lap)")
     seed: int = Field(0, ge=0, description="seeds the split, initial weights and windows")
-    threads: int = Field(1, ge=1, description="torch CPU threads while training (1: a second thread spins on a busy 2-core machine; 90 epochs took 235 s with 1, 4 took 660 s with 2 under load)")
-    steer_scale: float = Field(STEER_SCALE, gt=0, description="max |δ| the policy outputs [rad]")
-    std_floor: float = Field(
-        1e-6, gt=0, description="features with training std below this are only centred"
+    threads: int = Field(
+        1,
+        ge=1,
+        description=(
+            "torch CPU threads while training (1: a second thread spins on a busy 2-core machine; "
+            "90 epochs took 235 s with 1, 4 took 660 s with 2 under load)"
+        ),
     )
+    steer_scale: float = Field(STEER_SCALE, gt=0, description="max |δ| the policy outputs [rad]")
+    std_floor: float = Field(1e-6, gt=0, description="features with training std below this are only centred")
     loss_weights: LossWeights = Field(default_factory=LossWeights)
     input_noise: float = Field(
-        0.0, ge=0, description="std of white noise added to training inputs, in feature stds: a network "
+        0.0,
+        ge=0,
+        description="std of white noise added to training inputs, in feature stds: a network "
         "that cannot lean on sample-to-sample detail answers the car's fast motions with less gain",
     )
 
@@ -167,17 +172,18 @@ class RecurrentPolicy(torch.nn.Module):
     def from_config(cls, n_features: int, config: PolicyConfig) -> RecurrentPolicy:
         """The untrained module for `config` (weights from torch's current RNG)."""
         return cls(
-            n_features, cell=config.cell, hidden=config.hidden, layers=config.layers,
+            n_features,
+            cell=config.cell,
+            hidden=config.hidden,
+            layers=config.layers,
             steer_scale=config.steer_scale,
-        )  # fmt: skip
+        )
 
     def set_normalization(self, mean: np.ndarray, std: np.ndarray) -> None:
         """Set the feature mean and std, shape (F,) each, std > 0."""
         mean, std = np.asarray(mean, dtype=float), np.asarray(std, dtype=float)
         if mean.shape != (self.n_features,) or std.shape != (self.n_features,):
-            raise ModelError(
-                f"normalization must have shape ({self.n_features},), got {mean.shape}, {std.shape}"
-            )
+            raise ModelError(f"normalization must have shape ({self.n_features},), got {mean.shape}, {std.shape}")
         if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std)) and np.all(std > 0)):
             raise ModelError("normalization: mean must be finite and std finite and > 0")
         dtype = self.feature_mean.dtype
@@ -266,8 +272,7 @@ class NumpyPolicy:
             if cell == "gru":  # rows r, z: −1 (σ) on [x, h]; n: −2 (tanh), b_hn inside r ⊙ (…)
                 w_rz = -np.concatenate([wi[: 2 * H], wh[: 2 * H]], axis=1)
                 b_rz = -(bi[: 2 * H] + bh[: 2 * H])
-                arrays = (w_rz, b_rz, -2.0 * wi[2 * H :], -2.0 * bi[2 * H :],
-                          -2.0 * wh[2 * H :], -2.0 * bh[2 * H :])  # fmt: skip
+                arrays = (w_rz, b_rz, -2.0 * wi[2 * H :], -2.0 * bi[2 * H :], -2.0 * wh[2 * H :], -2.0 * bh[2 * H :])
             else:  # torch's i, f, g, o → i, f, o (σ: −1), g (tanh: −2), on [x, h]
                 order = np.r_[0 : 2 * H, 3 * H : 4 * H, 2 * H : 3 * H]
                 sign = np.r_[np.full(3 * H, -1.0), np.full(H, -2.0)]
@@ -282,15 +287,17 @@ class NumpyPolicy:
         self.reset(1)
 
     @classmethod
-    def from_module(
-        cls, module: RecurrentPolicy, *, dtype: type[np.floating] | np.dtype = np.float32
-    ) -> NumpyPolicy:
+    def from_module(cls, module: RecurrentPolicy, *, dtype: type[np.floating] | np.dtype = np.float32) -> NumpyPolicy:
         """A NumpyPolicy with `module`'s current weights."""
         weights = {k: v.detach().cpu().double().numpy() for k, v in module.state_dict().items()}
         return cls(
-            weights, cell=module.cell, hidden=module.hidden, layers=module.layers,
-            steer_scale=module.steer_scale, dtype=dtype,
-        )  # fmt: skip
+            weights,
+            cell=module.cell,
+            hidden=module.hidden,
+            layers=module.layers,
+            steer_scale=module.steer_scale,
+            dtype=dtype,
+        )
 
     @property
     def batch(self) -> int:
@@ -339,8 +346,7 @@ class NumpyPolicy:
             x = x.astype(self.dtype)
         if x.shape != (self.batch, self.n_features):
             raise ModelError(
-                f"NumpyPolicy.step: features must have shape {(self.batch, self.n_features)}, "
-                f"got {x.shape}"
+                f"NumpyPolicy.step: features must have shape {(self.batch, self.n_features)}, got {x.shape}"
             )
         for k, w in enumerate(self._layers):
             if self.cell == "gru":

@@ -75,9 +75,7 @@ class TargetTrajectory:
         if missing:
             raise ModelError(f"target trajectory: the ProMP lacks variables {missing}")
         if not (self.promp.basis.periodic and np.isclose(self.promp.basis.length, self.length)):
-            raise ModelError(
-                "target trajectory: the ProMP needs a periodic basis over the lap length"
-            )
+            raise ModelError("target trajectory: the ProMP needs a periodic basis over the lap length")
         s.setflags(write=False)
         object.__setattr__(self, "s", s)
         object.__setattr__(self, "length", float(self.length))
@@ -144,13 +142,12 @@ class TargetTrajectory:
                 )
             driver = names[0]
         if not (np.isfinite(ds_grid) and 0 < ds_grid <= length / 8):
-            raise ModelError(
-                f"target trajectory: ds_grid must be in (0, {length / 8:.1f}] m, got {ds_grid}"
-            )
+            raise ModelError(f"target trajectory: ds_grid must be in (0, {length / 8:.1f}] m, got {ds_grid}")
         s = cls.grid(length, ds_grid)
         demos = np.stack([_lap_on_grid(lap, s, length) for lap in done])
-        return cls._fit_grid(demos, s, length, spacing, ridge, shrinkage, floor, driver,
-                             circuit.name if track is None else track)  # fmt: skip
+        return cls._fit_grid(
+            demos, s, length, spacing, ridge, shrinkage, floor, driver, circuit.name if track is None else track
+        )
 
     @classmethod
     def fit_lines(
@@ -176,13 +173,21 @@ class TargetTrajectory:
             raise DataError(f"target trajectory on {circuit.name!r}: needs at least 2 lines, got {lines.batch}")
         if not np.isclose(lines.length, length, rtol=LENGTH_TOL):
             raise ModelError(
-                f"target trajectory: lines of a {lines.length:.1f} m lap on {circuit.name!r} "
-                f"({length:.1f} m)"
+                f"target trajectory: lines of a {lines.length:.1f} m lap on {circuit.name!r} ({length:.1f} m)"
             )
         _, dt = lines.steps()
         demos = np.stack([lines.x, lines.y, dt], axis=2)
-        return cls._fit_grid(demos, lines.s.copy(), length, spacing, ridge, shrinkage, floor, driver,
-                             circuit.name if track is None else track)  # fmt: skip
+        return cls._fit_grid(
+            demos,
+            lines.s.copy(),
+            length,
+            spacing,
+            ridge,
+            shrinkage,
+            floor,
+            driver,
+            circuit.name if track is None else track,
+        )
 
     @staticmethod
     def grid(length: float, ds_grid: float = 2.0) -> FloatArray:
@@ -191,12 +196,20 @@ class TargetTrajectory:
         return np.arange(m) * (length / m)
 
     @classmethod
-    def _fit_grid(cls, demos: FloatArray, s: FloatArray, length: float, spacing: float, ridge: float,
-                  shrinkage: float, floor, driver: str, track: str) -> TargetTrajectory:  # fmt: skip
+    def _fit_grid(
+        cls,
+        demos: FloatArray,
+        s: FloatArray,
+        length: float,
+        spacing: float,
+        ridge: float,
+        shrinkage: float,
+        floor,
+        driver: str,
+        track: str,
+    ) -> TargetTrajectory:
         basis = Basis.with_spacing(length, spacing, periodic=True)
-        promp = ProMP.fit(
-            basis, demos, s=s, variables=VARIABLES, ridge=ridge, shrinkage=shrinkage, floor=floor
-        )
+        promp = ProMP.fit(basis, demos, s=s, variables=VARIABLES, ridge=ridge, shrinkage=shrinkage, floor=floor)
         return cls(promp, s, length, driver, track)
 
     # ----------------------------------------------------------------------------- lines
@@ -236,16 +249,12 @@ class TargetTrajectory:
             raise DataError("target trajectory: reconstruct needs at least one lap")
         bad = [lap.lap for lap in laps if not lap.completed]
         if bad:
-            raise DataError(
-                f"target trajectory: laps {bad} are not completed; reconstruct needs clean laps"
-            )
+            raise DataError(f"target trajectory: laps {bad} are not completed; reconstruct needs clean laps")
         demos = np.stack([_lap_on_grid(lap, self.s, self.length) for lap in laps])
         w = self.promp.weights(demos, self.s)
         return self._lines(self.promp.trajectories(self.s, w))
 
-    def corridor(
-        self, circuit: Circuit, k: float = 2.0
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def corridor(self, circuit: Circuit, k: float = 2.0) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Lateral offset of the mean line and of its ±kσ band on the circuit's reference line.
 
         σ is the standard deviation of the lateral position: the per-point covariance of (x, y)
@@ -332,12 +341,15 @@ class TargetTrajectory:
         path = Path(path)
         b = self.promp.basis
         meta = {
-            "format": FORMAT, "version": FORMAT_VERSION, "length": self.length,
-            "driver": self.driver, "track": self.track, "variables": list(self.promp.variables),
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "length": self.length,
+            "driver": self.driver,
+            "track": self.track,
+            "variables": list(self.promp.variables),
             "ridge": self.promp.ridge,
-            "basis": {"length": b.length, "n_basis": b.n_basis, "width": b.width,
-                      "periodic": b.periodic},
-        }  # fmt: skip
+            "basis": {"length": b.length, "n_basis": b.n_basis, "width": b.width, "periodic": b.periodic},
+        }
         with atomic_file(path, "wb") as fh:
             np.savez(fh, mean=self.promp.mean, cov=self.promp.cov, s=self.s, meta=np.array(dumps_json(meta)))
         return path
@@ -353,9 +365,7 @@ class TargetTrajectory:
         except FileNotFoundError as exc:
             raise ModelError(f"{path}: no such target-trajectory file") from exc
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise ModelError(
-                f"{path}: not a readable target-trajectory file ({exc}); save it again"
-            ) from exc
+            raise ModelError(f"{path}: not a readable target-trajectory file ({exc}); save it again") from exc
         fmt = meta.get("format") if isinstance(meta, dict) else None
         if fmt != FORMAT:
             raise ModelError(f"{path}: not a target-trajectory file (format {fmt!r})")
@@ -366,15 +376,11 @@ class TargetTrajectory:
             )
         try:
             bm = meta["basis"]
-            basis = Basis(
-                float(bm["length"]), int(bm["n_basis"]), float(bm["width"]), bool(bm["periodic"])
-            )
+            basis = Basis(float(bm["length"]), int(bm["n_basis"]), float(bm["width"]), bool(bm["periodic"]))
             promp = ProMP(basis, tuple(meta["variables"]), mean, cov, float(meta["ridge"]))
             return cls(promp, s, float(meta["length"]), meta["driver"], meta["track"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise ModelError(
-                f"{path}: target-trajectory metadata is incomplete ({exc!r}); save it again"
-            ) from exc
+            raise ModelError(f"{path}: target-trajectory metadata is incomplete ({exc!r}); save it again") from exc
 
 
 # --------------------------------------------------------------------------- gridding
@@ -395,9 +401,7 @@ def _lap_on_grid(lap: LapData, grid: FloatArray, length: float) -> FloatArray:
     if ok.sum() < 8:
         raise DataError(f"{where}: fewer than 8 samples with finite s, x and y")
     s, t, x, y = s[ok], t[ok], x[ok], y[ok]
-    if not np.isfinite(lap.track_length) and (
-        s.min() < -LENGTH_TOL * length or s.max() > (1 + LENGTH_TOL) * length
-    ):
+    if not np.isfinite(lap.track_length) and (s.min() < -LENGTH_TOL * length or s.max() > (1 + LENGTH_TOL) * length):
         raise DataError(
             f"{where}: s spans [{s.min():.1f}, {s.max():.1f}] m, outside the circuit's "
             f"[0, {length:.1f}); is it distance travelled or another track?"

@@ -177,9 +177,7 @@ def _check_sequences(sequences: Sequences) -> list[tuple[str, np.ndarray, np.nda
         try:
             lap_id, feats, acts = item
         except (TypeError, ValueError):
-            raise DataError(
-                f"train_policy: sequence {i} is not (lap_id, features, actions)"
-            ) from None
+            raise DataError(f"train_policy: sequence {i} is not (lap_id, features, actions)") from None
         if not isinstance(lap_id, str) or lap_id in seen:
             raise DataError(f"train_policy: lap id {lap_id!r} is not a unique str")
         seen.add(lap_id)
@@ -188,12 +186,9 @@ def _check_sequences(sequences: Sequences) -> list[tuple[str, np.ndarray, np.nda
             raise DataError(f"lap {lap_id}: features must have shape (T, F), got {feats.shape}")
         n_features = feats.shape[1] if n_features is None else n_features
         if feats.shape[1] != n_features:
-            raise DataError(
-                f"lap {lap_id}: {feats.shape[1]} features, other laps have {n_features}"
-            )
+            raise DataError(f"lap {lap_id}: {feats.shape[1]} features, other laps have {n_features}")
         if acts.shape != (feats.shape[0], 3):
-            raise DataError(f"lap {lap_id}: actions must have shape ({feats.shape[0]}, 3), "
-                            f"got {acts.shape}")  # fmt: skip
+            raise DataError(f"lap {lap_id}: actions must have shape ({feats.shape[0]}, 3), got {acts.shape}")
         for name, a in (("features", feats), ("actions", acts)):
             if not np.all(np.isfinite(a)):
                 row = int(np.flatnonzero(~np.all(np.isfinite(a), axis=1))[0])
@@ -214,11 +209,7 @@ def _fingerprint(laps: list[tuple[str, np.ndarray, np.ndarray]]) -> str:
 def _split(ids: list[str], config: PolicyConfig) -> tuple[list[int], list[int]]:
     """Indices of training and validation laps: at least one of each when there are ≥ 2 laps."""
     n = len(ids)
-    n_val = (
-        0
-        if n < 2 or config.val_fraction == 0
-        else min(n - 1, max(1, round(config.val_fraction * n)))
-    )
+    n_val = 0 if n < 2 or config.val_fraction == 0 else min(n - 1, max(1, round(config.val_fraction * n)))
     perm = np.random.default_rng([config.seed, _SPLIT]).permutation(n)
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
@@ -252,9 +243,7 @@ class _Windows:
         if self.config.windows_per_epoch is None:  # cover every sample, random phase per lap
             laps, starts = [], []
             for i, phase in enumerate(rng.integers(0, stride, size=T.size)):
-                s = np.unique(
-                    np.clip(np.arange(phase - stride, room[i] + stride, stride), 0, room[i])
-                )
+                s = np.unique(np.clip(np.arange(phase - stride, room[i] + stride, stride), 0, room[i]))
                 laps.append(np.full(s.size, i))
                 starts.append(s)
             laps, starts = np.concatenate(laps), np.concatenate(starts)
@@ -272,17 +261,13 @@ class _Windows:
         """Features (N, L, F), actions (N, L, 3) and mask (N, L) of the given windows."""
         t = np.arange(self.L)
         within = t[None, :] < (self.lengths[laps] - starts)[:, None]  # short laps: pad, unscored
-        idx = self.offsets[laps, None] + np.minimum(
-            starts[:, None] + t, self.lengths[laps, None] - 1
-        )
+        idx = self.offsets[laps, None] + np.minimum(starts[:, None] + t, self.lengths[laps, None] - 1)
         mask = within & ((starts[:, None] == 0) | (t[None, :] >= self.burn_in))
         idx_t = torch.from_numpy(idx)
         return self.x[idx_t], self.y[idx_t], torch.from_numpy(mask.astype(np.float32))
 
 
-def _evaluate(
-    module: RecurrentPolicy, laps: list[tuple[str, np.ndarray, np.ndarray]], config: PolicyConfig
-) -> float:
+def _evaluate(module: RecurrentPolicy, laps: list[tuple[str, np.ndarray, np.ndarray]], config: PolicyConfig) -> float:
     """Loss over whole laps from a zero state (every sample scored)."""
     total, count = 0.0, 0.0
     with torch.no_grad():
@@ -320,19 +305,21 @@ def _train(
     module.set_normalization(*_normalization([f for _, f, _ in train_laps], config.std_floor))
     opt = torch.optim.Adam(module.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     state = {
-        "epoch": 0, "best_epoch": 0, "best_loss": math.inf, "bad_epochs": 0,
-        "stopped_early": False, "time_s": 0.0,
+        "epoch": 0,
+        "best_epoch": 0,
+        "best_loss": math.inf,
+        "bad_epochs": 0,
+        "stopped_early": False,
+        "time_s": 0.0,
         "curves": {"epoch": [], "train_loss": [], "val_loss": []},
         "best_model": None,
-    }  # fmt: skip
+    }
     if ckpt_path.is_file():
         state = _resume(ckpt_path, module, opt, config, fingerprint, n_features)
     windows = _Windows(train_laps, config)
     curves = state["curves"]
     while (
-        state["epoch"] < config.max_epochs
-        and not state["stopped_early"]
-        and not _out_of_time(state["time_s"], config)
+        state["epoch"] < config.max_epochs and not state["stopped_early"] and not _out_of_time(state["time_s"], config)
     ):
         t0 = time.perf_counter()
         epoch = state["epoch"] + 1
@@ -388,17 +375,18 @@ def _train(
 
 
 def _train_epoch(
-    module: RecurrentPolicy, opt: torch.optim.Optimizer, windows: _Windows, epoch: int,
+    module: RecurrentPolicy,
+    opt: torch.optim.Optimizer,
+    windows: _Windows,
+    epoch: int,
     config: PolicyConfig,
-) -> float:  # fmt: skip
+) -> float:
     module.train()
     laps, starts = windows.draw(epoch)
     noise = torch.Generator().manual_seed(int(np.random.default_rng([config.seed, _NOISE, epoch]).integers(2**62)))
     total, count = 0.0, 0.0
     for a in range(0, laps.size, config.batch_size):
-        x, y, mask = windows.batch(
-            laps[a : a + config.batch_size], starts[a : a + config.batch_size]
-        )
+        x, y, mask = windows.batch(laps[a : a + config.batch_size], starts[a : a + config.batch_size])
         if config.input_noise > 0.0:
             x = x + config.input_noise * module.feature_std.to(x.dtype) * torch.randn(x.shape, generator=noise)
         pred, _ = module(x)
@@ -422,9 +410,15 @@ def _comparable(config: PolicyConfig) -> dict[str, Any]:
 
 
 def _save_checkpoint(
-    path: Path, module: RecurrentPolicy, opt: torch.optim.Optimizer, state: dict[str, Any],
-    config: PolicyConfig, fingerprint: str, n_features: int, ids: list[str],
-) -> None:  # fmt: skip
+    path: Path,
+    module: RecurrentPolicy,
+    opt: torch.optim.Optimizer,
+    state: dict[str, Any],
+    config: PolicyConfig,
+    fingerprint: str,
+    n_features: int,
+    ids: list[str],
+) -> None:
     payload = {
         "format": _CHECKPOINT_FORMAT,
         "config": config.model_dump(mode="json"),
@@ -441,15 +435,17 @@ def _save_checkpoint(
 
 
 def _resume(
-    path: Path, module: RecurrentPolicy, opt: torch.optim.Optimizer, config: PolicyConfig,
-    fingerprint: str, n_features: int,
-) -> dict[str, Any]:  # fmt: skip
+    path: Path,
+    module: RecurrentPolicy,
+    opt: torch.optim.Optimizer,
+    config: PolicyConfig,
+    fingerprint: str,
+    n_features: int,
+) -> dict[str, Any]:
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for a corrupt file
-        raise ModelError(
-            f"{path}: unreadable checkpoint ({exc}); delete it to start over"
-        ) from None
+        raise ModelError(f"{path}: unreadable checkpoint ({exc}); delete it to start over") from None
     if not isinstance(ck, dict) or ck.get("format") != _CHECKPOINT_FORMAT:
         raise ModelError(f"{path}: not a promod training checkpoint (format {_CHECKPOINT_FORMAT})")
     old = {k: v for k, v in ck["config"].items() if k not in _RESUMABLE}
@@ -462,13 +458,10 @@ def _resume(
             f"now); use another out_dir or delete the checkpoint"
         )
     if ck["fingerprint"] != fingerprint or ck["n_features"] != n_features:
-        raise ModelError(
-            f"{path}: written for other training data; use another out_dir or delete the checkpoint"
-        )
+        raise ModelError(f"{path}: written for other training data; use another out_dir or delete the checkpoint")
     module.load_state_dict(ck["model"])
     opt.load_state_dict(ck["optimizer"])
-    keys = ("epoch", "best_epoch", "best_loss", "bad_epochs", "stopped_early", "time_s",
-            "curves", "best_model")  # fmt: skip
+    keys = ("epoch", "best_epoch", "best_loss", "bad_epochs", "stopped_early", "time_s", "curves", "best_model")
     state = {k: ck[k] for k in keys}
     if state["stopped_early"] is False and state["bad_epochs"] >= config.patience:
         state["stopped_early"] = state["epoch"] < config.max_epochs  # patience lowered on resume

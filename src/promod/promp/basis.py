@@ -49,10 +49,7 @@ class Basis:
         if not (math.isfinite(self.length) and self.length > 0):
             raise ModelError(f"Basis: length must be finite and > 0 m, got {self.length}")
         if int(self.n_basis) != self.n_basis or self.n_basis < (4 if self.periodic else 2):
-            raise ModelError(
-                f"Basis: n_basis must be an integer ≥ {4 if self.periodic else 2}, "
-                f"got {self.n_basis}"
-            )
+            raise ModelError(f"Basis: n_basis must be an integer ≥ {4 if self.periodic else 2}, got {self.n_basis}")
         object.__setattr__(self, "n_basis", int(self.n_basis))
         if self.width is None:
             object.__setattr__(self, "width", self.spacing)
@@ -63,9 +60,13 @@ class Basis:
 
     @classmethod
     def with_spacing(
-        cls, length: float, spacing: float = 30.0, *, width: float | None = None,
+        cls,
+        length: float,
+        spacing: float = 30.0,
+        *,
+        width: float | None = None,
         periodic: bool = True,
-    ) -> Basis:  # fmt: skip
+    ) -> Basis:
         """A basis with centres about `spacing` metres apart (rounded to a whole count).
 
         Parameters

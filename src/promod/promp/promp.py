@@ -28,9 +28,7 @@ FLOOR_ABS = 1e-10  # … or, without any spread (N = 1), this share of 1 + its m
 PSD_TOL = 1e-9  # eigenvalues above -PSD_TOL·max|λ| count as round-off of a PSD matrix
 
 
-def ridge_weights(
-    basis: Basis, demos: FloatArray, s: FloatArray, *, ridge: float = 1e-6
-) -> FloatArray:
+def ridge_weights(basis: Basis, demos: FloatArray, s: FloatArray, *, ridge: float = 1e-6) -> FloatArray:
     """Ridge-regression weights of each demonstration (Eq. (3)).
 
     w_i = (ΨᵀΨ + εI)⁻¹ Ψᵀ τ_i. Ψ is block-diagonal with equal blocks Φ, so this is one Cholesky
@@ -55,8 +53,7 @@ def ridge_weights(
     s = np.atleast_1d(np.asarray(s, dtype=float))
     if demos.ndim != 3 or demos.shape[1] != s.shape[0] or s.ndim != 1:
         raise ModelError(
-            f"ridge weights: demos must have shape (N, n_s, n_vars) with n_s = len(s) = "
-            f"{s.shape[0]}, got {demos.shape}"
+            f"ridge weights: demos must have shape (N, n_s, n_vars) with n_s = len(s) = {s.shape[0]}, got {demos.shape}"
         )
     if demos.shape[0] < 1:
         raise ModelError("ridge weights: no demonstrations")
@@ -204,9 +201,7 @@ class ProMP:
         if demos.ndim == 2:
             demos = demos[None]
         if demos.ndim != 3 or demos.shape[2] != self.n_vars:
-            raise ModelError(
-                f"ProMP.weights: demos must have shape (N, n_s, {self.n_vars}), got {demos.shape}"
-            )
+            raise ModelError(f"ProMP.weights: demos must have shape (N, n_s, {self.n_vars}), got {demos.shape}")
         return ridge_weights(self.basis, demos, s, ridge=self.ridge)
 
     # ----------------------------------------------------------------------------- shape
@@ -253,9 +248,7 @@ class ProMP:
         if w.ndim == 1:
             w = w[None]
         if w.ndim != 2 or w.shape[1] != self.dim:
-            raise ModelError(
-                f"ProMP.trajectories: weights must have shape (size, {self.dim}), got {w.shape}"
-            )
+            raise ModelError(f"ProMP.trajectories: weights must have shape (size, {self.dim}), got {w.shape}")
         phi = self.basis.at(s)
         wv = w.reshape(w.shape[0], self.n_vars, self.basis.n_basis)
         return np.einsum("ij,bvj->biv", phi, wv)  # Eq. (6)
@@ -312,17 +305,13 @@ class ProMP:
         line per car and lap would otherwise factor a ~800×800 matrix at every start line."""
         return _sqrt_psd(self.cov, "ProMP.sample")
 
-    def sample_trajectories(
-        self, s: FloatArray, size: int, *, rng: np.random.Generator
-    ) -> FloatArray:
+    def sample_trajectories(self, s: FloatArray, size: int, *, rng: np.random.Generator) -> FloatArray:
         """Sampled trajectories Ψ_s w*, shape (size, n_s, n_vars) (Eq. (6))."""
         return self.trajectories(s, self.sample(size, rng=rng))
 
     # ----------------------------------------------------------------------------- conditioning
 
-    def observation_matrix(
-        self, s: FloatArray | float, variables: str | Sequence[str] | None = None
-    ) -> FloatArray:
+    def observation_matrix(self, s: FloatArray | float, variables: str | Sequence[str] | None = None) -> FloatArray:
         """Ψ_{s'}ᵀ: maps weights to the selected variables at the points s'.
 
         Rows are point-major: (point 0, variable 0), (point 0, variable 1), …, (point 1, …).
@@ -390,8 +379,7 @@ class ProMP:
         y = np.asarray(y, dtype=float)
         if y.size != m * q or y.ndim > 2 or (y.ndim == 2 and y.shape != (m, q)):
             raise ModelError(
-                f"ProMP.condition: y must have shape ({q},) or ({m}, {q}) for {m} points × {q} "
-                f"variables, got {y.shape}"
+                f"ProMP.condition: y must have shape ({q},) or ({m}, {q}) for {m} points × {q} variables, got {y.shape}"
             )
         y = y.reshape(m * q)
         if not np.all(np.isfinite(y)):
@@ -428,9 +416,7 @@ class ProMP:
 # --------------------------------------------------------------------------- helpers
 
 
-def _floor(
-    floor: float | Sequence[float] | None, sample: FloatArray, w: FloatArray, nv: int, nb: int
-) -> FloatArray:
+def _floor(floor: float | Sequence[float] | None, sample: FloatArray, w: FloatArray, nv: int, nb: int) -> FloatArray:
     """Per-variable variance floor, shape (nv,)."""
     if floor is not None:
         f = np.broadcast_to(np.asarray(floor, dtype=float), (nv,)).copy()

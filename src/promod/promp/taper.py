@@ -64,10 +64,7 @@ def taper_function(d: FloatArray, bandwidth: float, kind: str = "wendland") -> F
         z = d / (0.5 * bandwidth)
         inner = -0.25 * z**5 + 0.5 * z**4 + 0.625 * z**3 - 5.0 / 3.0 * z**2 + 1.0
         zs = np.where(z > 0, z, 1.0)
-        outer = (
-            z**5 / 12.0 - 0.5 * z**4 + 0.625 * z**3 + 5.0 / 3.0 * z**2 - 5.0 * z + 4.0
-            - 2.0 / (3.0 * zs)
-        )  # fmt: skip
+        outer = z**5 / 12.0 - 0.5 * z**4 + 0.625 * z**3 + 5.0 / 3.0 * z**2 - 5.0 * z + 4.0 - 2.0 / (3.0 * zs)
         return np.where(z <= 1.0, inner, np.where(z < 2.0, outer, 0.0))
     if kind == "gaussian":
         return np.exp(-(d**2) / (2.0 * bandwidth**2))

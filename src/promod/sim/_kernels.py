@@ -22,8 +22,7 @@ K_X, K_Y, K_YAW, K_VX, K_VY, K_R, K_AX, K_AY, K_GEAR = range(9)
 # entries of the criteria vector
 C_MARGIN, C_BETA, C_SPIN_V, C_STALL_V, C_STALL_T, C_MAX_LAP = range(6)
 # trace rows, in promod.sim.results.TRACE_FIELDS order
-(T_T, T_S, T_N, T_X, T_Y, T_PSI, T_VX, T_VY, T_R, T_AX, T_AY,
- T_STEER, T_THROTTLE, T_BRAKE, T_GEAR, T_BETA) = range(16)  # fmt: skip
+(T_T, T_S, T_N, T_X, T_Y, T_PSI, T_VX, T_VY, T_R, T_AX, T_AY, T_STEER, T_THROTTLE, T_BRAKE, T_GEAR, T_BETA) = range(16)
 N_TRACE = 16
 # failure codes, as promod.sim.results.Failure
 OFF_TRACK, SPIN, STALL, NUMERICAL, TIMEOUT = 1, 2, 3, 4, 5
@@ -62,9 +61,28 @@ def record(k, t, state, inputs, idx, fcar, active, trace):
 
 @njit(cache=True)
 def update(
-    k, t_next, dt, state, new_state, inputs, idx, cx, cy, ds, length, w_left, w_right, crit,
-    n_laps, fcar, icar, active, lap_end_t, lap_first, trace,
-):  # fmt: skip
+    k,
+    t_next,
+    dt,
+    state,
+    new_state,
+    inputs,
+    idx,
+    cx,
+    cy,
+    ds,
+    length,
+    w_left,
+    w_right,
+    crit,
+    n_laps,
+    fcar,
+    icar,
+    active,
+    lap_end_t,
+    lap_first,
+    trace,
+):
     """Record sample k, accept the states at t_next = t_k + dt, track, count laps, detect failures.
 
     Returns the number of cars still driving. A car that fails or finishes its last lap is made
@@ -93,9 +111,7 @@ def update(
         vy = state[b, idx[K_VY]]
         yaw = state[b, idx[K_YAW]]
         s_old = fcar[F_S, b]
-        s_new, n_new = project_point(
-            cx, cy, ds, length, state[b, idx[K_X]], state[b, idx[K_Y]], s_old + vx * dt
-        )
+        s_new, n_new = project_point(cx, cy, ds, length, state[b, idx[K_X]], state[b, idx[K_Y]], s_old + vx * dt)
         d = s_new - s_old
         d = (d + 0.5 * length) % length - 0.5 * length
         prog_old = fcar[F_PROG, b]

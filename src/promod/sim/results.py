@@ -38,9 +38,23 @@ class Failure(enum.IntEnum):
 
 #: Trace arrays in the order the simulator records them.
 TRACE_FIELDS: tuple[str, ...] = (
-    "t", "s", "n", "x", "y", "psi", "vx", "vy", "r", "ax", "ay",
-    "steer", "throttle", "brake", "gear", "sideslip",
-)  # fmt: skip
+    "t",
+    "s",
+    "n",
+    "x",
+    "y",
+    "psi",
+    "vx",
+    "vy",
+    "r",
+    "ax",
+    "ay",
+    "steer",
+    "throttle",
+    "brake",
+    "gear",
+    "sideslip",
+)
 
 
 @dataclass(frozen=True, eq=False)

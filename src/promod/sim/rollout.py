@@ -71,9 +71,7 @@ def start_pose(circuit: Circuit, line_n: FloatArray | None) -> tuple[float, floa
         return float(x), float(y), float(psi), 0.0
     line_n = np.asarray(line_n, dtype=float)
     if line_n.shape != circuit.s.shape:
-        raise ConfigError(
-            f"driver line_n has shape {line_n.shape}, circuit {circuit.name} has {circuit.s.shape}"
-        )
+        raise ConfigError(f"driver line_n has shape {line_n.shape}, circuit {circuit.name} has {circuit.s.shape}")
     m = circuit.n_points
     s3 = np.array([circuit.length - circuit.ds, 0.0, circuit.ds])
     n3 = line_n[[m - 1, 0, 1]]
@@ -96,9 +94,7 @@ def _substeps(model: VehicleModel, control_hz: float) -> int:
     ratio = 1.0 / (control_hz * float(model.dt))
     n_sub = int(round(ratio))
     if n_sub < 1 or abs(ratio - n_sub) > 1e-6 * ratio:
-        raise ConfigError(
-            f"control period 1/{control_hz} s is not a whole number of model steps dt={model.dt} s"
-        )
+        raise ConfigError(f"control period 1/{control_hz} s is not a whole number of model steps dt={model.dt} s")
     return n_sub
 
 
@@ -179,14 +175,30 @@ def simulate_laps(
     fcar[K.F_FAIL_S] = np.nan
     icar = np.zeros((K.N_ICAR, batch), dtype=np.int64)
     active = np.ones(batch, dtype=bool)
-    K.project_many(circuit.cx, circuit.cy, circuit.ds, circuit.length,
-                   state[:, idx[0]].copy(), state[:, idx[1]].copy(), np.zeros(batch),
-                   fcar[K.F_S], fcar[K.F_N])  # fmt: skip
+    K.project_many(
+        circuit.cx,
+        circuit.cy,
+        circuit.ds,
+        circuit.length,
+        state[:, idx[0]].copy(),
+        state[:, idx[1]].copy(),
+        np.zeros(batch),
+        fcar[K.F_S],
+        fcar[K.F_N],
+    )
     fcar[K.F_PROG] = (fcar[K.F_S] + 0.5 * circuit.length) % circuit.length - 0.5 * circuit.length
     lap_end_t = np.full((batch, laps), np.nan)
     lap_first = np.zeros((batch, laps + 1), dtype=np.int64)
-    crit = np.array([off_track_margin, criteria.spin_sideslip, criteria.spin_min_speed,
-                     criteria.stall_speed, criteria.stall_time, max_lap])  # fmt: skip
+    crit = np.array(
+        [
+            off_track_margin,
+            criteria.spin_sideslip,
+            criteria.spin_min_speed,
+            criteria.stall_speed,
+            criteria.stall_time,
+            max_lap,
+        ]
+    )
     w_left = np.ascontiguousarray(circuit.w_left, dtype=float)
     w_right = np.ascontiguousarray(circuit.w_right, dtype=float)
     cx, cy, ds_knot, length = circuit.cx, circuit.cy, circuit.ds, circuit.length
@@ -224,9 +236,29 @@ def simulate_laps(
             grown = np.empty((K.N_TRACE, batch, capacity))
             grown[:, :, :k] = trace[:, :, :k]
             trace = grown
-        n_active = K.update(k, t + dt, dt, state, new_state, u, idx, cx, cy, ds_knot, length,
-                            w_left, w_right, crit, laps, fcar, icar, active, lap_end_t, lap_first,
-                            trace)  # fmt: skip
+        n_active = K.update(
+            k,
+            t + dt,
+            dt,
+            state,
+            new_state,
+            u,
+            idx,
+            cx,
+            cy,
+            ds_knot,
+            length,
+            w_left,
+            w_right,
+            crit,
+            laps,
+            fcar,
+            icar,
+            active,
+            lap_end_t,
+            lap_first,
+            trace,
+        )
         if n_active == 0:
             break
         if progress is not None and k % report_every == 0:
@@ -251,15 +283,28 @@ def _collect(trace, fcar, icar, lap_end_t, lap_first, laps, *, control_hz) -> Si
         for j in range(laps):
             if j < reached:
                 lo, hi = lap_first[b, j], lap_first[b, j + 1]
-                results.append(LapResult(True, float(lap_end_t[b, j] - lap_start[j]), None,
-                                         float("nan"), _trace(trace, b, lo, hi, lap_start[j])))  # fmt: skip
+                results.append(
+                    LapResult(
+                        True,
+                        float(lap_end_t[b, j] - lap_start[j]),
+                        None,
+                        float("nan"),
+                        _trace(trace, b, lo, hi, lap_start[j]),
+                    )
+                )
             elif j == reached and fail:
                 lo, hi = lap_first[b, j], last + 1
-                results.append(LapResult(False, float("nan"), Failure(fail),
-                                         float(fcar[K.F_FAIL_S, b]), _trace(trace, b, lo, hi, lap_start[j])))  # fmt: skip
+                results.append(
+                    LapResult(
+                        False,
+                        float("nan"),
+                        Failure(fail),
+                        float(fcar[K.F_FAIL_S, b]),
+                        _trace(trace, b, lo, hi, lap_start[j]),
+                    )
+                )
             else:
-                results.append(LapResult(False, float("nan"), Failure.NOT_STARTED, float("nan"),
-                                         Trace.empty()))  # fmt: skip
+                results.append(LapResult(False, float("nan"), Failure.NOT_STARTED, float("nan"), Trace.empty()))
         cars.append(tuple(results))
     return SimResult(laps=tuple(cars), control_hz=control_hz)
 

@@ -38,9 +38,17 @@ class Stepper:
         Spin, stall, timeout; `max_lap_time` None means 600 s here (there is no driver profile).
     """
 
-    def __init__(self, model: VehicleModel, circuit: Circuit, *, batch: int = 1, laps: int = 1,
-                 control_hz: float = 100.0, off_track_margin: float = 1.0,
-                 criteria: FailureCriteria | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: VehicleModel,
+        circuit: Circuit,
+        *,
+        batch: int = 1,
+        laps: int = 1,
+        control_hz: float = 100.0,
+        off_track_margin: float = 1.0,
+        criteria: FailureCriteria | None = None,
+    ) -> None:
         if batch < 1 or laps < 1:
             raise ConfigError(f"batch and laps must be ≥ 1, got batch={batch}, laps={laps}")
         if not (np.isfinite(off_track_margin) and off_track_margin >= 0.0):
@@ -51,8 +59,16 @@ class Stepper:
         self._n_sub = _substeps(model, control_hz)
         self.dt = self._n_sub * float(model.dt)
         max_lap = 600.0 if criteria.max_lap_time is None else criteria.max_lap_time
-        self._crit = np.array([off_track_margin, criteria.spin_sideslip, criteria.spin_min_speed,
-                               criteria.stall_speed, criteria.stall_time, max_lap])  # fmt: skip
+        self._crit = np.array(
+            [
+                off_track_margin,
+                criteria.spin_sideslip,
+                criteria.spin_min_speed,
+                criteria.stall_speed,
+                criteria.stall_time,
+                max_lap,
+            ]
+        )
         self._w_left = np.ascontiguousarray(circuit.w_left, dtype=float)
         self._w_right = np.ascontiguousarray(circuit.w_right, dtype=float)
         self._trace = np.empty((K.N_TRACE, batch, 1))  # one sample, overwritten every step
@@ -85,17 +101,45 @@ class Stepper:
         u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=np.float64), (self.batch, 3)))
         c = self.circuit
         self.model.advance_into(self.state, u, self._n_sub, self._new)
-        K.update(0, self.t + self.dt, self.dt, self.state, self._new, u, self._idx, c.cx, c.cy, c.ds, c.length,
-                 self._w_left, self._w_right, self._crit, self.laps, self._fcar, self._icar, self._active,
-                 self._lap_end_t, self._lap_first, self._trace)  # fmt: skip
+        K.update(
+            0,
+            self.t + self.dt,
+            self.dt,
+            self.state,
+            self._new,
+            u,
+            self._idx,
+            c.cx,
+            c.cy,
+            c.ds,
+            c.length,
+            self._w_left,
+            self._w_right,
+            self._crit,
+            self.laps,
+            self._fcar,
+            self._icar,
+            self._active,
+            self._lap_end_t,
+            self._lap_first,
+            self._trace,
+        )
         self.t += self.dt
         return self.observation()
 
     def observation(self) -> Observation:
         """The current observation (copies: valid after the next step)."""
         f = self._fcar
-        return Observation(self.state.copy(), f[K.F_S].copy(), f[K.F_N].copy(), self.t, self.circuit,
-                           self._icar[K.I_LAP].copy(), f[K.F_PROG].copy(), self._active.copy())  # fmt: skip
+        return Observation(
+            self.state.copy(),
+            f[K.F_S].copy(),
+            f[K.F_N].copy(),
+            self.t,
+            self.circuit,
+            self._icar[K.I_LAP].copy(),
+            f[K.F_PROG].copy(),
+            self._active.copy(),
+        )
 
     @property
     def failures(self) -> list[Failure | None]:

@@ -41,10 +41,17 @@ RESULTS_FILE = "results.parquet"
 PARTS_DIR = "parts"
 FORMAT, FORMAT_VERSION = "promod.sweep", 1
 
-_PART_SCHEMA = pa.schema([
-    ("setup", pa.string()), ("parameters", pa.string()), ("lap", pa.int32()), ("completed", pa.bool_()),
-    ("lap_time_s", pa.float64()), ("failure", pa.string()), ("corner_min_speed_mps", pa.list_(pa.float64())),
-])  # fmt: skip
+_PART_SCHEMA = pa.schema(
+    [
+        ("setup", pa.string()),
+        ("parameters", pa.string()),
+        ("lap", pa.int32()),
+        ("completed", pa.bool_()),
+        ("lap_time_s", pa.float64()),
+        ("failure", pa.string()),
+        ("corner_min_speed_mps", pa.list_(pa.float64())),
+    ]
+)
 
 
 def _digest(path: Path) -> str:
@@ -59,9 +66,18 @@ def _digest(path: Path) -> str:
     return h.hexdigest()[:16]
 
 
-def sweep_tasks(setups: SweepSetups, *, model: str | None, track: str, laps: int, adapt: int = 0, seed: int = 0,
-                demos: str | os.PathLike[str] | None = None, target: str | os.PathLike[str] | None = None,
-                samples: int = 32) -> list[SetupTask]:  # fmt: skip
+def sweep_tasks(
+    setups: SweepSetups,
+    *,
+    model: str | None,
+    track: str,
+    laps: int,
+    adapt: int = 0,
+    seed: int = 0,
+    demos: str | os.PathLike[str] | None = None,
+    target: str | os.PathLike[str] | None = None,
+    samples: int = 32,
+) -> list[SetupTask]:
     """The tasks of a sweep, in the file's order (the model resolved to its path).
 
     The target comes from `target` (a stored one), else `demos`, else track generalization.
@@ -80,8 +96,10 @@ def sweep_tasks(setups: SweepSetups, *, model: str | None, track: str, laps: int
     digest = "" if source is None else _digest(source)
     demo = None if demos is None else str(source)
     stored = None if target is None else str(source)
-    return [SetupTask(i, s, path, track, laps, adapt, seed, demo, samples, stored, digest)
-            for i, s in enumerate(setups.setups)]  # fmt: skip
+    return [
+        SetupTask(i, s, path, track, laps, adapt, seed, demo, samples, stored, digest)
+        for i, s in enumerate(setups.setups)
+    ]
 
 
 def _part_path(out: Path, task: SetupTask) -> Path:
@@ -91,9 +109,10 @@ def _part_path(out: Path, task: SetupTask) -> Path:
 def _write_part(out: Path, task: SetupTask, res: dict[str, Any]) -> None:
     rows = res["rows"]
     n = len(rows["lap"])
-    table = pa.table({"setup": [task.setup.name] * n,
-                      "parameters": [json.dumps(task.setup.parameters, sort_keys=True)] * n, **rows},
-                     schema=_PART_SCHEMA)  # fmt: skip
+    table = pa.table(
+        {"setup": [task.setup.name] * n, "parameters": [json.dumps(task.setup.parameters, sort_keys=True)] * n, **rows},
+        schema=_PART_SCHEMA,
+    )
     meta = {"key": task.key, "wall_s": res["wall_s"], "drive_s": res["drive_s"]}
     table = table.replace_schema_metadata({b"promod.sweep": json.dumps(meta).encode()})
     with atomic_file(_part_path(out, task), "wb") as fh:
@@ -120,9 +139,11 @@ def _environment(values: dict[str, str]):
                 os.environ[k] = v
 
 
-_BLAS_THREAD_CALLS = (("openblas_set_num_threads", "openblas_get_num_threads"),
-                      ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-                      ("openblas_set_num_threads64_", "openblas_get_num_threads64_"))  # fmt: skip
+_BLAS_THREAD_CALLS = (
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+)
 
 
 def _blas_calls() -> list[tuple[Any, Any]]:
@@ -173,8 +194,10 @@ def _ray_results(tasks: list[SetupTask], address: str, workers: int | None):
         try:
             ray.init(address=address, log_to_driver=False, logging_level="ERROR")
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise ConfigError(f"--address {address}: cannot connect to a Ray cluster ({exc}); start one with "
-                              "`ray start --head` or check the address") from None  # fmt: skip
+            raise ConfigError(
+                f"--address {address}: cannot connect to a Ray cluster ({exc}); start one with "
+                "`ray start --head` or check the address"
+            ) from None
     try:
         remote = ray.remote(num_cpus=1, max_retries=1, runtime_env={"env_vars": ONE_THREAD})(run_setup)
         pending = {}
@@ -206,8 +229,10 @@ def _pool_results(tasks: list[SetupTask], workers: int | None):
     # circuit loaded across the setups it runs.
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     context = multiprocessing.get_context(method)
-    with _environment(ONE_THREAD), ProcessPoolExecutor(max_workers=n, mp_context=context,
-                                                       initializer=_worker_init) as pool:  # fmt: skip
+    with (
+        _environment(ONE_THREAD),
+        ProcessPoolExecutor(max_workers=n, mp_context=context, initializer=_worker_init) as pool,
+    ):
         futures = {pool.submit(run_setup, t): t for t in tasks}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
@@ -220,9 +245,16 @@ def _serial_results(tasks: list[SetupTask]):
         yield t, res
 
 
-def run_sweep(tasks: list[SetupTask], out: str | os.PathLike[str], *, swept: tuple[str, ...] = (),
-              address: str | None = None, workers: int | None = None, plots: bool = True,
-              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:  # fmt: skip
+def run_sweep(
+    tasks: list[SetupTask],
+    out: str | os.PathLike[str],
+    *,
+    swept: tuple[str, ...] = (),
+    address: str | None = None,
+    workers: int | None = None,
+    plots: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
     """Run the setups not yet done, join every part into results.parquet, draw the plots.
 
     Parameters
@@ -272,30 +304,45 @@ def run_sweep(tasks: list[SetupTask], out: str | os.PathLike[str], *, swept: tup
     circuit = load_track(tasks[0].track) if tasks else None
     first = tasks[0] if tasks else None
     manifest = {
-        "format": FORMAT, "version": FORMAT_VERSION,
-        "model": None if first is None else first.model, "track": None if first is None else first.track,
-        "laps": None if first is None else first.laps, "adapt": None if first is None else first.adapt,
-        "seed": None if first is None else first.seed, "demos": None if first is None else first.demos,
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "model": None if first is None else first.model,
+        "track": None if first is None else first.track,
+        "laps": None if first is None else first.laps,
+        "adapt": None if first is None else first.adapt,
+        "seed": None if first is None else first.seed,
+        "demos": None if first is None else first.demos,
         "target": None if first is None else first.target,
-        "setups": [{"name": t.setup.name, "base": t.setup.base, "parameters": t.setup.parameters, "key": t.key}
-                   for t in tasks],
+        "setups": [
+            {"name": t.setup.name, "base": t.setup.base, "parameters": t.setup.parameters, "key": t.key} for t in tasks
+        ],
         "swept": list(swept),
         "corners_s_m": [] if circuit is None else corners_of(circuit).tolist(),
-    }  # fmt: skip
+    }
     write_json(out / "manifest.json", manifest)
     drawn = []
     if plots and len(table):
         from promod.sweep.plots import plot_ranking, plot_sensitivity
 
-        drawn = [str(plot_sensitivity(table, swept, out / "sensitivity.png")),
-                 str(plot_ranking(table, out / "ranking.png"))]  # fmt: skip
+        drawn = [
+            str(plot_sensitivity(table, swept, out / "sensitivity.png")),
+            str(plot_ranking(table, out / "ranking.png")),
+        ]
     laps_driven = sum(t.laps for t in todo)
     return {
-        "setups": len(tasks), "run": len(todo), "skipped": len(tasks) - len(todo), "laps_driven": laps_driven,
-        "wall_s": wall, "laps_per_s": laps_driven / wall if todo and wall > 0 else None, "engine": engine,
-        "workers": workers, "out": str(out), "results": str(out / RESULTS_FILE), "plots": drawn,
+        "setups": len(tasks),
+        "run": len(todo),
+        "skipped": len(tasks) - len(todo),
+        "laps_driven": laps_driven,
+        "wall_s": wall,
+        "laps_per_s": laps_driven / wall if todo and wall > 0 else None,
+        "engine": engine,
+        "workers": workers,
+        "out": str(out),
+        "results": str(out / RESULTS_FILE),
+        "plots": drawn,
         "ranking": ranking(table),
-    }  # fmt: skip
+    }
 
 
 def _join(out: Path, tasks: list[SetupTask], swept: tuple[str, ...]) -> pa.Table:
@@ -327,8 +374,14 @@ def ranking(table: pa.Table) -> list[dict[str, Any]]:
         mine = times[[n == name for n in names]]
         done = mine[np.isfinite(mine)]
         q = np.percentile(done, [25, 50, 75]) if done.size else [np.nan] * 3
-        out.append({"setup": name, "laps": int(mine.size), "completed": int(done.size),
-                    "median_lap_time_s": None if not done.size else float(q[1]),
-                    "iqr_s": None if not done.size else float(q[2] - q[0]),
-                    "best_lap_time_s": None if not done.size else float(done.min())})  # fmt: skip
+        out.append(
+            {
+                "setup": name,
+                "laps": int(mine.size),
+                "completed": int(done.size),
+                "median_lap_time_s": None if not done.size else float(q[1]),
+                "iqr_s": None if not done.size else float(q[2] - q[0]),
+                "best_lap_time_s": None if not done.size else float(done.min()),
+            }
+        )
     return sorted(out, key=lambda r: (r["median_lap_time_s"] is None, r["median_lap_time_s"] or 0.0))

@@ -72,14 +72,22 @@ def plot_sensitivity(table: pa.Table, swept: tuple[str, ...], path: str | os.Pat
                     ax.annotate(f"{done.size}/{n}", (xv, med), textcoords="offset points", xytext=(6, 4), fontsize=7)
             else:
                 ax.plot([xv], [np.nan])
-                ax.annotate("no lap", (xv, 0.5), xycoords=("data", "axes fraction"), ha="center", color="C3",
-                            fontsize=8)  # fmt: skip
+                ax.annotate(
+                    "no lap", (xv, 0.5), xycoords=("data", "axes fraction"), ha="center", color="C3", fontsize=8
+                )
         if name is not None:
             for group, pts in series.items():
                 pts.sort()
                 label = ", ".join(f"{o}={v:g}" for o, v in zip(others, group, strict=True) if v is not None)
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color=colours[group], lw=1.0, alpha=0.7,
-                        label=label or None)  # fmt: skip
+                ax.plot(
+                    [p[0] for p in pts],
+                    [p[1] for p in pts],
+                    "-",
+                    color=colours[group],
+                    lw=1.0,
+                    alpha=0.7,
+                    label=label or None,
+                )
             if others and len(series) > 1:
                 ax.legend(fontsize=7, loc="best")
         ax.set_xlabel(name or "setup")
@@ -103,11 +111,23 @@ def plot_ranking(table: pa.Table, path: str | os.PathLike[str]) -> Path:
             q1, med, q3 = np.percentile(done, [25, 50, 75])
             ax.hlines(y, done.min(), done.max(), color="0.6", lw=0.8)
             ax.errorbar(med, y, xerr=[[med - q1], [q3 - med]], fmt="o", color="C0", capsize=4, ms=5)
-            ax.annotate(f"{med:.2f} s ({done.size}/{n})", (med, y), textcoords="offset points", xytext=(0, 6),
-                        fontsize=7, ha="center")  # fmt: skip
+            ax.annotate(
+                f"{med:.2f} s ({done.size}/{n})",
+                (med, y),
+                textcoords="offset points",
+                xytext=(0, 6),
+                fontsize=7,
+                ha="center",
+            )
         else:
-            ax.annotate(f"no completed lap (0/{n})", (0.02, y), xycoords=("axes fraction", "data"), color="C3",
-                        fontsize=8, va="center")  # fmt: skip
+            ax.annotate(
+                f"no completed lap (0/{n})",
+                (0.02, y),
+                xycoords=("axes fraction", "data"),
+                color="C3",
+                fontsize=8,
+                va="center",
+            )
     ax.set_yticks(range(len(rows)), [r[0] for r in reversed(rows)], fontsize=8)
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("lap time [s]")

@@ -158,8 +158,10 @@ def _stored_target(path: str, track: str) -> TargetTrajectory:
         target = load_target(p)
     circuit = _circuit(track)
     if abs(target.length - circuit.length) > 1e-6 * circuit.length:
-        raise ModelError(f"{path}: a target of {target.length:.1f} m does not fit {circuit.name!r} "
-                         f"({circuit.length:.1f} m); give the target of --track")  # fmt: skip
+        raise ModelError(
+            f"{path}: a target of {target.length:.1f} m does not fit {circuit.name!r} "
+            f"({circuit.length:.1f} m); give the target of --track"
+        )
     return target
 
 
@@ -175,8 +177,14 @@ def _target(task: SetupTask, params: VehicleParams, members) -> TargetTrajectory
     from promod.generalize import generalize_track
 
     experience = _experience(task.model)
-    gen = generalize_track(circuit, experience, params, samples=task.samples, rng=np.random.default_rng(task.seed),
-                           envelope_fraction=experience.envelope_ceiling())  # fmt: skip
+    gen = generalize_track(
+        circuit,
+        experience,
+        params,
+        samples=task.samples,
+        rng=np.random.default_rng(task.seed),
+        envelope_fraction=experience.envelope_ceiling(),
+    )
     return gen.target
 
 
@@ -186,8 +194,7 @@ def _adapted(task: SetupTask, target: TargetTrajectory, params: VehicleParams, m
     except ImportError:  # pragma: no cover - the package ships with promod.adapt
         raise ConfigError("--adapt needs feature adaptation (promod.adapt), which this installation lacks") from None
     state = start_state(target)
-    adapt(state, members, _circuit(task.track), params, iterations=task.adapt,
-          rng=np.random.default_rng(task.seed + 1))  # fmt: skip
+    adapt(state, members, _circuit(task.track), params, iterations=task.adapt, rng=np.random.default_rng(task.seed + 1))
     return state.best if state.best is not None else state.target
 
 
@@ -209,8 +216,9 @@ def run_setup(task: SetupTask) -> dict[str, Any]:
         target = _adapted(task, target, params, members)
     driver = ProModDriver(members, target, circuit)
     t1 = time.perf_counter()
-    result: SimResult = simulate_laps(SingleTrack(params), driver, circuit, batch=1, laps=task.laps,
-                                      rng=np.random.default_rng(task.seed))  # fmt: skip
+    result: SimResult = simulate_laps(
+        SingleTrack(params), driver, circuit, batch=1, laps=task.laps, rng=np.random.default_rng(task.seed)
+    )
     corners = corners_of(circuit)
     laps = result[0]
     rows = {

@@ -76,8 +76,10 @@ def setup_params(spec: SetupSpec) -> VehicleParams:
             continue
         section, _, field = key.partition(".")
         if not field or not isinstance(data.get(section), dict) or field not in data[section]:
-            raise ConfigError(f"setup {spec.name!r}: unknown parameter {key!r}; use a Setup field "
-                              f"({', '.join(sorted(_SETUP_FIELDS))}) or a preset path like 'aero.cda'")  # fmt: skip
+            raise ConfigError(
+                f"setup {spec.name!r}: unknown parameter {key!r}; use a Setup field "
+                f"({', '.join(sorted(_SETUP_FIELDS))}) or a preset path like 'aero.cda'"
+            )
         data[section][field] = value
     try:
         params = VehicleParams.model_validate(data)

@@ -47,14 +47,24 @@ def bench_target(directory: Path, track: str = TRACK) -> Path:
     gen = np.random.default_rng(5)
     shift = gen.normal(0.0, 0.3, (6, 1))
     _, _, psi = circuit.to_cartesian(fixed.s, np.zeros_like(fixed.s))
-    lines = TargetLines(fixed.s, fixed.length, fixed.x - shift * np.sin(psi), fixed.y + shift * np.cos(psi),
-                        0.93 * fixed.v * (1.0 + 0.01 * gen.normal(size=(6, 1))))  # fmt: skip
+    lines = TargetLines(
+        fixed.s,
+        fixed.length,
+        fixed.x - shift * np.sin(psi),
+        fixed.y + shift * np.cos(psi),
+        0.93 * fixed.v * (1.0 + 0.01 * gen.normal(size=(6, 1))),
+    )
     return TargetTrajectory.fit_lines(lines, circuit, driver="bench").save(Path(directory) / "target.npz")
 
 
 def _tasks(target: Path, setups: int, laps: int, seed: int) -> list[SetupTask]:
-    grid = SweepSetups(tuple(SetupSpec(f"downforce_scale={d:g}", "av21", {"downforce_scale": float(d)})
-                             for d in np.linspace(0.8, 1.2, setups)), ("downforce_scale",))  # fmt: skip
+    grid = SweepSetups(
+        tuple(
+            SetupSpec(f"downforce_scale={d:g}", "av21", {"downforce_scale": float(d)})
+            for d in np.linspace(0.8, 1.2, setups)
+        ),
+        ("downforce_scale",),
+    )
     return sweep_tasks(grid, model=None, track=TRACK, laps=laps, target=target, seed=seed)
 
 
@@ -81,16 +91,29 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
     env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token), RAY_USAGE_STATS_ENABLED="0")
     address = f"127.0.0.1:{_free_port()}"
     temp_dir = f"/tmp/promod-ray-{secrets.token_hex(3)}"
-    cmd = [ray_bin, "start", "--head", "--block", f"--port={address.split(':')[1]}", f"--num-cpus={num_cpus}",
-           "--include-dashboard=false", "--node-ip-address=127.0.0.1", "--disable-usage-stats",
-           f"--temp-dir={temp_dir}"]  # fmt: skip
+    cmd = [
+        ray_bin,
+        "start",
+        "--head",
+        "--block",
+        f"--port={address.split(':')[1]}",
+        f"--num-cpus={num_cpus}",
+        "--include-dashboard=false",
+        "--node-ip-address=127.0.0.1",
+        "--disable-usage-stats",
+        f"--temp-dir={temp_dir}",
+    ]
     old = os.environ.get("RAY_AUTH_TOKEN_PATH")
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + timeout
-        while subprocess.run([ray_bin, "status", "--address", address], env=env, capture_output=True,
-                             timeout=60, check=False).returncode != 0:  # fmt: skip
+        while (
+            subprocess.run(
+                [ray_bin, "status", "--address", address], env=env, capture_output=True, timeout=60, check=False
+            ).returncode
+            != 0
+        ):
             if proc.poll() is not None or time.monotonic() > deadline:
                 raise ModelError(f"ray start --head did not come up on {address}; see `ray start --head` on its own")
             time.sleep(2.0)
@@ -112,8 +135,9 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
             os.environ["RAY_AUTH_TOKEN_PATH"] = old
 
 
-def sweep_throughput(*, workers: Sequence[int] = (1, 2), address: str | None = None, setups: int = 4,
-                     laps: int = 2, seed: int = 0) -> dict[str, Any]:  # fmt: skip
+def sweep_throughput(
+    *, workers: Sequence[int] = (1, 2), address: str | None = None, setups: int = 4, laps: int = 2, seed: int = 0
+) -> dict[str, Any]:
     """Laps per second of one sweep at each worker count, and the speed-up from the first to the last.
 
     With `address`, on that Ray cluster (tasks in flight = workers), else on the local pool.
@@ -139,7 +163,12 @@ def sweep_throughput(*, workers: Sequence[int] = (1, 2), address: str | None = N
             if ray is not None:
                 ray.shutdown()
         first, last = str(workers[0]), str(workers[-1])
-        return {"engine": "ray" if address else "pool", "setups": setups, "laps_per_setup": laps,
-                "laps_per_s": rates, "speedup": rates[last] / rates[first]}  # fmt: skip
+        return {
+            "engine": "ray" if address else "pool",
+            "setups": setups,
+            "laps_per_setup": laps,
+            "laps_per_s": rates,
+            "speedup": rates[last] / rates[first],
+        }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

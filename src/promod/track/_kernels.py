@@ -152,9 +152,7 @@ def _on_track(w_left, w_right, margin, ds, length, s, n):
 
 
 @njit(cache=True)
-def project_path(
-    cx, cy, ds, length, w_left, w_right, margin, px, py, s0, start, base_window, out_s, out_n
-):  # fmt: skip
+def project_path(cx, cy, ds, length, w_left, w_right, margin, px, py, s0, start, base_window, out_s, out_n):
     """Project an ordered path of points (P,), each near its predecessor's s.
 
     A point with `start[k]` begins a new stretch: Newton from s0[k] (its nearest knot, say),

@@ -315,8 +315,20 @@ def from_centerline(
         n_pts,
     )
     if sparse:
-        _check_line_follows(name, given, lines, cx, cy, knot_ds, length, u_nodes, s_nodes,
-                            xn[:-1], yn[:-1], max(LINE_TOLERANCE, 2.0 * smoothing))  # fmt: skip
+        _check_line_follows(
+            name,
+            given,
+            lines,
+            cx,
+            cy,
+            knot_ds,
+            length,
+            u_nodes,
+            s_nodes,
+            xn[:-1],
+            yn[:-1],
+            max(LINE_TOLERANCE, 2.0 * smoothing),
+        )
     s_knots = s_nodes[:-1]
     wr = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 0] + n_pts, length), MIN_WIDTH)
     wl = np.maximum(_periodic_interp(s_knots, s_pts, w[:, 1] - n_pts, length), MIN_WIDTH)
@@ -362,8 +374,9 @@ def _check_line_follows(
     u = chord_parameter(pts)[:-1]
     s_guess = np.interp(u, u_nodes, s_nodes)
     s_p, n_p = np.empty(u.size), np.empty(u.size)
-    _kernels.project_batch(cx, cy, ds, length, np.ascontiguousarray(pts[:, 0]),
-                           np.ascontiguousarray(pts[:, 1]), s_guess, s_p, n_p)  # fmt: skip
+    _kernels.project_batch(
+        cx, cy, ds, length, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), s_guess, s_p, n_p
+    )
     away, nearest = cKDTree(pts).query(np.column_stack([x, y]))
     d_poly, d_line = float(np.max(np.abs(n_p))), float(np.max(away))
     if max(d_poly, d_line) <= tolerance:
@@ -528,9 +541,14 @@ def figure_eight_circuit(radius: float = 60.0, width: float = 12.0, *, ds: float
         return (1 - f) * np.array(p0) + f * np.array(p1)
 
     q = np.pi / 4
-    pts = np.vstack([
-        arc(d, 0.0, 3 * q), line((d / 2, d / 2), (-d / 2, -d / 2)),
-        arc(-d, -q, -7 * q), line((-d / 2, d / 2), (d / 2, -d / 2)), arc(d, -3 * q, 0.0),
-    ])  # fmt: skip
+    pts = np.vstack(
+        [
+            arc(d, 0.0, 3 * q),
+            line((d / 2, d / 2), (-d / 2, -d / 2)),
+            arc(-d, -q, -7 * q),
+            line((-d / 2, d / 2), (d / 2, -d / 2)),
+            arc(d, -3 * q, 0.0),
+        ]
+    )
     half = np.full(pts.shape[0], width / 2)
     return from_centerline("figure-eight", pts[:, 0], pts[:, 1], half, half, ds=ds, smoothing=0.0)

@@ -100,14 +100,12 @@ def to_frenet(
     step = np.hypot(np.diff(px), np.diff(py))
     start = np.concatenate([[True], ~(step <= PATH_MAX_STEP)])  # NaN steps start a path too
     _resolve_branches(circuit, pts, dist, s0, start, step)
-    _kernels.project_path(*args, *_widths(circuit), PATH_OFF_TRACK, px, py, s0, start,
-                          PATH_WINDOW, out_s, out_n)  # fmt: skip
+    _kernels.project_path(*args, *_widths(circuit), PATH_OFF_TRACK, px, py, s0, start, PATH_WINDOW, out_s, out_n)
     return out_s.reshape(shape), out_n.reshape(shape)
 
 
 def _widths(circuit: Circuit) -> tuple[FloatArray, FloatArray]:
-    return (np.ascontiguousarray(circuit.w_left, dtype=float),
-            np.ascontiguousarray(circuit.w_right, dtype=float))  # fmt: skip
+    return (np.ascontiguousarray(circuit.w_left, dtype=float), np.ascontiguousarray(circuit.w_right, dtype=float))
 
 
 def _wrap(ds: FloatArray, length: float) -> FloatArray:
@@ -154,8 +152,18 @@ def _resolve_branches(
         cost = []
         for option in options:
             o_s, o_n = np.empty(end - a), np.empty(end - a)
-            _kernels.project_path(*args, *_widths(circuit), PATH_OFF_TRACK, sub_x, sub_y,
-                                  np.full(end - a, option), flags, PATH_WINDOW, o_s, o_n)  # fmt: skip
+            _kernels.project_path(
+                *args,
+                *_widths(circuit),
+                PATH_OFF_TRACK,
+                sub_x,
+                sub_y,
+                np.full(end - a, option),
+                flags,
+                PATH_WINDOW,
+                o_s,
+                o_n,
+            )
             wl, wr = circuit.widths(o_s[0])
             on_track = -(wr + PATH_OFF_TRACK) <= o_n[0] <= wl + PATH_OFF_TRACK
             cost.append(float(np.mean(np.abs(o_n))) if on_track else np.inf)

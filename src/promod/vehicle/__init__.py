@@ -5,14 +5,30 @@ Drivers and the simulator see a car only through that protocol, so any model tha
 
 from promod.vehicle.checks import check_vehicle_model
 from promod.vehicle.layout import (
-    BRAKE, INPUT_FIELDS, N_INPUT, N_STATE, PARAM_FIELDS, STATE_FIELDS, STEER, THROTTLE,
+    BRAKE,
+    INPUT_FIELDS,
+    N_INPUT,
+    N_STATE,
+    PARAM_FIELDS,
+    STATE_FIELDS,
+    STEER,
+    THROTTLE,
     params_to_array,
-)  # fmt: skip
+)
 from promod.vehicle.model import SingleTrack
 from promod.vehicle.params import (
-    AeroParams, BrakeParams, ChassisParams, PowertrainParams, Setup, SteeringParams, TireParams,
-    TractionControlParams, VehicleParams, load_preset, preset_names,
-)  # fmt: skip
+    AeroParams,
+    BrakeParams,
+    ChassisParams,
+    PowertrainParams,
+    Setup,
+    SteeringParams,
+    TireParams,
+    TractionControlParams,
+    VehicleParams,
+    load_preset,
+    preset_names,
+)
 from promod.vehicle.protocol import VehicleModel
 
 __all__ = [

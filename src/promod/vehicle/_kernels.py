@@ -10,16 +10,56 @@ import numpy as np
 from numba import njit, prange
 
 from promod.vehicle.layout import (
-    AX, AY, BRAKE, ENGINE_SPEED, GEAR, OMEGA_FL, OMEGA_FR, OMEGA_RL, OMEGA_RR, P_BRAKE_BIAS,
-    P_BRAKE_TORQUE, P_INERTIA_F, P_INERTIA_R, P_IZ, P_LAUNCH_SPEED, P_LF, P_LR, P_MASS,
-    P_MAX_STEER, P_N_GEARS, P_RADIUS, P_SHIFT_DOWN, P_SHIFT_HOLD, P_SHIFT_TIME, P_SHIFT_UP,
-    P_STEERING_RATIO, P_TRACK_F, P_TRACK_R, SHIFT_TIMER, STEER, STEER_ANGLE, TC_FACTOR,
-    THROTTLE, VX, VY, YAW, R, X, Y,
-)  # fmt: skip
+    AX,
+    AY,
+    BRAKE,
+    ENGINE_SPEED,
+    GEAR,
+    OMEGA_FL,
+    OMEGA_FR,
+    OMEGA_RL,
+    OMEGA_RR,
+    P_BRAKE_BIAS,
+    P_BRAKE_TORQUE,
+    P_INERTIA_F,
+    P_INERTIA_R,
+    P_IZ,
+    P_LAUNCH_SPEED,
+    P_LF,
+    P_LR,
+    P_MASS,
+    P_MAX_STEER,
+    P_N_GEARS,
+    P_RADIUS,
+    P_SHIFT_DOWN,
+    P_SHIFT_HOLD,
+    P_SHIFT_TIME,
+    P_SHIFT_UP,
+    P_STEERING_RATIO,
+    P_TRACK_F,
+    P_TRACK_R,
+    SHIFT_TIMER,
+    STEER,
+    STEER_ANGLE,
+    TC_FACTOR,
+    THROTTLE,
+    VX,
+    VY,
+    YAW,
+    R,
+    X,
+    Y,
+)
 from promod.vehicle.physics import (
-    aero_forces, gear_ratio, rolling_resistance, slip_denominator, tc_factor, tire_forces,
-    wheel_loads, wheel_torque,
-)  # fmt: skip
+    aero_forces,
+    gear_ratio,
+    rolling_resistance,
+    slip_denominator,
+    tc_factor,
+    tire_forces,
+    wheel_loads,
+    wheel_torque,
+)
 
 SHIFT_TIMER_CAP = 10.0
 
@@ -174,9 +214,7 @@ def _advance_one(state, inputs, p, dt, n_substeps, out, b):
         bx_fr = fx_fr * cd - fy_fr * sd
         by_fr = fx_fr * sd + fy_fr * cd
         drag, _, _ = aero_forces(vx, p)
-        fx_tot = bx_fl + bx_fr + fx_rl + fx_rr - drag - rolling_resistance(
-            vx, fz_fl + fz_fr + fz_rl + fz_rr, p
-        )
+        fx_tot = bx_fl + bx_fr + fx_rl + fx_rr - drag - rolling_resistance(vx, fz_fl + fz_fr + fz_rl + fz_rr, p)
         fy_tot = by_fl + by_fr + fy_rl + fy_rr
         mz = lf * (by_fl + by_fr) - lr * (fy_rl + fy_rr)
         mz += hf * (bx_fr - bx_fl) + hr * (fx_rr - fx_rl)

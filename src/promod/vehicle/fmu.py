@@ -147,8 +147,10 @@ class FmuVehicle:
             raise ModelError(f"{self.path}: not a readable FMU ({exc})") from None
         self.fmi_version = int(str(md.fmiVersion).split(".")[0])
         if self.fmi_version not in (2, 3) or md.coSimulation is None:
-            raise ModelError(f"{self.path}: needs an FMI 2 or 3 co-simulation FMU, got FMI {md.fmiVersion} "
-                             f"{'co-simulation' if md.coSimulation else 'model exchange only'}")  # fmt: skip
+            raise ModelError(
+                f"{self.path}: needs an FMI 2 or 3 co-simulation FMU, got FMI {md.fmiVersion} "
+                f"{'co-simulation' if md.coSimulation else 'model exchange only'}"
+            )
         self._md = md
         variables = {v.name: v for v in md.modelVariables}
         self._where = f"{self.path.name} with mapping {where}"
@@ -158,8 +160,10 @@ class FmuVehicle:
             if var is None:
                 raise ConfigError(f"{self._where}: [{table}] {key} = {name!r}: the FMU has no variable {name!r}")
             if var.causality not in causalities:
-                raise ConfigError(f"{self._where}: [{table}] {key} = {name!r} has causality {var.causality!r}; "
-                                  f"it must be {' or '.join(causalities)}")  # fmt: skip
+                raise ConfigError(
+                    f"{self._where}: [{table}] {key} = {name!r} has causality {var.causality!r}; "
+                    f"it must be {' or '.join(causalities)}"
+                )
             if var.type not in ("Real", "Float64"):
                 raise ConfigError(f"{self._where}: [{table}] {key} = {name!r} is {var.type}; it must be a real")
             return int(var.valueReference)
@@ -212,8 +216,12 @@ class FmuVehicle:
         cls = FMU2Slave if self.fmi_version == 2 else FMU3Slave
         token = self._md.guid if self.fmi_version == 2 else self._md.instantiationToken
         try:
-            fmu = cls(unzipDirectory=self._dir, modelIdentifier=self._md.coSimulation.modelIdentifier,
-                      instanceName=f"car{self._serial}", guid=token)  # fmt: skip
+            fmu = cls(
+                unzipDirectory=self._dir,
+                modelIdentifier=self._md.coSimulation.modelIdentifier,
+                instanceName=f"car{self._serial}",
+                guid=token,
+            )
             fmu.instantiate()
         except Exception as exc:
             raise ModelError(f"{self.path}: the FMU failed to instantiate ({exc})") from None
@@ -272,8 +280,14 @@ class FmuVehicle:
         return out
 
     # -- VehicleModel -----------------------------------------------------------------------
-    def initial_state(self, speed: FloatArray | float, *, x: FloatArray | float = 0.0,
-                      y: FloatArray | float = 0.0, yaw: FloatArray | float = 0.0) -> FloatArray:  # fmt: skip
+    def initial_state(
+        self,
+        speed: FloatArray | float,
+        *,
+        x: FloatArray | float = 0.0,
+        y: FloatArray | float = 0.0,
+        yaw: FloatArray | float = 0.0,
+    ) -> FloatArray:
         """States (B, n_state) of cars at rest pose (x, y, yaw) driving straight at `speed` (B,)."""
         v = np.atleast_1d(np.asarray(speed, dtype=np.float64))
         if v.ndim != 1 or not np.all(np.isfinite(v)) or np.any(v < 0):

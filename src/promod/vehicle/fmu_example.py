@@ -119,13 +119,28 @@ r = "r0"
 def example_source(fmi_version: int = 2) -> str:
     """Python source of the example slave for pythonfmu (FMI 2) or pythonfmu3 (FMI 3)."""
     if fmi_version == 2:
-        names = dict(module="pythonfmu", base="Fmi2Slave", causality="Fmi2Causality",
-                     variability="Fmi2Variability", real="Real", extra="", ok="None", name="PointMassCar")  # fmt: skip
+        names = dict(
+            module="pythonfmu",
+            base="Fmi2Slave",
+            causality="Fmi2Causality",
+            variability="Fmi2Variability",
+            real="Real",
+            extra="",
+            ok="None",
+            name="PointMassCar",
+        )
     elif fmi_version == 3:
-        names = dict(module="pythonfmu3", base="Fmi3Slave", causality="Fmi3Causality",
-                     variability="Fmi3Variability", real="Float64", ok="None", name="PointMassCar3",
-                     extra='self.time = 0.0\n        self.register_variable(Float64("time", '
-                           'causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous))')  # fmt: skip
+        names = dict(
+            module="pythonfmu3",
+            base="Fmi3Slave",
+            causality="Fmi3Causality",
+            variability="Fmi3Variability",
+            real="Float64",
+            ok="None",
+            name="PointMassCar3",
+            extra='self.time = 0.0\n        self.register_variable(Float64("time", '
+            "causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous))",
+        )
     else:
         raise ConfigError(f"example FMU: fmi_version must be 2 or 3, got {fmi_version}")
     return _TEMPLATE.format(**names) + _PHYSICS.format(ok=names["ok"])
@@ -150,8 +165,12 @@ def build_example_fmu(out_dir: str | Path, *, fmi_version: int = 2) -> Path:
         __import__(module)
     except ImportError:
         raise ConfigError(f"building the example FMU needs {module}: pip install {module}") from None
-    proc = subprocess.run([sys.executable, "-m", module, "build", "-f", str(script), "-d", str(out)],
-                          capture_output=True, text=True, check=False)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", module, "build", "-f", str(script), "-d", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     fmu = out / f"{name}.fmu"
     if proc.returncode != 0 or not fmu.is_file():
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]

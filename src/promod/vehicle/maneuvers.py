@@ -129,10 +129,10 @@ def braking_test(
 ) -> BrakingResult:
     """Brake straight from speed + `run_in` m/s at constant pedal; measure decel at `speed`.
 
-    The run-in (about half a second of braking) lets a wheel that is going to lock do so before
-the measurement. No ABS: past the best pedal the wheels lock and the deceleration falls.
-Locking is detected
-    when the model has "omega_*" wheel-speed states and `params.tire.radius` (else never).
+        The run-in (about half a second of braking) lets a wheel that is going to lock do so before
+    the measurement. No ABS: past the best pedal the wheels lock and the deceleration falls.
+    Locking is detected
+        when the model has "omega_*" wheel-speed states and `params.tire.radius` (else never).
     """
     pedal = np.linspace(0.3, 1.0, 36) if pedals is None else np.asarray(pedals, dtype=float)
     f = model.state_fields
@@ -444,8 +444,9 @@ def braking_in_turn(
     max_e = np.max(np.where(after, np.abs(run.e), 0.0), axis=0)
     max_b = np.max(np.where(after, np.abs(run.beta), 0.0), axis=0)
     locked = np.any(after & run.locked, axis=0)
-    return TurnBrakingResult(run=run, brake_from=s_from, brake_to=s_to, max_error=max_e,
-                             max_sideslip=max_b, locked=locked)  # fmt: skip
+    return TurnBrakingResult(
+        run=run, brake_from=s_from, brake_to=s_to, max_error=max_e, max_sideslip=max_b, locked=locked
+    )
 
 
 def cornering_limit(
@@ -497,8 +498,13 @@ def cornering_limit(
 
 
 def full_throttle_circle(
-    model: VehicleModel, radius: FloatArray, v_start: FloatArray, *, duration: float = 40.0,
-    lead_in: float = 3.0, window: float = 5.0,
+    model: VehicleModel,
+    radius: FloatArray,
+    v_start: FloatArray,
+    *,
+    duration: float = 40.0,
+    lead_in: float = 3.0,
+    window: float = 5.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Speed [m/s] and lateral acceleration v²/R [m/s²] a car settles at on circles at full power.
 

@@ -14,9 +14,23 @@ from promod._types import FloatArray
 from promod.errors import DataError
 from promod.vehicle._kernels import SHIFT_TIMER_CAP, advance_batch, advance_batch_parallel
 from promod.vehicle.layout import (
-    ENGINE_SPEED, GEAR, N_INPUT, N_STATE, OMEGA_FL, OMEGA_FR, OMEGA_RL, OMEGA_RR, SHIFT_TIMER,
-    STATE_FIELDS, TC_FACTOR, VX, YAW, X, Y, params_to_array,
-)  # fmt: skip
+    ENGINE_SPEED,
+    GEAR,
+    N_INPUT,
+    N_STATE,
+    OMEGA_FL,
+    OMEGA_FR,
+    OMEGA_RL,
+    OMEGA_RR,
+    SHIFT_TIMER,
+    STATE_FIELDS,
+    TC_FACTOR,
+    VX,
+    YAW,
+    X,
+    Y,
+    params_to_array,
+)
 from promod.vehicle.params import VehicleParams
 from promod.vehicle.physics import gear_ratio, initial_gear
 
@@ -116,9 +130,7 @@ class SingleTrack:
             s[:, k] = omega
         s[:, GEAR] = [initial_gear(w, self._p) for w in omega]
         launch = self.params.powertrain.launch_rpm * np.pi / 30.0
-        s[:, ENGINE_SPEED] = np.maximum(
-            omega * np.array([gear_ratio(g, self._p) for g in s[:, GEAR]]), launch
-        )
+        s[:, ENGINE_SPEED] = np.maximum(omega * np.array([gear_ratio(g, self._p) for g in s[:, GEAR]]), launch)
         s[:, SHIFT_TIMER] = SHIFT_TIMER_CAP
         s[:, TC_FACTOR] = 1.0
         return s
@@ -132,18 +144,14 @@ class SingleTrack:
         state = _as_batch(state, N_STATE, "state")
         inputs = _as_batch(inputs, N_INPUT, "inputs")
         if inputs.shape[0] != state.shape[0]:
-            raise DataError(
-                f"inputs have batch {inputs.shape[0]} but state has batch {state.shape[0]}"
-            )
+            raise DataError(f"inputs have batch {inputs.shape[0]} but state has batch {state.shape[0]}")
         if int(n_substeps) != n_substeps or n_substeps < 0:
             raise DataError(f"n_substeps must be an integer ≥ 0, got {n_substeps}")
         out = np.empty_like(state)
         self.advance_into(state, inputs, int(n_substeps), out)
         return out
 
-    def advance_into(
-        self, state: FloatArray, inputs: FloatArray, n_substeps: int, out: FloatArray
-    ) -> None:
+    def advance_into(self, state: FloatArray, inputs: FloatArray, n_substeps: int, out: FloatArray) -> None:
         """`advance` without validation, writing `out` (may be `state`): the simulator's hot call.
 
         state, out : C-contiguous float64 (B, N_STATE); inputs : float64 (B, 3).

@@ -46,17 +46,12 @@ class ChassisParams(BaseModel):
     cg_height: float = Field(ge=0, description="CoG height above ground [m]")
     track_front: float = Field(gt=0, description="front track width [m]")
     track_rear: float = Field(gt=0, description="rear track width [m]")
-    lltd_front: float = Field(
-        0.5, ge=0, le=1, description="share of the lateral load transfer on the front axle [-]"
-    )
+    lltd_front: float = Field(0.5, ge=0, le=1, description="share of the lateral load transfer on the front axle [-]")
 
     @model_validator(mode="after")
     def _cg_inside(self) -> ChassisParams:
         if self.cg_to_front >= self.wheelbase:
-            raise ValueError(
-                f"cg_to_front ({self.cg_to_front} m) must be below the wheelbase "
-                f"({self.wheelbase} m)"
-            )
+            raise ValueError(f"cg_to_front ({self.cg_to_front} m) must be below the wheelbase ({self.wheelbase} m)")
         return self
 
 
@@ -94,22 +89,12 @@ class TireParams(BaseModel):
     fz0: float = Field(gt=0, description="nominal vertical load Fz0 of the fit [N]")
     eps_lat: float = Field(le=0, gt=-1, description="lateral load sensitivity ε of D [-]")
     eps_long: float = Field(le=0, gt=-1, description="longitudinal load sensitivity ε of D [-]")
-    lambda_mu_lat: float = Field(
-        1.0, gt=0, description="MF friction scaling λμy applied to d_lat (fit-to-track) [-]"
-    )
-    lambda_mu_long: float = Field(
-        1.0, gt=0, description="MF friction scaling λμx applied to d_long (fit-to-track) [-]"
-    )
-    slip_ref_lat: float = Field(
-        gt=0, description="slip angle (tan α) treated as saturated in combined slip [-]"
-    )
-    slip_ref_long: float = Field(
-        gt=0, description="slip ratio κ treated as saturated in combined slip (≈ peak) [-]"
-    )
+    lambda_mu_lat: float = Field(1.0, gt=0, description="MF friction scaling λμy applied to d_lat (fit-to-track) [-]")
+    lambda_mu_long: float = Field(1.0, gt=0, description="MF friction scaling λμx applied to d_long (fit-to-track) [-]")
+    slip_ref_lat: float = Field(gt=0, description="slip angle (tan α) treated as saturated in combined slip [-]")
+    slip_ref_long: float = Field(gt=0, description="slip ratio κ treated as saturated in combined slip (≈ peak) [-]")
     rolling_resistance: float = Field(0.012, ge=0, description="rolling resistance coefficient [-]")
-    v_low: float = Field(
-        2.0, ge=0.5, le=10, description="slip regularisation speed: slip denominators ≥ v_low [m/s]"
-    )
+    v_low: float = Field(2.0, ge=0.5, le=10, description="slip regularisation speed: slip denominators ≥ v_low [m/s]")
 
 
 class PowertrainParams(BaseModel):
@@ -129,9 +114,7 @@ class PowertrainParams(BaseModel):
     final_drive: float = Field(gt=0, description="final drive ratio [-]")
     efficiency: float = Field(0.9, gt=0, le=1, description="driveline efficiency [-]")
     rev_limit_rpm: float = Field(gt=0, description="rev limiter: torque fades to 0 here [rpm]")
-    launch_rpm: float = Field(
-        ge=0, description="below this the clutch slips: the engine holds this speed [rpm]"
-    )
+    launch_rpm: float = Field(ge=0, description="below this the clutch slips: the engine holds this speed [rpm]")
     shift_up_rpm: float = Field(gt=0, description="automatic upshift speed [rpm]")
     shift_down_rpm: float = Field(gt=0, description="automatic downshift speed [rpm]")
     shift_time: float = Field(0.05, ge=0, description="torque interruption per gear change [s]")
@@ -147,12 +130,12 @@ class PowertrainParams(BaseModel):
                 f"torque_curve_rpm has {len(self.torque_curve_rpm)} points but torque_curve_nm "
                 f"has {len(self.torque_curve_nm)}"
             )
-        if any(b <= a for a, b in zip(self.torque_curve_rpm, self.torque_curve_rpm[1:])):
+        if any(b <= a for a, b in zip(self.torque_curve_rpm, self.torque_curve_rpm[1:], strict=False)):
             raise ValueError("torque_curve_rpm must be strictly ascending")
         if any(t < 0 for t in self.torque_curve_nm):
             raise ValueError("torque_curve_nm must be ≥ 0")
         if any(r <= 0 for r in self.gear_ratios) or any(
-            b >= a for a, b in zip(self.gear_ratios, self.gear_ratios[1:])
+            b >= a for a, b in zip(self.gear_ratios, self.gear_ratios[1:], strict=False)
         ):
             raise ValueError("gear_ratios must be positive and strictly descending")
         if not self.shift_down_rpm < self.shift_up_rpm <= self.rev_limit_rpm:
@@ -164,9 +147,7 @@ class BrakeParams(BaseModel):
     """Friction brakes; no ABS, so too much pedal locks wheels."""
 
     model_config = _FROZEN
-    max_torque: float = Field(
-        gt=0, description="total brake torque of all four wheels at full pedal [N m]"
-    )
+    max_torque: float = Field(gt=0, description="total brake torque of all four wheels at full pedal [N m]")
     bias_front: float = Field(gt=0, lt=1, description="front share of the brake torque [-]")
 
 
@@ -183,9 +164,7 @@ class TractionControlParams(BaseModel):
 
     model_config = _FROZEN
     enabled: bool = Field(True, description="traction control on")
-    slip_target: float = Field(
-        gt=0, lt=1, description="driven-wheel slip ratio where the cut starts [-]"
-    )
+    slip_target: float = Field(gt=0, lt=1, description="driven-wheel slip ratio where the cut starts [-]")
     slip_band: float = Field(gt=0, lt=1, description="slip above target that cuts all torque [-]")
 
 
@@ -224,16 +203,10 @@ class Setup(BaseModel):
     """
 
     model_config = _FROZEN
-    brake_bias: float | None = Field(
-        None, gt=0, lt=1, description="front share of brake torque [-]"
-    )
-    aero_balance: float | None = Field(
-        None, ge=0, le=1, description="front share of the total downforce area [-]"
-    )
+    brake_bias: float | None = Field(None, gt=0, lt=1, description="front share of brake torque [-]")
+    aero_balance: float | None = Field(None, ge=0, le=1, description="front share of the total downforce area [-]")
     downforce_scale: float = Field(1.0, ge=0, description="multiplies front and rear Cl·A [-]")
-    grip_scale: float = Field(
-        1.0, gt=0, description="multiplies the tire friction λμ (both directions) [-]"
-    )
+    grip_scale: float = Field(1.0, gt=0, description="multiplies the tire friction λμ (both directions) [-]")
     power_scale: float = Field(1.0, gt=0, description="multiplies the engine torque curve [-]")
     mass: float | None = Field(None, gt=0, description="total mass [kg] (yaw inertia kept)")
 
@@ -245,9 +218,7 @@ class Setup(BaseModel):
         aero = d["aero"]
         if self.aero_balance is not None:
             total = aero["cla_front"] + aero["cla_rear"]
-            aero["cla_front"], aero["cla_rear"] = (
-                total * self.aero_balance, total * (1.0 - self.aero_balance)
-            )
+            aero["cla_front"], aero["cla_rear"] = (total * self.aero_balance, total * (1.0 - self.aero_balance))
         aero["cla_front"] *= self.downforce_scale
         aero["cla_rear"] *= self.downforce_scale
         d["tire"]["lambda_mu_lat"] = d["tire"].get("lambda_mu_lat", 1.0) * self.grip_scale

@@ -10,12 +10,49 @@ import numpy as np
 from numba import njit
 
 from promod.vehicle.layout import (
-    P_B_LAT, P_B_LONG, P_C_LAT, P_C_LONG, P_CDA, P_CLA_F, P_CLA_R, P_CRR, P_CURVE_T0, P_CURVE_W0,
-    P_D_LAT, P_D_LONG, P_E_LAT, P_E_LONG, P_EFFICIENCY, P_ENGINE_BRAKE, P_EPS_LAT, P_EPS_LONG,
-    P_FINAL_DRIVE, P_FZ0, P_G, P_GEAR_1, P_H_CG, P_LAUNCH_SPEED, P_LF, P_LLTD_F, P_LR, P_MASS,
-    P_N_CURVE, P_N_GEARS, P_REV_LIMIT, P_RHO, P_SHIFT_UP, P_SLIP_REF_LAT, P_SLIP_REF_LONG,
-    P_TC_BAND, P_TC_ON, P_TC_SLIP, P_TRACK_F, P_TRACK_R, P_V_LOW, P_WHEELBASE,
-)  # fmt: skip
+    P_B_LAT,
+    P_B_LONG,
+    P_C_LAT,
+    P_C_LONG,
+    P_CDA,
+    P_CLA_F,
+    P_CLA_R,
+    P_CRR,
+    P_CURVE_T0,
+    P_CURVE_W0,
+    P_D_LAT,
+    P_D_LONG,
+    P_E_LAT,
+    P_E_LONG,
+    P_EFFICIENCY,
+    P_ENGINE_BRAKE,
+    P_EPS_LAT,
+    P_EPS_LONG,
+    P_FINAL_DRIVE,
+    P_FZ0,
+    P_G,
+    P_GEAR_1,
+    P_H_CG,
+    P_LAUNCH_SPEED,
+    P_LF,
+    P_LLTD_F,
+    P_LR,
+    P_MASS,
+    P_N_CURVE,
+    P_N_GEARS,
+    P_REV_LIMIT,
+    P_RHO,
+    P_SHIFT_UP,
+    P_SLIP_REF_LAT,
+    P_SLIP_REF_LONG,
+    P_TC_BAND,
+    P_TC_ON,
+    P_TC_SLIP,
+    P_TRACK_F,
+    P_TRACK_R,
+    P_V_LOW,
+    P_WHEELBASE,
+)
 
 #: Rev-limiter fade: full-load torque falls linearly to 0 over the last 2 % below the limit.
 REV_FADE = 0.02
@@ -89,7 +126,7 @@ def tire_forces(kappa, tan_alpha, fz, p):
     fx0, dfx0 = magic_formula(s * kref, p[P_B_LONG], p[P_C_LONG], dx, p[P_E_LONG])
     fy0 = magic_formula_value(s * aref, p[P_B_LAT], p[P_C_LAT], dy, p[P_E_LAT])
     # fx = fx0(s)·sx/s  →  ∂fx/∂sx = (fx0/s)·(sy/s)² + fx0'·(sx/s)²
-    dfx = ((fx0 / (s * kref)) * cy * cy + dfx0 * cx * cx)
+    dfx = (fx0 / (s * kref)) * cy * cy + dfx0 * cx * cx
     return fx0 * cx, fy0 * cy, dfx
 
 

@@ -51,8 +51,6 @@ class VehicleModel(Protocol):
         """New states (B, n_state) after n_substeps·dt with inputs (B, 3) held."""
         ...
 
-    def advance_into(
-        self, state: FloatArray, inputs: FloatArray, n_substeps: int, out: FloatArray
-    ) -> None:
+    def advance_into(self, state: FloatArray, inputs: FloatArray, n_substeps: int, out: FloatArray) -> None:
         """`advance` without validation into `out` (may be `state`)."""
         ...

@@ -61,15 +61,13 @@ def closed_loop_rtf(params, circuit, batch: int, laps: int = 1) -> float:
     driver = BaselineDriver(params, circuit)
 
     def run():
-        return simulate_laps(model, driver, circuit, batch=batch, laps=laps,
-                             rng=np.random.default_rng(0))
+        return simulate_laps(model, driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(0))
 
     run()  # warm-up
     t0 = time.perf_counter()
     result = run()
     wall = time.perf_counter() - t0
-    sim_time = sum(float(lap.trace.t[-1] - lap.trace.t[0]) for car in result for lap in car
-                   if len(lap.trace))
+    sim_time = sum(float(lap.trace.t[-1] - lap.trace.t[0]) for car in result for lap in car if len(lap.trace))
     return sim_time / wall
 
 
@@ -103,10 +101,12 @@ def synthetic_promod_driver(params, circuit, *, seed: int = 0, members: Sequence
     costs what a trained bundle's does: same features, same network shape. `members`: a trained
     model's bundles (an ensemble costs one policy step per member) instead of the untrained one.
     """
-    result = simulate_laps(SingleTrack(params), BaselineDriver(params, circuit), circuit, laps=2,
-                           rng=np.random.default_rng(seed))  # fmt: skip
-    records = lap_records_from_sim(result, session="bench", driver="baseline", track=circuit,
-                                   vehicle="bench", setup_id="base")  # fmt: skip
+    result = simulate_laps(
+        SingleTrack(params), BaselineDriver(params, circuit), circuit, laps=2, rng=np.random.default_rng(seed)
+    )
+    records = lap_records_from_sim(
+        result, session="bench", driver="baseline", track=circuit, vehicle="bench", setup_id="base"
+    )
     laps = [LapData(**r.meta, samples=r.samples) for r in records]
     target = TargetTrajectory.fit(laps, circuit)
     if members is not None:
@@ -116,14 +116,21 @@ def synthetic_promod_driver(params, circuit, *, seed: int = 0, members: Sequence
     torch.manual_seed(seed)
     module = RecurrentPolicy.from_config(len(inputs), config)
     weights = {k: v.detach().numpy().astype(np.float32) for k, v in module.state_dict().items()}
-    bundle = Bundle(path=Path("<bench: untrained>"), config=config, feature_names=inputs,
-                    extra={"preview_times": list(DEFAULT_PREVIEW_TIMES), "v_min": DEFAULT_V_MIN},
-                    manifest={}, curves={}, weights=weights)  # fmt: skip
+    bundle = Bundle(
+        path=Path("<bench: untrained>"),
+        config=config,
+        feature_names=inputs,
+        extra={"preview_times": list(DEFAULT_PREVIEW_TIMES), "v_min": DEFAULT_V_MIN},
+        manifest={},
+        curves={},
+        weights=weights,
+    )
     return ProModDriver(bundle, target, circuit)
 
 
-def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int,
-                       members: Sequence[Bundle] | None = None) -> dict:  # fmt: skip
+def closed_loop_promod(
+    params, circuit, batch: int, steps: int, repeat: int, members: Sequence[Bundle] | None = None
+) -> dict:
     """Real-time factor and per-step split of the ProMoD closed loop (`simulate_laps`).
 
     The untrained policy soon leaves the track, so the criteria end a car only at the time limit
@@ -135,8 +142,9 @@ def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int,
     """
     model, driver = SingleTrack(params), synthetic_promod_driver(params, circuit, members=members)
     dt = 1.0 / DEFAULT_CONTROL_HZ  # s, the control period simulate_laps runs at
-    criteria = FailureCriteria(spin_sideslip=1e9, spin_min_speed=1e9, stall_speed=1e-9,
-                               stall_time=1e9, max_lap_time=steps * dt)  # fmt: skip
+    criteria = FailureCriteria(
+        spin_sideslip=1e9, spin_min_speed=1e9, stall_speed=1e-9, stall_time=1e9, max_lap_time=steps * dt
+    )
     runs = []
     for k in range(repeat + 1):  # the first is the warm-up (JIT compilation, caches)
         vehicle, policy = _Timed(model, "advance_into"), _Timed(driver.policy, "step")
@@ -144,18 +152,33 @@ def closed_loop_promod(params, circuit, batch: int, steps: int, repeat: int,
         driver.policy = policy
         try:
             t0 = time.perf_counter()
-            result = simulate_laps(vehicle, timed, circuit, batch=batch, off_track_margin=1e9,
-                                   criteria=criteria, rng=np.random.default_rng(k))  # fmt: skip
+            result = simulate_laps(
+                vehicle,
+                timed,
+                circuit,
+                batch=batch,
+                off_track_margin=1e9,
+                criteria=criteria,
+                rng=np.random.default_rng(k),
+            )
             wall = time.perf_counter() - t0 - timed.seconds["reset"]
         finally:
             driver.policy = policy._obj
         lengths = [len(car[0].trace) for car in result]  # control steps driven by each car
         n = max(lengths)  # steps of the loop
         act, pol = timed.seconds["act"], policy.seconds["step"]
-        runs.append((wall / n, sum(lengths) * dt / wall, vehicle.seconds["advance_into"] / n,
-                     (act - pol) / n, pol / n, timed.seconds["reset"], n))  # fmt: skip
-    per_step, rtf, veh, feat, pol, reset, n = (statistics.median(r[i] for r in runs[1:])
-                                               for i in range(7))  # fmt: skip
+        runs.append(
+            (
+                wall / n,
+                sum(lengths) * dt / wall,
+                vehicle.seconds["advance_into"] / n,
+                (act - pol) / n,
+                pol / n,
+                timed.seconds["reset"],
+                n,
+            )
+        )
+    per_step, rtf, veh, feat, pol, reset, n = (statistics.median(r[i] for r in runs[1:]) for i in range(7))
     return {
         "batch": batch,
         "steps": int(n),
@@ -192,8 +215,9 @@ def run_benchmarks(*, quick: bool = False) -> dict:
         **fmu_step_overhead(model, steps=100 if quick else 500, repeat=repeat),
         "closed_loop_rtf_b1": closed_loop_rtf(params, circuits[0], 1),
         "closed_loop_rtf_b64": closed_loop_rtf(params, circuits[0], 8 if quick else 64),
-        "closed_loop_promod": closed_loop_promod(params, builtin("halvorsund"), 64,
-                                                 200 if quick else 1000, 2 if quick else 3),
+        "closed_loop_promod": closed_loop_promod(
+            params, builtin("halvorsund"), 64, 200 if quick else 1000, 2 if quick else 3
+        ),
         "closed_loop_promod_shipped": _shipped_promod(params, 200 if quick else 1000, 2 if quick else 3),
         "adapt_iteration_s": adapt_iteration_s(params, repeat=1 if quick else 2),
         "qss_ms_5km": 1e3 * qss,
@@ -226,8 +250,11 @@ def adapt_iteration_s(params, *, track: str = "lunegarde", repeat: int = 2) -> f
     ref = ReferenceDriver("smooth", car, circuit)
     ref.record_aims = True
     result = simulate_laps(car, ref, circuit, batch=2, laps=1, rng=np.random.default_rng(0))
-    records = with_aims(lap_records_from_sim(result, session="bench", driver="smooth", track=circuit,
-                                             vehicle="av21", setup_id="bench"), result, ref)  # fmt: skip
+    records = with_aims(
+        lap_records_from_sim(result, session="bench", driver="smooth", track=circuit, vehicle="av21", setup_id="bench"),
+        result,
+        ref,
+    )
     laps = [LapData(**r.meta, samples=r.samples) for r in records]
     state = start_state(fit_target(laps, circuit, driver="smooth", track=circuit.name))
     config = AdaptConfig(stop_when_settled=False)
@@ -271,8 +298,7 @@ def fmu_step_overhead(model: SingleTrack, *, steps: int, repeat: int) -> dict:
         finally:
             fmu.close()
     t_native = per_step(model)
-    return {"fmu_step_overhead_ratio": t_fmu / t_native, "fmu_us_per_step_b1": t_fmu,
-            "native_us_per_step_b1": t_native}  # fmt: skip
+    return {"fmu_step_overhead_ratio": t_fmu / t_native, "fmu_us_per_step_b1": t_fmu, "native_us_per_step_b1": t_native}
 
 
 def _generalize_s(params, envelope, repeat: int) -> float | None:
@@ -287,8 +313,12 @@ def _generalize_s(params, envelope, repeat: int) -> float | None:
     except ModelError:
         return None
     circuit = min((builtin(n) for n in builtin_names()), key=lambda c: abs(c.length - 5000.0))
-    return _median_time(lambda: generalize_track(circuit, experience, params, samples=32, envelope=envelope,
-                                                 rng=np.random.default_rng(0)), repeat)
+    return _median_time(
+        lambda: generalize_track(
+            circuit, experience, params, samples=32, envelope=envelope, rng=np.random.default_rng(0)
+        ),
+        repeat,
+    )
 
 
 def sweep_figures(*, quick: bool) -> dict:
@@ -299,8 +329,12 @@ def sweep_figures(*, quick: bool) -> dict:
 
     size = {"setups": 2, "laps": 1} if quick else {"setups": 4, "laps": 2}
     pool = sweep_throughput(workers=(1, 2), **size)
-    out = {"sweep_laps_per_s_pool": pool["laps_per_s"]["2"], "sweep_speedup_1_to_2_pool": pool["speedup"],
-           "sweep_laps_per_s_ray": None, "sweep_speedup_1_to_2_ray": None}  # fmt: skip
+    out = {
+        "sweep_laps_per_s_pool": pool["laps_per_s"]["2"],
+        "sweep_speedup_1_to_2_pool": pool["speedup"],
+        "sweep_laps_per_s_ray": None,
+        "sweep_speedup_1_to_2_ray": None,
+    }
     if not quick:
         try:
             with local_ray_cluster(2) as address:

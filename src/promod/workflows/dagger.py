@@ -19,10 +19,10 @@ from promod.drivers.blend import BlendedDriver
 from promod.drivers.promod_driver import ProModDriver
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError, DataError
-from promod.workflows.record_demos import generate_demonstrations
 from promod.model.demonstrations import dataset_track_specs, demonstrated_target
 from promod.model.ensemble import load_model
 from promod.track import Circuit
+from promod.workflows.record_demos import generate_demonstrations
 
 __all__ = ["DAGGER_STINT_LAPS", "generate_dagger"]
 
@@ -67,7 +67,15 @@ def generate_dagger(
 
     dagger = {"model": str(Path(model).resolve()), "demos": str(Path(demos).resolve()), "expert_share": expert_share}
     return generate_demonstrations(
-        out, drivers=[driver], tracks=[specs[t] for t in tracks], laps=laps, preset=preset, seed=seed,
-        overwrite=overwrite, executor=learner_at_wheel, stint_laps=DAGGER_STINT_LAPS,
-        manifest_extra={"dagger": dagger}, progress=progress,
+        out,
+        drivers=[driver],
+        tracks=[specs[t] for t in tracks],
+        laps=laps,
+        preset=preset,
+        seed=seed,
+        overwrite=overwrite,
+        executor=learner_at_wheel,
+        stint_laps=DAGGER_STINT_LAPS,
+        manifest_extra={"dagger": dagger},
+        progress=progress,
     )

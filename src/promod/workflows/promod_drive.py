@@ -27,9 +27,16 @@ from promod.vehicle import SingleTrack, VehicleParams
 __all__ = ["drive_promod", "generalize_to_dir"]
 
 
-def generalize_to_dir(circuit: Circuit, params: VehicleParams, out: str | os.PathLike[str], *,
-                      model: str | None = None, samples: int = 32, seed: int = 0,
-                      envelope_fraction: float | None = None) -> tuple[Generalization, dict[str, Any]]:
+def generalize_to_dir(
+    circuit: Circuit,
+    params: VehicleParams,
+    out: str | os.PathLike[str],
+    *,
+    model: str | None = None,
+    samples: int = 32,
+    seed: int = 0,
+    envelope_fraction: float | None = None,
+) -> tuple[Generalization, dict[str, Any]]:
     """Generalize `circuit` with the model's experience and store it in `out` (the summary as
     summary.json beside it). Speeds on the driver's own share of the envelope unless given.
 
@@ -41,17 +48,27 @@ def generalize_to_dir(circuit: Circuit, params: VehicleParams, out: str | os.Pat
     t0 = time.perf_counter()
     experience = load_experience(resolve_model(model))
     frac = experience.envelope_ceiling() if envelope_fraction is None else float(envelope_fraction)
-    gen = generalize_track(circuit, experience, params, samples=samples, rng=np.random.default_rng(seed),
-                           envelope_fraction=frac)
+    gen = generalize_track(
+        circuit, experience, params, samples=samples, rng=np.random.default_rng(seed), envelope_fraction=frac
+    )
     gen.save(out)
     summary = gen.summary() | {"time_s": time.perf_counter() - t0, "out": str(out)}
     return gen, summary
 
 
-def drive_promod(circuit: Circuit, params: VehicleParams, *, model: str | None = None,
-                 target: str | os.PathLike[str] | None = None, laps: int = 3, batch: int = 1, seed: int = 0,
-                 samples: int = 32, schedule: WarmUpSchedule | None = None, warmup_laps: int | None = None
-                 ) -> dict[str, Any]:
+def drive_promod(
+    circuit: Circuit,
+    params: VehicleParams,
+    *,
+    model: str | None = None,
+    target: str | os.PathLike[str] | None = None,
+    laps: int = 3,
+    batch: int = 1,
+    seed: int = 0,
+    samples: int = 32,
+    schedule: WarmUpSchedule | None = None,
+    warmup_laps: int | None = None,
+) -> dict[str, Any]:
     """ProMoD's laps on `circuit`: {"laps": [lap_summary...], "warmup": [{envelope_fraction,
     completed, lap_time_s}], "envelope_fraction", "generalize_s"}.
 
@@ -70,17 +87,30 @@ def drive_promod(circuit: Circuit, params: VehicleParams, *, model: str | None =
         gen = Generalization.load(Path(target))
     else:
         experience = load_experience(resolve_model(model))
-        gen = generalize_track(circuit, experience, params, samples=samples, rng=np.random.default_rng(seeds[0]),
-                               envelope_fraction=experience.envelope_ceiling(), envelope=env)
+        gen = generalize_track(
+            circuit,
+            experience,
+            params,
+            samples=samples,
+            rng=np.random.default_rng(seeds[0]),
+            envelope_fraction=experience.envelope_ceiling(),
+            envelope=env,
+        )
         gen_s = gen.time_s
         sched = schedule or WarmUpSchedule(ceiling=experience.envelope_ceiling())
         if warmup_laps is not None:
             sched = replace(sched, max_laps=int(warmup_laps))
-        result, gen = warm_up(gen, circuit, members, params, schedule=sched, rng=np.random.default_rng(seeds[1]),
-                              envelope=env)
+        result, gen = warm_up(
+            gen, circuit, members, params, schedule=sched, rng=np.random.default_rng(seeds[1]), envelope=env
+        )
         warm = [lap.as_dict() for lap in result.laps]
     driver = ProModDriver(members, gen.target, circuit)
-    res = simulate_laps(SingleTrack(params), driver, circuit, batch=batch, laps=laps,
-                        rng=np.random.default_rng(seeds[2]))
-    return {"laps": [lap_summary(lap) for car in res for lap in car], "warmup": warm,
-            "envelope_fraction": gen.envelope_fraction, "generalize_s": gen_s}
+    res = simulate_laps(
+        SingleTrack(params), driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seeds[2])
+    )
+    return {
+        "laps": [lap_summary(lap) for car in res for lap in car],
+        "warmup": warm,
+        "envelope_fraction": gen.envelope_fraction,
+        "generalize_s": gen_s,
+    }

@@ -73,8 +73,7 @@ def generate_demonstrations(
     """
     unknown = [d for d in drivers if d not in persona_names()]
     if unknown:
-        raise ConfigError(f"--drivers: unknown persona {unknown[0]!r}; known: "
-                          f"{', '.join(persona_names())}")
+        raise ConfigError(f"--drivers: unknown persona {unknown[0]!r}; known: {', '.join(persona_names())}")
     if laps < 1:
         raise ConfigError(f"--laps must be ≥ 1, got {laps}")
     t0 = time.perf_counter()
@@ -92,11 +91,13 @@ def generate_demonstrations(
         ref.disturbance = disturbance
         ref.pedal_disturbance = pedal_disturbance
         at_wheel = ref if executor is None else executor(ref, circuit)
-        result = simulate_laps(model, at_wheel, circuit, batch=cars, laps=min(laps, stint_laps),
-                               rng=np.random.default_rng(seeds[i]))
+        result = simulate_laps(
+            model, at_wheel, circuit, batch=cars, laps=min(laps, stint_laps), rng=np.random.default_rng(seeds[i])
+        )
         session = f"{driver}@{circuit.name}" + ("" if executor is None else "-learner")
-        pair = lap_records_from_sim(result, session=session, driver=driver,
-                                    track=circuit, vehicle=preset, setup_id="default")
+        pair = lap_records_from_sim(
+            result, session=session, driver=driver, track=circuit, vehicle=preset, setup_id="default"
+        )
         records += _first_laps(with_aims(pair, result, ref), laps)
     if progress is not None:
         progress("writing dataset", 1.0)
@@ -108,8 +109,10 @@ def generate_demonstrations(
         "drivers": list(drivers),
         "tracks": [c.name for c in circuits],
         # where each track's circuit comes from: a built-in name or the CSV's absolute path
-        "track_specs": {c.name: (t if t in builtin_names() else str(Path(t).resolve()))
-                        for c, t in zip(circuits, tracks, strict=True)},
+        "track_specs": {
+            c.name: (t if t in builtin_names() else str(Path(t).resolve()))
+            for c, t in zip(circuits, tracks, strict=True)
+        },
         "laps_per_pair": laps,
         "disturbance_rad": disturbance,
         "pedal_disturbance": pedal_disturbance,
@@ -143,8 +146,14 @@ def with_aims(records: list, result, ref: ReferenceDriver) -> list:
             k += 1
             t_run = np.asarray(rec.samples["t"]) + start
             aim, cmd = ref.aims(b, t_run), ref.commands(b, t_run)
-            samples = dict(rec.samples) | {"aim_x": aim[:, 0], "aim_y": aim[:, 1], "aim_v": aim[:, 2],
-                                           "steer": cmd[:, 0], "throttle": cmd[:, 1], "brake": cmd[:, 2]}
+            samples = dict(rec.samples) | {
+                "aim_x": aim[:, 0],
+                "aim_y": aim[:, 1],
+                "aim_v": aim[:, 2],
+                "steer": cmd[:, 0],
+                "throttle": cmd[:, 1],
+                "brake": cmd[:, 2],
+            }
             out.append(replace(rec, samples=samples))
             start += lap.lap_time if lap.completed else 0.0
     return out

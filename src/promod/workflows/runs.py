@@ -14,9 +14,10 @@ import numpy as np
 from promod.drivers.baseline import BaselineDriver
 from promod.errors import ConfigError
 from promod.evaluate.report import write_atomic
-from promod.lapsim import SpeedProfile, lap_time_estimate as qss_lap
+from promod.lapsim import SpeedProfile
+from promod.lapsim import lap_time_estimate as qss_lap
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
-from promod.lines import DrivingLine, METHODS, as_circuit, driving_line
+from promod.lines import METHODS, DrivingLine, as_circuit, driving_line
 from promod.sim import LapResult, SimResult, simulate_laps
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleModel, VehicleParams
@@ -83,8 +84,7 @@ def write_line(circuit: Circuit, out: Path, *, method: str = "mincurv") -> dict:
     rows = "\n".join(f"{x:.4f},{y:.4f}" for x, y in xy)
     write_atomic(Path(out), "# x_m,y_m\n" + rows + "\n")
     length = float(np.sum(np.hypot(*np.diff(np.vstack([xy, xy[:1]]), axis=0).T)))
-    return {"track": circuit.name, "method": method, "length_m": length, "time_s": elapsed,
-            "out": str(out)}
+    return {"track": circuit.name, "method": method, "length_m": length, "time_s": elapsed, "out": str(out)}
 
 
 def make_driver(name: str, params: VehicleParams | VehicleModel, circuit: Circuit, **kw) -> BaselineDriver:
@@ -114,8 +114,9 @@ def drive_laps(
         model, drv = SingleTrack(params), make_driver(driver, params, circuit)
     else:
         model, drv = vehicle, make_driver(driver, vehicle, circuit, envelope=envelope_from_vehicle(params))
-    result = simulate_laps(model, drv, circuit, batch=batch, laps=laps,
-                           rng=np.random.default_rng(seed), progress=progress)
+    result = simulate_laps(
+        model, drv, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seed), progress=progress
+    )
     return drv, result
 
 

@@ -95,8 +95,10 @@ def train_driver(
     manifest = {
         "dataset": str(paths[0].resolve()),
         "dataset_manifest": {k: dataset.manifest.get(k) for k in ("generator", "seed", "vehicle")},
-        "more_datasets": [{"path": str(p.resolve()), "dagger": d.manifest.get("dagger")}
-                          for p, d in zip(paths[1:], datasets[1:], strict=True)],
+        "more_datasets": [
+            {"path": str(p.resolve()), "dagger": d.manifest.get("dagger")}
+            for p, d in zip(paths[1:], datasets[1:], strict=True)
+        ],
         "driver": driver,
         "tracks": names,
         "holdout": list(holdout),

@@ -66,9 +66,7 @@ def _parse_time(col: pa.ChunkedArray, fmt: str, file: Path, channel: str) -> Flo
             ) from None
     aware = {d.tzinfo is not None for d in stamps}
     if len(aware) > 1:
-        raise DataError(
-            f"{file}: time channel '{channel}': mixes stamps with and without UTC offset"
-        )
+        raise DataError(f"{file}: time channel '{channel}': mixes stamps with and without UTC offset")
     if not stamps:
         return np.empty(0)
     t0 = stamps[0]
@@ -103,15 +101,18 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
         table = pacsv.read_csv(
             file,
             read_options=pacsv.ReadOptions(
-                skip_rows=mapping.skip_rows + 1, column_names=_unique(names),
-                skip_rows_after_names=mapping.skip_rows_after_header, encoding="utf8",
+                skip_rows=mapping.skip_rows + 1,
+                column_names=_unique(names),
+                skip_rows_after_names=mapping.skip_rows_after_header,
+                encoding="utf8",
             ),
             parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
             convert_options=pacsv.ConvertOptions(
-                include_columns=list(dict.fromkeys(wanted.values())), column_types=types,
+                include_columns=list(dict.fromkeys(wanted.values())),
+                column_types=types,
                 strings_can_be_null=True,
             ),
-        )  # fmt: skip
+        )
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         msg = str(exc).splitlines()[0]
         raise DataError(f"{file}: {msg}") from None
@@ -121,35 +122,35 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     out = []
     for field, ch in sources.items():
         values = table.column(ch.name).to_numpy(zero_copy_only=False).astype(float)
-        out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS,
-                              max_gap_s=ch.max_gap_s))  # fmt: skip
+        out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS, max_gap_s=ch.max_gap_s))
     return out
 
 
 def _read_long(file: Path, mapping: LogMapping, names: list[str]) -> list[RawChannel]:
     """The mapped channels of a long-format CSV (time, channel name, value on each row)."""
     long, tname = mapping.long, mapping.time.channel
-    for role, name in (("the time channel", tname), ("long.name", long.name),
-                       ("long.value", long.value)):  # fmt: skip
+    for role, name in (("the time channel", tname), ("long.name", long.name), ("long.value", long.value)):
         if name not in names:
             listed = ", ".join(repr(n) for n in names[:30])
             raise DataError(f"{file}: column '{name}' ({role}) not in the file; it has {listed}")
     iso = mapping.time.format == "iso8601"
-    types = {tname: pa.string() if iso else pa.float64(), long.name: pa.string(),
-             long.value: pa.string()}  # fmt: skip
+    types = {tname: pa.string() if iso else pa.float64(), long.name: pa.string(), long.value: pa.string()}
     try:
         table = pacsv.read_csv(
             file,
             read_options=pacsv.ReadOptions(
-                skip_rows=mapping.skip_rows + 1, column_names=_unique(names),
-                skip_rows_after_names=mapping.skip_rows_after_header, encoding="utf8",
+                skip_rows=mapping.skip_rows + 1,
+                column_names=_unique(names),
+                skip_rows_after_names=mapping.skip_rows_after_header,
+                encoding="utf8",
             ),
             parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
             convert_options=pacsv.ConvertOptions(
                 include_columns=list(dict.fromkeys((tname, long.name, long.value))),
-                column_types=types, strings_can_be_null=True,
+                column_types=types,
+                strings_can_be_null=True,
             ),
-        )  # fmt: skip
+        )
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         raise DataError(f"{file}: {str(exc).splitlines()[0]}") from None
     t_all = _parse_time(table.column(tname), mapping.time.format, file, tname)
@@ -161,17 +162,17 @@ def _read_long(file: Path, mapping: LogMapping, names: list[str]) -> list[RawCha
         if rows.size == 0:
             have = sorted({c for c in channel if c is not None})
             listed = ", ".join(repr(n) for n in have[:30])
-            raise DataError(f"{file}: channel '{ch.name}' (mapped to {field}) has no rows in "
-                            f"column '{long.name}'; it holds {listed}")  # fmt: skip
+            raise DataError(
+                f"{file}: channel '{ch.name}' (mapped to {field}) has no rows in "
+                f"column '{long.name}'; it holds {listed}"
+            )
         values = np.empty(rows.size)
         for i, r in enumerate(rows):
             text = value[r]
             try:
                 values[i] = np.nan if text is None or not text.strip() else float(text)
             except ValueError:
-                raise DataError(f"{file}: row {r}: channel '{ch.name}' value {text!r} is not a "
-                                "number") from None  # fmt: skip
+                raise DataError(f"{file}: row {r}: channel '{ch.name}' value {text!r} is not a number") from None
         check_time(t_all[rows], str(file), f"{tname}' of channel '{ch.name}")
-        out.append(RawChannel(field, ch.name, t_all[rows], values, hold=field in HOLD_FIELDS,
-                              max_gap_s=ch.max_gap_s))  # fmt: skip
+        out.append(RawChannel(field, ch.name, t_all[rows], values, hold=field in HOLD_FIELDS, max_gap_s=ch.max_gap_s))
     return out

@@ -67,8 +67,7 @@ def check_time(t: FloatArray, file: str, channel: str) -> None:
     if back.size:
         i = int(back[0])
         raise DataError(
-            f"{file}: time channel '{channel}' is not monotonic: row {i + 1} at {t[i + 1]:.6g} s "
-            f"follows {t[i]:.6g} s"
+            f"{file}: time channel '{channel}' is not monotonic: row {i + 1} at {t[i + 1]:.6g} s follows {t[i]:.6g} s"
         )
 
 
@@ -77,9 +76,7 @@ def _clean(ch: RawChannel, file: str, bursts: str = "spread") -> tuple[FloatArra
     ok = np.isfinite(ch.values)
     t, v = ch.t[ok], ch.values[ok]
     if t.size < 2:
-        raise DataError(
-            f"{file}: channel '{ch.source}' ({ch.field}) has {t.size} finite values; need ≥ 2"
-        )
+        raise DataError(f"{file}: channel '{ch.source}' ({ch.field}) has {t.size} finite values; need ≥ 2")
     same = np.concatenate([[False], (t[1:] == t[:-1]) & (v[1:] == v[:-1])])
     t, v = t[~same], v[~same]  # a repeated row
     t_u, first, counts = np.unique(t, return_index=True, return_counts=True)
@@ -120,8 +117,14 @@ _WINDOW = 25  # samples either side that bound a burst's times
 
 
 def resample(
-    channels: list[RawChannel], rate_hz: float, max_gap_s: float, file: str, *, on_gap: str = "flag",
-    gap_intervals: float = GAP_INTERVALS, bursts: str = "spread",
+    channels: list[RawChannel],
+    rate_hz: float,
+    max_gap_s: float,
+    file: str,
+    *,
+    on_gap: str = "flag",
+    gap_intervals: float = GAP_INTERVALS,
+    bursts: str = "spread",
 ) -> tuple[FloatArray, dict[str, FloatArray], np.ndarray]:
     """All channels on a common grid, one gap flag for all (see `resample_channels`).
 
@@ -135,9 +138,14 @@ def resample(
         True where any channel is in a gap.
     """
     grid, values, holes = resample_channels(
-        channels, rate_hz, max_gap_s, file, on_gap=on_gap, gap_intervals=gap_intervals,
+        channels,
+        rate_hz,
+        max_gap_s,
+        file,
+        on_gap=on_gap,
+        gap_intervals=gap_intervals,
         bursts=bursts,
-    )  # fmt: skip
+    )
     gap = np.zeros(grid.shape, bool)
     for hole in holes.values():
         gap |= hole

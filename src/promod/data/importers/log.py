@@ -135,9 +135,15 @@ def read_log(
     sm = mapping.sampling
     grid_in = [ch for ch in raw if ch.field != "lap"]
     t, v, holes = resample_channels(
-        grid_in, sm.rate_hz, sm.max_gap_s, name, on_gap=sm.on_gap,
-        gap_intervals=sm.gap_intervals, bursts=sm.bursts, span=POSITION_FIELDS,
-    )  # fmt: skip
+        grid_in,
+        sm.rate_hz,
+        sm.max_gap_s,
+        name,
+        on_gap=sm.on_gap,
+        gap_intervals=sm.gap_intervals,
+        bursts=sm.bursts,
+        span=POSITION_FIELDS,
+    )
     x, y, origin = _positions(v, mapping, name)
     derived = _derive_motion(t, x, y, v)
     pos_gap = np.zeros(t.shape, bool)
@@ -178,14 +184,18 @@ def read_log(
         else:
             s_lap = s[rows]
         samples = {f: v[f][rows] for f in v if f not in ("lat", "lon")}
-        samples.update(t=t[rows] - start, s=s_lap, n=n[rows], x=x[rows], y=y[rows], gap=gap[rows],
-                       vx_derived=derived[rows])  # fmt: skip
+        samples.update(
+            t=t[rows] - start, s=s_lap, n=n[rows], x=x[rows], y=y[rows], gap=gap[rows], vx_derived=derived[rows]
+        )
         records.append(
             LapRecord(
-                **m, lap=ids[k], completed=done,
+                **m,
+                lap=ids[k],
+                completed=done,
                 lap_time=float(crossings[k] - crossings[k - 1]) if done else np.nan,
-                track_length=circuit.length if circuit is not None else np.nan, samples=samples,
-            )  # fmt: skip
+                track_length=circuit.length if circuit is not None else np.nan,
+                samples=samples,
+            )
         )
     if not any(r.completed for r in records):
         gaps = sum(bool(np.any(r.samples["gap"] & np.isnan(r.samples["x"]))) for r in records)
@@ -250,9 +260,7 @@ def _line_xy(mapping: LogMapping, origin, file: str) -> tuple[tuple[float, float
     return ((float(x[0]), float(y[0])), (float(x[1]), float(y[1])))
 
 
-def _derive_motion(
-    t: FloatArray, x: FloatArray, y: FloatArray, v: dict[str, FloatArray]
-) -> np.ndarray:
+def _derive_motion(t: FloatArray, x: FloatArray, y: FloatArray, v: dict[str, FloatArray]) -> np.ndarray:
     """Fill unmapped vx (speed over ground) and psi (course over ground) from the positions, and
     vx where the speed channel is NaN (its holes). Returns where vx was derived, shape (K,)."""
     dx, dy = np.gradient(x, t), np.gradient(y, t)

@@ -59,9 +59,16 @@ from promod.data.importers.units import MAPPABLE, check_unit
 from promod.errors import DataError
 
 __all__ = [
-    "ChannelMap", "LapsMap", "LogMapping", "LongMap", "MetaMap", "PositionMap", "SamplingMap",
-    "TimeMap", "load_mapping",
-]  # fmt: skip
+    "ChannelMap",
+    "LapsMap",
+    "LogMapping",
+    "LongMap",
+    "MetaMap",
+    "PositionMap",
+    "SamplingMap",
+    "TimeMap",
+    "load_mapping",
+]
 
 _STRICT = ConfigDict(frozen=True, extra="forbid")
 

@@ -47,10 +47,7 @@ def read_mdf(file: Path, mapping: LogMapping) -> list[RawChannel]:
             if not where:
                 names = sorted(n for n in mdf.channels_db if n not in ("t", "time"))
                 listed = ", ".join(repr(n) for n in names[:30])
-                raise DataError(
-                    f"{file}: channel '{ch.name}' (mapped to {field}) not in the file; "
-                    f"it has {listed}"
-                )
+                raise DataError(f"{file}: channel '{ch.name}' (mapped to {field}) not in the file; it has {listed}")
             group, index = where[0]
             sig = mdf.get(ch.name, group=group, index=index)
             try:
@@ -61,6 +58,5 @@ def read_mdf(file: Path, mapping: LogMapping) -> list[RawChannel]:
             if values.shape != t.shape:
                 raise DataError(f"{file}: channel '{ch.name}' ({field}) is not a scalar channel")
             check_time(t, str(file), f"{ch.name} (time stamps)")
-            out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS,
-                                  max_gap_s=ch.max_gap_s))  # fmt: skip
+            out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS, max_gap_s=ch.max_gap_s))
     return out

@@ -33,16 +33,36 @@ UNITS: dict[str, dict[str, float]] = {
 
 #: The quantity of every field a mapping can fill (channels, position and lap column).
 QUANTITY: dict[str, str] = {
-    "vx": "speed", "vy": "speed", "psi": "angle", "r": "angular_rate",
-    "ax": "acceleration", "ay": "acceleration", "steer": "angle",
-    "throttle": "pedal", "brake": "brake", "gear": "count",
-    "x": "length", "y": "length", "lat": "geodetic", "lon": "geodetic", "lap": "count",
-}  # fmt: skip
+    "vx": "speed",
+    "vy": "speed",
+    "psi": "angle",
+    "r": "angular_rate",
+    "ax": "acceleration",
+    "ay": "acceleration",
+    "steer": "angle",
+    "throttle": "pedal",
+    "brake": "brake",
+    "gear": "count",
+    "x": "length",
+    "y": "length",
+    "lat": "geodetic",
+    "lon": "geodetic",
+    "lap": "count",
+}
 
 #: Schema fields that `[channels]` of a mapping may name.
 MAPPABLE: tuple[str, ...] = (
-    "vx", "vy", "psi", "r", "ax", "ay", "steer", "throttle", "brake", "gear",
-)  # fmt: skip
+    "vx",
+    "vy",
+    "psi",
+    "r",
+    "ax",
+    "ay",
+    "steer",
+    "throttle",
+    "brake",
+    "gear",
+)
 
 
 def check_unit(field: str, unit: str | None) -> None:
