@@ -30,7 +30,7 @@ from promod.errors import ConfigError, PromodError
 __all__ = [
     "atomic_dir",
     "atomic_file",
-    "check_target",
+    "refuse_existing",
     "deferred_signals",
     "dumps_json",
     "exchange",
@@ -88,7 +88,7 @@ def deferred_signals() -> Iterator[None]:
 # ------------------------------------------------------------------------- atomic artifacts
 
 
-def check_target(
+def refuse_existing(
     path: str | os.PathLike[str],
     overwrite: bool,
     *,

@@ -196,13 +196,13 @@ def demos_generate(
 ) -> None:
     """Record reference drivers' laps as a demonstration dataset (default: all personas, all
     built-in circuits)."""
-    from promod.data.store import check_target
+    from promod.data.store import check_dataset_target
     from promod.drivers.personas import persona_names
     from promod.track import builtin_names
     from promod.workflows.record_demos import generate_demonstrations
 
     with _user_errors(), _progress(as_json) as bar:
-        check_target(out, overwrite)  # refuse before any simulation
+        check_dataset_target(out, overwrite)  # refuse before any simulation
         task = bar.add_task("demonstrations", total=1.0)
         result = generate_demonstrations(
             out,
@@ -254,12 +254,12 @@ def demos_dagger(
     """Record DAgger laps: a trained model drives, its reference driver's commands in the
     states it reaches are the labels (add them to training with a second --demos)."""
     from promod.data import Dataset
-    from promod.data.store import check_target
+    from promod.data.store import check_dataset_target
     from promod.model.library import resolve_model
     from promod.workflows.dagger import generate_dagger
 
     with _user_errors(), _progress(as_json) as bar:
-        check_target(out, overwrite)  # refuse before any simulation
+        check_dataset_target(out, overwrite)  # refuse before any simulation
         task = bar.add_task("DAgger laps", total=1.0)
         result = generate_dagger(
             out,
@@ -300,11 +300,11 @@ def demos_import(
 ) -> None:
     """Import a real telemetry log into a demonstration dataset."""
     from promod.data import import_log
-    from promod.data.store import check_target
+    from promod.data.store import check_dataset_target
     from promod.track import load_track
 
     with _user_errors():
-        check_target(out, overwrite)  # refuse before reading the log
+        check_dataset_target(out, overwrite)  # refuse before reading the log
         circuit = load_track(track) if track else None
         result = import_log(file, mapping, out, track=circuit, overwrite=overwrite)
         _emit(result, as_json, f"imported {file.name}")
@@ -814,10 +814,10 @@ def target_check_cmd(
     as_json: JsonOpt = False,
 ) -> None:
     """Share of held-out laps' points inside the target's 2σ corridor, and the corridor's σ."""
-    from promod.evaluate.target_check import check_target
+    from promod.evaluate.target_check import check_target_coverage
 
     with _user_errors():
-        res = check_target(file, demos, holdout_laps=holdout_laps, track=track or None)
+        res = check_target_coverage(file, demos, holdout_laps=holdout_laps, track=track or None)
         _emit(res, as_json, f"target check on {res['track']}")
 
 

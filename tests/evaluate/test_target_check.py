@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from promod.cli import app
 from promod.data import LapRecord, write_dataset
 from promod.errors import DataError, ModelError
-from promod.evaluate.target_check import check_target, fit_target_file, sidecar_path
+from promod.evaluate.target_check import check_target_coverage, fit_target_file, sidecar_path
 from promod.track import load_track
 
 TRACK = "halvorsund"
@@ -63,23 +63,23 @@ def test_fit_then_check_covers_held_out_laps(demos, tmp_path):
     assert fit["laps_fit"] == 12 and fit["fitted_on"] == "paths"
     side = json.loads(sidecar_path(tmp_path / "t.npz").read_text())
     assert len(side["laps"]) == 12 and side["track"] == TRACK
-    res = check_target(tmp_path / "t.npz", demos, holdout_laps=4)
+    res = check_target_coverage(tmp_path / "t.npz", demos, holdout_laps=4)
     assert res["laps_fit"] == 12 and res["laps_held_out"] == 4 and res["points"] == "paths"
     assert res["coverage_2sigma_pct"] >= 85.0  # same distribution: ≈ 95 % expected
     # the wobble's σ: 0.4/2 per harmonic, √(Σ sin²) ≈ √2 · 0.2 ≈ 0.28 m rms over s
     assert 0.08 < res["line_std_m"]["median"] < 0.5
     assert res["line_std_m"]["p90"] >= res["line_std_m"]["median"]
-    narrow = check_target(tmp_path / "t.npz", demos, holdout_laps=4, k=0.5)
+    narrow = check_target_coverage(tmp_path / "t.npz", demos, holdout_laps=4, k=0.5)
     assert narrow["coverage_0.5sigma_pct"] < res["coverage_2sigma_pct"]
 
 
 def test_a_lap_fitted_on_is_not_held_out(demos, tmp_path):
     fit_target_file(demos, TRACK, tmp_path / "t.npz", holdout_laps=2)
     with pytest.raises(DataError, match=r"held-out laps \[13, 14\] were fitted on; fit with --holdout-laps 4"):
-        check_target(tmp_path / "t.npz", demos, holdout_laps=4)
+        check_target_coverage(tmp_path / "t.npz", demos, holdout_laps=4)
     sidecar_path(tmp_path / "t.npz").unlink()
     with pytest.raises(ModelError, match="laps.json: missing; fit the target with `promod target fit`"):
-        check_target(tmp_path / "t.npz", demos, holdout_laps=2)
+        check_target_coverage(tmp_path / "t.npz", demos, holdout_laps=2)
     with pytest.raises(DataError, match=r"--holdout-laps must leave at least 2 to fit \(0\.\.14\)"):
         fit_target_file(demos, TRACK, tmp_path / "u.npz", holdout_laps=15)
 
@@ -113,6 +113,6 @@ def test_reference_laps_held_out(tmp_path_factory, driven):
         assert res.exit_code == 0, res.output
     out = tmp_path_factory.mktemp("fit") / "t.npz"
     fit_target_file(path, TRACK, out, holdout_laps=5, driven=driven)
-    res = check_target(out, path, holdout_laps=5)
+    res = check_target_coverage(out, path, holdout_laps=5)
     assert res["points"] == ("paths" if driven else "aims")
     assert res["coverage_2sigma_pct"] >= 85.0, res

@@ -25,8 +25,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from promod import __version__
-from promod._io import atomic_dir, dumps_json
-from promod._io import check_target as _check_target
+from promod._io import atomic_dir, dumps_json, refuse_existing
 from promod.data.records import LapData, LapRecord
 from promod.data.schema import (
     FORMAT_VERSION,
@@ -38,7 +37,7 @@ from promod.data.schema import (
 )
 from promod.errors import DataError
 
-__all__ = ["MANIFEST_NAME", "Dataset", "check_target", "dataset_info", "write_dataset"]
+__all__ = ["MANIFEST_NAME", "Dataset", "check_dataset_target", "dataset_info", "write_dataset"]
 
 MANIFEST_NAME = "manifest.json"
 _PARTITIONING = pads.partitioning(pa.schema([("driver", pa.string()), ("track", pa.string())]), flavor="hive")
@@ -46,14 +45,14 @@ _COMPUTED = ("format_version", "generator", "created_utc", "drivers", "tracks", 
 _MAX_SEGMENT = 200  # bytes of an encoded partition directory name (file systems allow 255)
 
 
-def check_target(path: str | os.PathLike[str], overwrite: bool) -> Path:
+def check_dataset_target(path: str | os.PathLike[str], overwrite: bool) -> Path:
     """Check that a dataset may be written at `path`; returns it as a Path.
 
     Raises `DataError` if `path` exists and `overwrite` is false, or if it exists and is not a
     promod dataset (a directory with a manifest, or an empty directory): nothing else is replaced.
     Writers call it before any work, so a refusal costs nothing.
     """
-    return _check_target(path, overwrite, kind="promod dataset", is_kind=_is_dataset, error=DataError)
+    return refuse_existing(path, overwrite, kind="promod dataset", is_kind=_is_dataset, error=DataError)
 
 
 def _is_dataset(path: Path) -> bool:
@@ -95,7 +94,7 @@ def write_dataset(
         The target exists (without overwrite) or is not a dataset; no laps; a broken schema
         invariant; duplicate laps; a manifest that is not JSON-serialisable. Nothing is written.
     """
-    path = check_target(path, overwrite)
+    path = check_dataset_target(path, overwrite)
     table = _collect(laps)
     full = _full_manifest(table, manifest, path)
     with atomic_dir(path) as tmp:

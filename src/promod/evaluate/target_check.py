@@ -30,7 +30,7 @@ from promod.model.demonstrations import fit_target
 from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, load_track
 
-__all__ = ["check_target", "fit_target_file", "heldout_coverage", "sidecar_path"]
+__all__ = ["check_target_coverage", "fit_target_file", "heldout_coverage", "sidecar_path"]
 
 
 def sidecar_path(path: str | os.PathLike[str]) -> Path:
@@ -86,7 +86,7 @@ def fit_target_file(
     driver : str, optional
         Default: the only driver with completed laps on the track.
     holdout_laps : int
-        The last K completed laps (in lap order) are left out, for `check_target`.
+        The last K completed laps (in lap order) are left out, for `check_target_coverage`.
     driven : bool
         Fit on the paths driven even where the laps recorded an aim (as for a real log).
 
@@ -156,7 +156,7 @@ def heldout_coverage(
     return 100.0 * inside / total, sigma
 
 
-def check_target(
+def check_target_coverage(
     file: str | os.PathLike[str],
     demos: str | os.PathLike[str],
     *,

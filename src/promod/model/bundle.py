@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from promod import __version__
-from promod._io import atomic_dir, check_target, dumps_json
+from promod._io import atomic_dir, dumps_json, refuse_existing
 from promod.errors import ConfigError, ModelError
 from promod.model.policy import NumpyPolicy, PolicyConfig, RecurrentPolicy
 from promod.model.train import TrainResult
@@ -259,7 +259,7 @@ def _read_weights(path: Path) -> dict[str, np.ndarray]:
 def check_bundle_target(path: str | os.PathLike[str], overwrite: bool) -> Path:
     """Check that a bundle may be written at `path` (before training); `ModelError` if it exists
     without `overwrite`, or exists and is neither a bundle nor an empty directory."""
-    return check_target(path, overwrite, kind="promod policy bundle", is_kind=is_bundle, error=ModelError)
+    return refuse_existing(path, overwrite, kind="promod policy bundle", is_kind=is_bundle, error=ModelError)
 
 
 def _json_float(v: float) -> float | None:

@@ -26,7 +26,7 @@ from promod.model.local_path import (
     DEFAULT_PREVIEW_TIMES,
     DEFAULT_V_MIN,
     _preview_array,
-    check_target,
+    check_target_lines,
     check_v_min,
     local_path_names,
     run_features,
@@ -99,7 +99,7 @@ def compute_features(
     """
     if not isinstance(car, CarState):
         raise ModelError(f"car must be a CarState, got {type(car).__name__}")
-    geo, crows = check_target(car, target, circuit)
+    geo, crows = check_target_lines(car, target, circuit)
     p = _preview_array(preview_times if type(preview_times) is tuple else tuple(preview_times))
     n_lp = K.N_LP_NOW + K.N_PER_PREVIEW * p.size
     out = np.empty((car.packed.shape[0], n_lp + K.N_P))
@@ -200,5 +200,5 @@ class LiveFeatures:
 
     def _bind(self, target: TargetLines, circuit: Circuit) -> None:
         probe = CarState._from_packed(np.empty((self._car.shape[0], K.N_CAR)))
-        self._geo, self._crows = check_target(probe, target, circuit)
+        self._geo, self._crows = check_target_lines(probe, target, circuit)
         self._target, self._circuit = target, circuit

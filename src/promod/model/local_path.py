@@ -135,7 +135,7 @@ def local_path_names(preview_times: tuple[float, ...] = DEFAULT_PREVIEW_TIMES) -
     return tuple(names)
 
 
-def check_target(car: CarState, target: TargetLines, circuit: Circuit) -> tuple[TargetGeometry, CircuitRows]:
+def check_target_lines(car: CarState, target: TargetLines, circuit: Circuit) -> tuple[TargetGeometry, CircuitRows]:
     """Validate that `target` fits the batch of `car` and the circuit; both in kernel form."""
     if not isinstance(target, TargetLines):
         raise ModelError(f"target must be TargetLines, got {type(target).__name__}")
@@ -197,7 +197,7 @@ def local_path_features(
         Target batch neither 1 nor B, target length not the circuit's, bad preview times or
         v_min.
     """
-    geo, crows = check_target(car, target, circuit)
+    geo, crows = check_target_lines(car, target, circuit)
     p = _preview_array(tuple(preview_times))
     out = np.empty((car.batch, K.N_LP_NOW + K.N_PER_PREVIEW * p.size))
     run_features(car, geo, p, check_v_min(v_min), crows, out, 0, -1)

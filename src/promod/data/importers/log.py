@@ -33,7 +33,7 @@ from promod.data.importers.mapping import LogMapping, MetaMap, load_mapping
 from promod.data.importers.mdf import read_mdf
 from promod.data.importers.units import to_si
 from promod.data.records import LapRecord
-from promod.data.store import check_target, write_dataset
+from promod.data.store import check_dataset_target, write_dataset
 from promod.errors import DataError
 from promod.track import Circuit, load_track, to_frenet
 
@@ -79,7 +79,7 @@ def import_log(
         in laps, laps with position holes), "gap_laps": n (laps with a flagged sample),
         "derived_speed_samples": n (`vx_derived`), "samples": rows, "path": str}``.
     """
-    check_target(out_dir, overwrite)
+    check_dataset_target(out_dir, overwrite)
     mapping = load_mapping(mapping_path)
     records = read_log(file, mapping, track=track, meta=meta)
     path = Path(file)
