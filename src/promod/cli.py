@@ -289,6 +289,21 @@ def demos_info(
         _emit(dataset_info(dataset), as_json, str(dataset))
 
 
+@demos_app.command("strip-aims")
+def demos_strip_aims(
+    dataset: Annotated[Path, typer.Argument(help="Dataset directory (a reference driver's laps).")],
+    out: Annotated[Path, typer.Option(help="Dataset directory to write.")],
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Copy a dataset with its recorded aims emptied, as if imported from a log: targets and
+    training features then use the driven paths."""
+    from promod.data.without_aims import strip_aims
+
+    with _user_errors():
+        _emit(strip_aims(dataset, out, overwrite=overwrite), as_json, f"{dataset} without aims")
+
+
 @demos_app.command("import")
 def demos_import(
     file: Annotated[Path, typer.Argument(help="Telemetry log: CSV or ASAM MDF 4.")],
