@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from promod.cli import app
@@ -23,6 +24,7 @@ def test_promod_drives_a_circuit_without_demonstrations():
     assert 0.5 < out["warmup"][0]["envelope_fraction"] <= 1.0
 
 
+@pytest.mark.slow  # generalize, then drive its artifact: ~8 s (the default run drives ostravel directly)
 def test_generalize_writes_a_target_that_drive_reads(tmp_path):
     res = runner.invoke(app, ["generalize", "ostravel", "--out", str(tmp_path / "gen"), "--samples", "4", "--json"])
     assert res.exit_code == 0, res.output

@@ -14,6 +14,9 @@ from promod.track import from_centerline
 
 MARGIN = 0.75  # the default: the clearance TUMFTM's racelines keep (see min_curvature_line)
 
+# the 23 real circuits, both line methods: ~25 s, run with -m slow
+pytestmark = pytest.mark.slow
+
 
 def _rms(circuit, line, s_ref, n_ref):
     return float(np.sqrt(np.mean((circuit.interp(line.n, s_ref) - n_ref) ** 2)))

@@ -101,6 +101,7 @@ def test_a_failed_lap_aims_at_the_mean_line_past_where_it_got(demos):
     assert_allclose(half.x[0, inside], full.x[0, inside], atol=1e-6)
 
 
+@pytest.mark.slow  # trains a bundle on DAgger laps: ~10 s
 def test_dagger_laps_train_beside_the_demonstrations(demos, tmp_path):
     """`promod demos dagger` → a dataset of labelled learner laps; `promod train --demos --demos`."""
     tiny = tmp_path / "tiny.toml"
