@@ -474,6 +474,9 @@ def train(
     max_epochs: Annotated[int | None, typer.Option(min=1, help="Epoch limit.")] = None,
     time_limit: Annotated[float | None, typer.Option(help="Training time limit [s].")] = None,
     seed: Annotated[int | None, typer.Option(min=0, help="Seed of the split, weights and windows.")] = None,
+    aimless_line: Annotated[
+        str, typer.Option(help="Laps without recorded aims (logs) learnt against: own (each lap's path) or mean.")
+    ] = "own",
     overwrite: Annotated[bool, typer.Option(help="Replace an existing bundle.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
@@ -506,6 +509,7 @@ def train(
                 track_files=track_file,
                 overwrite=overwrite,
                 progress=epoch,
+                aimless_line=aimless_line,
             )
     _emit(result, as_json, f"training {driver}")
 

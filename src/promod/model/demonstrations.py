@@ -2,8 +2,9 @@
 
 Per track, a driver's completed laps give its global target trajectory (`fit_target`); each lap
 becomes features relative to the line the driver had in mind on it (the reference driver's
-recorded aim, else the lap's own ProMP reconstruction), labelled with its actions. In the closed
-loop a sampled line takes that place, so the network learns to follow a line, not a recording.
+recorded aim, else the lap's own ProMP reconstruction or the track's mean line), labelled with
+its actions. In the closed loop a sampled line takes that place, so the network learns to follow
+a line, not a recording.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from promod.data import Dataset
 from promod.data.records import LapData
-from promod.errors import DataError, ModelError
+from promod.errors import ConfigError, DataError, ModelError
 from promod.model.features import (
     DEFAULT_PREVIEW_TIMES,
     car_state_from_lap,
@@ -28,6 +29,7 @@ from promod.model.target_trajectory import TargetTrajectory
 from promod.track import Circuit, builtin_names, load_track
 
 __all__ = [
+    "AIMLESS_LINES",
     "TrackDemos",
     "aim_line",
     "dataset_circuits",
@@ -46,6 +48,12 @@ __all__ = [
 #: and the car leaves the track within a second. The recurrent state carries its memory instead.
 NOT_INPUTS = ("prev_steer", "prev_throttle", "prev_brake")
 
+
+#: What a completed lap without recorded aims is learnt against (`track_demos`): "own", its own
+#: ProMP reconstruction, or "mean", the track's mean target line. Measured on the reference
+#: driver's laps with their aims dropped (bundles/README.md): 0 % of laps completed with "own",
+#: 24 % with "mean" (12 training circuits, 8 laps each, no DAgger).
+AIMLESS_LINES = ("own", "mean")
 
 #: Seconds cut from the end of a failed lap: there the car is already lost (sliding off, spinning)
 #: and what the driver commands cannot save it.
@@ -186,6 +194,7 @@ def track_demos(
     tracks: Sequence[str] | None = None,
     spacing: float | None = None,
     targets: Mapping[str, TargetTrajectory] | None = None,
+    aimless_line: str = "own",
 ) -> list[TrackDemos]:
     """Target trajectories and training sequences of `driver` on each of `tracks`.
 
@@ -204,7 +213,14 @@ def track_demos(
     targets : mapping of track name to TargetTrajectory, optional
         Target trajectories to use instead of fitting them on this dataset's laps (those of the
         demonstrations, when this dataset holds DAgger laps).
+    aimless_line : "own" or "mean"
+        The line a completed lap without aims (a log) is learnt against: its own ProMP
+        reconstruction, or the track's mean target line. Against its own path a lap's offsets are
+        ~0 and the labels never show a correction; against the mean line they hold the lap's
+        deviations from the usual line and what the driver did about them (`AIMLESS_LINES`).
     """
+    if aimless_line not in AIMLESS_LINES:
+        raise ConfigError(f"aimless line {aimless_line!r} is unknown; use one of {', '.join(AIMLESS_LINES)}")
     if driver not in dataset.drivers:
         raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
     names = list(tracks) if tracks is not None else dataset.tracks
@@ -230,7 +246,7 @@ def track_demos(
             if line is None and not lap.completed:
                 continue  # a failed lap without aims: no line to learn against
             if line is None:
-                line = own.take(k_done)
+                line = mean if aimless_line == "mean" else own.take(k_done)
             f, a = lap_sequence(lap, line, circuit)
             if not lap.completed:
                 t = np.asarray(lap.t, dtype=float)

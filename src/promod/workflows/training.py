@@ -49,6 +49,7 @@ def train_driver(
     track_files: Sequence[str] = (),
     overwrite: bool = False,
     progress: Callable[[int, float, float], None] | None = None,
+    aimless_line: str = "own",
 ) -> dict[str, Any]:
     """Train `driver`'s policy on the dataset `demos` and write the bundle `out`.
 
@@ -62,6 +63,8 @@ def train_driver(
     config : PolicyConfig, optional
     track_files : CSV files of tracks that are neither built in nor named in the manifest.
     progress : called after each epoch with (epoch, train_loss, val_loss).
+    aimless_line : what laps without recorded aims (a log) are learnt against: "own" (each lap's
+        reconstruction) or "mean" (the track's mean target line); see `track_demos`.
 
     Returns
     -------
@@ -85,12 +88,12 @@ def train_driver(
     circuits = dataset_circuits(dataset, names, track_files)
     inputs = policy_inputs()
     cols = input_columns(inputs, DEFAULT_PREVIEW_TIMES)
-    demos_ = track_demos(dataset, driver, circuits, tracks=names)
+    demos_ = track_demos(dataset, driver, circuits, tracks=names, aimless_line=aimless_line)
     targets = {d.track: d.target for d in demos_}
     seqs = [(lap_id, f[:, cols], a) for d in demos_ for lap_id, f, a in d.sequences]
     for k, more in enumerate(datasets[1:], start=1):
         own = [t for t in names if t in more.tracks and driver in more.drivers]
-        for d in track_demos(more, driver, circuits, tracks=own, targets=targets):
+        for d in track_demos(more, driver, circuits, tracks=own, targets=targets, aimless_line=aimless_line):
             seqs += [(f"{k}:{lap_id}", f[:, cols], a) for lap_id, f, a in d.sequences]
     manifest = {
         "dataset": str(paths[0].resolve()),
@@ -102,6 +105,7 @@ def train_driver(
         "driver": driver,
         "tracks": names,
         "holdout": list(holdout),
+        "aimless_line": aimless_line,
         "laps": len(seqs),
         "samples": int(sum(f.shape[0] for _, f, _ in seqs)),
     }
