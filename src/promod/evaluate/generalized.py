@@ -21,7 +21,7 @@ from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
-from promod.evaluate.promod_eval import lap_failures, line_offsets
+from promod.evaluate.promod_eval import compare_laps, line_offsets
 from promod.evaluate.report import Report
 from promod.generalize import Experience, Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
@@ -43,7 +43,6 @@ __all__ = [
     "write_generalization_figures",
 ]
 
-ACTIONS = ("steer", "throttle", "brake")
 #: Reference and predicted lines drawn per map (the paper's Fig. 7 shows 25 of each).
 SHOWN_LINES = 25
 
@@ -259,22 +258,11 @@ def corridor_coverage(circuit: Circuit, gen: Generalization, laps: Sequence[Any]
     return 100.0 * inside / total if total else float("nan")
 
 
-def _profiles(circuit: Circuit, laps: Sequence[Any]) -> dict[str, np.ndarray]:
-    """Per-knot offset n and actions of laps (rows: laps)."""
-    out: dict[str, list[np.ndarray]] = {"n": [], **{a: [] for a in ACTIONS}}
-    for lap in laps:
-        tr = lap.trace if isinstance(lap, LapResult) else lap
-        s = np.asarray(tr.s, float)
-        out["n"].append(line_offsets(circuit, s, np.asarray(tr.n, float)))
-        for a in ACTIONS:
-            out[a].append(line_offsets(circuit, s, np.asarray(getattr(tr, a), float)))
-    return {key: np.array(v) for key, v in out.items()}
-
-
-def _similarity(a: np.ndarray, b: np.ndarray) -> float | None:
-    if a.std() < 1e-9 or b.std() < 1e-9:
-        return None
-    return float(np.corrcoef(a, b)[0, 1])
+def _spread(circuit: Circuit, laps: Sequence[Any]) -> float:
+    """Median over the circuit's knots of the laps' lateral spread (std of n) [m]."""
+    traces = [lap.trace if isinstance(lap, LapResult) else lap for lap in laps]
+    n = np.array([line_offsets(circuit, np.asarray(tr.s, float), np.asarray(tr.n, float)) for tr in traces])
+    return float(np.median(n.std(0)))
 
 
 def _none(x: float | None) -> float | None:
@@ -354,24 +342,10 @@ def evaluate_generalized(
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=r_laps)
         wall = time.perf_counter() - t0
-        mine_laps = [carl[0] for carl in res.laps]
-        done = [lap for lap in mine_laps if lap.completed]
-        driven_s = sum(float(lap.trace.t[-1]) for lap in mine_laps if len(lap.trace))
         ref_times = np.array([lap.lap_time for lap in ref_laps])
-        ref_med = float(np.median(ref_times))
-        ref = _profiles(circuit, ref_laps)
-        ref_spread = float(np.median(ref["n"].std(0)))
-        row: dict[str, Any] = {
-            "completed_pct": 100.0 * len(done) / laps,
-            "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
-            "reference_median_s": ref_med,
-            "lap_time_ratio": None,
-            "line_rms_m": None,
-            "line_std_ratio": None,
-            "action_similarity": dict.fromkeys(ACTIONS),
-            "laps": laps,
-            "trained_on": track in trained,
-            "real_time_factor": driven_s / wall if wall > 0 else None,
+        row = compare_laps(circuit, [carl[0] for carl in res.laps], ref_laps, trained=track in trained, wall_s=wall)
+        ref_spread = _spread(circuit, ref_laps)
+        row |= {
             "corridor_coverage_pct": _none(corridor_coverage(circuit, gen_final, ref_laps)),
             "predicted_spread_ratio": (
                 _none(float(np.median(gen_final.line_std_m)) / ref_spread) if ref_spread > 0 else None
@@ -381,15 +355,7 @@ def evaluate_generalized(
             "envelope_fraction": gen_final.envelope_fraction,
             "qss_lap_time_s": gen_final.qss_lap_time_s,
             "generalize_s": gen.time_s,
-            "failures": lap_failures(mine_laps),
         }
-        if done:
-            mine = _profiles(circuit, done)
-            row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
-            row["line_rms_m"] = float(np.sqrt(np.mean((mine["n"].mean(0) - ref["n"].mean(0)) ** 2)))
-            if len(done) >= 2 and ref_spread > 0:
-                row["line_std_ratio"] = float(np.median(mine["n"].std(0)) / ref_spread)
-            row["action_similarity"] = {a: _similarity(mine[a].mean(0), ref[a].mean(0)) for a in ACTIONS}
         results[track] = row
         shown[track] = (circuit, ref_laps, res, ref_times, gen_final, warm)
     if report is not None:

@@ -30,7 +30,7 @@ from promod.sim.results import Failure, LapResult
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, load_preset
 
-__all__ = ["evaluate_model", "lap_failures", "line_offsets"]
+__all__ = ["compare_laps", "evaluate_model", "lap_failures", "line_offsets"]
 
 ACTIONS = ("steer", "throttle", "brake")
 
@@ -98,11 +98,54 @@ def _stats(circuit: Circuit, laps: Sequence[Any]) -> dict[str, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _similarity(a: np.ndarray, b: np.ndarray) -> float:
+def _similarity(a: np.ndarray, b: np.ndarray) -> float | None:
     """Pearson correlation of two mean action profiles over distance (1: the same shape)."""
     if a.std() < 1e-9 or b.std() < 1e-9:
-        return float("nan")
+        return None
     return float(np.corrcoef(a, b)[0, 1])
+
+
+def compare_laps(
+    circuit: Circuit, laps: Sequence[LapResult], reference: Sequence[Any], *, trained: bool, wall_s: float
+) -> dict[str, Any]:
+    """ProMoD's `laps` (one flying lap per car) against the reference driver's laps on `circuit`.
+
+    The figures every evaluation reports per track, whatever gave ProMoD its target.
+
+    Returns
+    -------
+    dict
+        {"completed_pct", "lap_time_median_s", "reference_median_s", "lap_time_ratio",
+        "line_rms_m", "line_std_ratio", "action_similarity": {"steer", "throttle", "brake"},
+        "laps", "trained_on", "real_time_factor", "failures"}; figures that need completed laps
+        are None without them.
+    """
+    done = [lap for lap in laps if lap.completed]
+    driven_s = sum(float(lap.trace.t[-1]) for lap in laps if len(lap.trace))
+    ref_med = float(np.median([lap.lap_time for lap in reference]))
+    ref = _stats(circuit, reference)
+    ref_spread = float(np.median(ref["n"].std(0)))
+    row: dict[str, Any] = {
+        "completed_pct": 100.0 * len(done) / len(laps),
+        "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
+        "reference_median_s": ref_med,
+        "lap_time_ratio": None,
+        "line_rms_m": None,
+        "line_std_ratio": None,
+        "action_similarity": dict.fromkeys(ACTIONS),
+        "laps": len(laps),
+        "trained_on": trained,
+        "real_time_factor": driven_s / wall_s if wall_s > 0 else None,
+        "failures": lap_failures(laps),
+    }
+    if done:
+        mine = _stats(circuit, done)
+        row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
+        row["line_rms_m"] = float(np.sqrt(np.mean((mine["n"].mean(0) - ref["n"].mean(0)) ** 2)))
+        if len(done) >= 2 and ref_spread > 0:
+            row["line_std_ratio"] = float(np.median(mine["n"].std(0)) / ref_spread)
+        row["action_similarity"] = {a: _similarity(mine[a].mean(0), ref[a].mean(0)) for a in ACTIONS}
+    return row
 
 
 def evaluate_model(
@@ -153,31 +196,8 @@ def evaluate_model(
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=np.random.default_rng(seeds[i]))
         wall = time.perf_counter() - t0
-        done = [carl[0] for carl in res.laps if carl[0].completed]
-        driven_s = sum(float(carl[0].trace.t[-1]) for carl in res.laps if len(carl[0].trace))
         ref_times = np.array([lap.lap_time for lap in demo_laps])
-        ref_med = float(np.median(ref_times))
-        ref = _stats(circuit, demo_laps)
-        row: dict[str, Any] = {
-            "completed_pct": 100.0 * len(done) / laps,
-            "lap_time_median_s": float(np.median([lap.lap_time for lap in done])) if done else None,
-            "reference_median_s": ref_med,
-            "lap_time_ratio": None,
-            "line_rms_m": None,
-            "line_std_ratio": None,
-            "action_similarity": dict.fromkeys(ACTIONS),
-            "laps": laps,
-            "trained_on": track in trained,
-            "real_time_factor": driven_s / wall if wall > 0 else None,
-            "failures": lap_failures([carl[0] for carl in res.laps]),
-        }
-        if done:
-            mine = _stats(circuit, done)
-            row["lap_time_ratio"] = row["lap_time_median_s"] / ref_med
-            row["line_rms_m"] = float(np.sqrt(np.mean((mine["n"].mean(0) - ref["n"].mean(0)) ** 2)))
-            if len(done) >= 2:
-                row["line_std_ratio"] = float(np.median(mine["n"].std(0)) / np.median(ref["n"].std(0)))
-            row["action_similarity"] = {a: _similarity(mine[a].mean(0), ref[a].mean(0)) for a in ACTIONS}
+        row = compare_laps(circuit, [carl[0] for carl in res.laps], demo_laps, trained=track in trained, wall_s=wall)
         results[track] = row
         shown[track] = (circuit, demo_laps, res, ref_times)
     if report is not None:
