@@ -2,9 +2,8 @@
 
 Per track, a driver's completed laps give its global target trajectory (`fit_target`); each lap
 becomes features relative to the line the driver had in mind on it (the reference driver's
-recorded aim, else the lap's own ProMP reconstruction or the track's mean line), labelled with
-its actions. In the closed loop a sampled line takes that place, so the network learns to follow
-a line, not a recording.
+recorded aim, else its own reconstruction or the track's mean line), labelled with its actions.
+In the closed loop a sampled line takes that place: the network learns to follow a line.
 """
 
 from __future__ import annotations
