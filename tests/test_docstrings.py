@@ -6,11 +6,16 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "promod"
-PACKAGES = ("drivers", "model", "promp", "lapsim", "lines", "vehicle", "sim")
-# owned elsewhere for now: the target trajectory's module (issue 10 leaves it), the FMU adapter
-NOT_YET = {"model/target_trajectory.py", "vehicle/fmu.py", "vehicle/fmu_example.py"}
+# model/bundles/ holds shipped artifacts' code, not promod's own modules
+SKIP = ("model/bundles/",)
+# owned elsewhere for now: tests/data/test_mapping.py reads the TOML example from this module's __doc__
+NOT_YET = {"data/importers/mapping.py"}
+# a package's one-line summary: an `__init__.py` (or `_types.py`, shared aliases) may say only what
+ONE_LINE_OK = ("__init__.py", "_types.py")
 MODULES = sorted(
-    p for pkg in PACKAGES for p in (SRC / pkg).glob("*.py") if p.relative_to(SRC).as_posix() not in NOT_YET
+    p
+    for p in SRC.rglob("*.py")
+    if not p.relative_to(SRC).as_posix().startswith(SKIP) and p.relative_to(SRC).as_posix() not in NOT_YET
 )
 
 
@@ -19,5 +24,6 @@ def test_module_docstring_is_short(path):
     doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8")))
     assert doc, "no module docstring"
     lines = doc.strip().splitlines()
-    assert 2 <= len(lines) <= 6, f"{len(lines)} lines: say what and why; move the details to the code"
+    least = 1 if path.name in ONE_LINE_OK else 2
+    assert least <= len(lines) <= 6, f"{len(lines)} lines: say what and why; move the details to the code"
     assert len(lines) == 1 or lines[1] == "", "the first line says what, alone"

@@ -1,13 +1,8 @@
 """A circuit built from driven laps: their mean path is the reference line, their spread the width.
 
-A team without a boundary file for a circuit has GPS laps of it. The laps are aligned on
-distance along a common line (each lap's points projected onto it, its lateral offset n read at
-every station s), their mean path becomes the reference line, and the line is refitted until
-the laps' mean offset from it vanishes. The result is where the cars drive (a racing line, not
-the middle of the road: the laps carry no edge), so ``promod laptime --method centreline`` on it
-gives the lap time on the line actually driven. The width is given, or estimated from the laps'
-spread: each side the largest offset of any lap from the mean (smoothed over ±`SPREAD_WINDOW_M`)
-plus a margin.
+A team without a boundary file for a circuit has GPS laps of it. The result is where the cars
+drive (a racing line, not the middle of the road), so ``promod laptime --method centreline`` on
+it gives the lap time on the line actually driven.
 """
 
 from __future__ import annotations
@@ -109,6 +104,12 @@ def circuit_from_laps(
     figures : dict
         ``{"length_m", "n_points", "laps_used", "line_spread_m": median over s of the laps'
         lateral standard deviation, "line_spread_p90_m", "half_width_m": {"min", "median"}}``.
+
+    The laps are aligned on distance along a common line (each lap's points projected onto it, its
+    lateral offset n read at every station s), their mean path becomes the reference line, and the
+    line is refitted until the laps' mean offset from it vanishes. The laps carry no edge: the width
+    is given, or estimated from the laps' spread: each side the largest offset of any lap from the
+    mean (smoothed over ±`SPREAD_WINDOW_M`) plus a margin.
     """
     if not laps:
         raise DataError("circuit from laps: no laps given; pass completed laps of one circuit")

@@ -1,11 +1,7 @@
 """The Parquet store: a dataset directory with a manifest, written atomically, read by selection.
 
-Layout: ``PATH/manifest.json`` and hive-partitioned Parquet files
-``PATH/driver=NAME/track=NAME/part-N.parquet`` (partition values URL-encoded), rows in `SCHEMA`
-sorted by lap. A dataset is built in a hidden sibling ``.NAME.tmp-XXXX`` and renamed into place,
-manifest last, so an interrupted write never leaves a half dataset; replacing an existing one
-(``overwrite=True``) swaps the two directories in one ``renameat2(RENAME_EXCHANGE)`` on Linux,
-else by two renames (a crash between them leaves the old dataset at ``.NAME.old-XXXX``).
+An interrupted write never leaves a half dataset, and a reader loads only the drivers and
+tracks it selects (the files are partitioned by both; layout in `write_dataset`).
 """
 
 from __future__ import annotations
@@ -93,6 +89,13 @@ def write_dataset(
     DataError
         The target exists (without overwrite) or is not a dataset; no laps; a broken schema
         invariant; duplicate laps; a manifest that is not JSON-serialisable. Nothing is written.
+
+    Layout: ``PATH/manifest.json`` and hive-partitioned Parquet files
+    ``PATH/driver=NAME/track=NAME/part-N.parquet`` (partition values URL-encoded), rows in `SCHEMA`
+    sorted by lap. A dataset is built in a hidden sibling ``.NAME.tmp-XXXX`` and renamed into place,
+    manifest last, so an interrupted write never leaves a half dataset; replacing an existing one
+    (``overwrite=True``) swaps the two directories in one ``renameat2(RENAME_EXCHANGE)`` on Linux,
+    else by two renames (a crash between them leaves the old dataset at ``.NAME.old-XXXX``).
     """
     path = check_dataset_target(path, overwrite)
     table = _collect(laps)

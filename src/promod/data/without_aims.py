@@ -1,10 +1,7 @@
 """A dataset as if imported from a logger: the same laps with the recorded aim columns emptied.
 
-A reference driver's laps record where it aimed (`aim_x`, `aim_y`, `aim_v`); a real driver's
-log cannot. With the aims null, every command treats the laps as a log does: targets are fitted
-on the driven paths (`model.demonstrations.fit_target`) and each training lap's features are
-computed against the lap's own ProMP reconstruction. Used to measure the recipe without an
-expert (`promod demos strip-aims`, then `promod train` with no DAgger round).
+Used to measure the recipe without an expert (`promod demos strip-aims`, then `promod train`
+with no DAgger round): a real driver's log records no aims.
 """
 
 from __future__ import annotations
@@ -28,6 +25,11 @@ def strip_aims(src: str | os.PathLike[str], out: str | os.PathLike[str], *, over
 
     Returns {"path", "laps", "completed", "aims_dropped": rows that had an aim}. The manifest
     is `src`'s, with "aims_dropped_from" naming `src`.
+
+    A reference driver's laps record where it aimed (`aim_x`, `aim_y`, `aim_v`); a real driver's
+    log cannot. With the aims null, every command treats the laps as a log does: targets are fitted
+    on the driven paths (`model.demonstrations.fit_target`) and each training lap's features are
+    computed against the lap's own ProMP reconstruction.
     """
     check_dataset_target(out, overwrite)  # refuse before reading
     dataset = Dataset.open(src)

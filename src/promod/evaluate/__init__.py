@@ -1,0 +1,1 @@
+"""Evaluation: measuring drivers' laps and reporting them (tables, figures, HTML pages)."""

@@ -1,14 +1,7 @@
 """Driver feedback per corner: where a lap gains or loses time against a reference lap, and why.
 
-What a race engineer reads off a data logger after a run, corner by corner, for ProMoD's lap
-against the reference driver's: entry, apex, exit and minimum speed, the brake point and the
-peak brake pressure, the time gained or lost in the corner (delta time: the difference of the
-two laps' time-at-distance over the corner), and the balance by phase (entry, apex, exit) from
-the yaw-rate and slip-angle response: understeer when the car turns less than it is steered.
-
-Corners are `promod.adapt.analyse_track`'s (braking point, entry, apex, exit of the mean target).
-s is the circuit's reference-line distance, periodic at the lap length; a lap's trace starts at
-the start line (s ≈ 0).
+What a race engineer reads off a data logger after a run, corner by corner: speeds, braking,
+the time gained or lost and the car's balance (details in `corner_feedback`).
 """
 
 from __future__ import annotations
@@ -232,6 +225,14 @@ def corner_feedback(lap: LapResult, ref: LapResult, info: TrackInfo, params: Veh
     -------
     list of CornerFeedback
         One per corner of `info`, in driving order.
+
+    Per corner, for ProMoD's lap against the reference driver's: entry, apex, exit and minimum
+    speed, the brake point and the peak brake pressure, the time gained or lost in the corner (delta
+    time: the difference of the two laps' time-at-distance over the corner), and the balance by phase
+    (entry, apex, exit) from the yaw-rate and slip-angle response: understeer when the car turns less
+    than it is steered. Corners are `promod.adapt.analyse_track`'s (braking point, entry, apex, exit
+    of the mean target). s is the circuit's reference-line distance, periodic at the lap length; a
+    lap's trace starts at the start line (s ≈ 0).
     """
     length = info.length
     out = []

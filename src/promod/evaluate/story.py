@@ -1,10 +1,9 @@
 """Figures of the main job's story: ProMoD meets a circuit, warms up, adapts, races.
 
-Each function returns a matplotlib Figure (no pyplot state) of one step: the progress of the
-warm-up and the adaptation lap by lap, the prior and the adapted target at the corners the
-adaptation changed most, lap-time box plots normalised to the reference driver's median, the
-delta time over distance of ProMoD's median lap against the reference's best with the corners
-labelled, and the time gained or lost per corner.
+Each function returns a matplotlib Figure (no pyplot state) of one step: warm-up and adaptation
+progress lap by lap, the prior and the adapted target at the corners the adaptation changed most,
+lap-time box plots normalised to the reference driver's median, the delta time over distance of
+ProMoD's median lap against the reference's best (corners labelled), and the time per corner.
 """
 
 from __future__ import annotations

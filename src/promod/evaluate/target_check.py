@@ -1,17 +1,7 @@
 """A target trajectory fitted on some of a driver's laps, checked on the laps it never saw.
 
-`promod target fit` fits the Global Target Trajectory on a driver's completed laps of one circuit
-but the last K (`holdout_laps`), and records beside the file which laps it used. `promod target
-check` asks how well the fitted distribution predicts the held-out laps: the share of their
-points (every grid step of s) whose lateral offset lies inside the ±kσ corridor
-(`TargetTrajectory.corridor`), and the corridor's own σ. A ProMP that has learnt the driver's
-line and its lap-to-lap variation covers about 95 % at 2σ; far less means the corridor is too
-narrow (the laps vary more than the fit says), far more that it is too wide to guide anything.
-
-A reference driver records where it aimed; real laps carry no aim. `driven=True` fits on the
-paths driven, as for an imported log. The held-out laps are scored on the points of the kind the
-target was fitted on: their driven paths, or the aims they recorded (an aim corridor says where
-the driver aims, not where the car goes: the car runs off its aim by more than the aims vary).
+A ProMP that has learnt the driver's line and its lap-to-lap variation covers about 95 % of the
+held-out points at 2σ; far less or far more says its corridor is too narrow or too wide.
 """
 
 from __future__ import annotations
@@ -95,6 +85,9 @@ def fit_target_file(
     dict
         ``{"track", "driver", "laps_fit", "laps_held_out", "fitted_on": "aims" | "paths",
         "line_std_m": {"median", "p90"}, "out"}``.
+
+    `promod target fit` fits the Global Target Trajectory on a driver's completed laps of one circuit
+    but the last K (`holdout_laps`), and records beside the file which laps it used.
     """
     circuit = load_track(track)
     data = Dataset.open(demos)
@@ -186,6 +179,17 @@ def check_target_coverage(
         ``{"coverage_2sigma_pct", "line_std_m": {"median", "p90"}, "laps_fit", "laps_held_out",
         "track", "driver", "k", "points": "paths" | "aims"}`` (the coverage key names 2σ for
         k = 2).
+
+    `promod target check` asks how well the fitted distribution predicts the held-out laps: the share
+    of their points (every grid step of s) whose lateral offset lies inside the ±kσ corridor
+    (`TargetTrajectory.corridor`), and the corridor's own σ. A ProMP that has learnt the driver's
+    line and its lap-to-lap variation covers about 95 % at 2σ; far less means the corridor is too
+    narrow (the laps vary more than the fit says), far more that it is too wide to guide anything.
+
+    A reference driver records where it aimed; real laps carry no aim. `driven=True` fits on the
+    paths driven, as for an imported log. The held-out laps are scored on the points of the kind the
+    target was fitted on: their driven paths, or the aims they recorded (an aim corridor says where
+    the driver aims, not where the car goes: the car runs off its aim by more than the aims vary).
     """
     target = TargetTrajectory.load(file)
     circuit = load_track(track if track is not None else target.track)

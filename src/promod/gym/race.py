@@ -1,10 +1,7 @@
 """`RaceEnv`: one car on one circuit as a Gymnasium environment (id ``promod/Race-v0``).
 
-The observation is the car's state, its Frenet coordinates and ProMoD's features against a
-target line (`model.features.compute_features`: the same numbers the policy sees), the action
-the `Driver` protocol's inputs, the reward the progress along the reference line [m]. An episode
-ends as a lap in `simulate_laps` does (`sim.Stepper` runs the same bookkeeping): OFF_TRACK,
-SPIN, STALL and NUMERICAL terminate it; the lap limit and the time limit (TIMEOUT) truncate it.
+It observes what ProMoD's policy sees and ends episodes as `simulate_laps` ends laps, so a
+Gymnasium agent drives the same task as the simulator's drivers.
 """
 
 from __future__ import annotations
@@ -83,6 +80,12 @@ class RaceEnv(gymnasium.Env):
         Spin and stall thresholds (its `max_lap_time` is replaced by `max_time`).
     preview_times, v_min
         Feature options (`compute_features`).
+
+    The observation is the car's state, its Frenet coordinates and ProMoD's features against a
+    target line (`model.features.compute_features`: the same numbers the policy sees), the action
+    the `Driver` protocol's inputs, the reward the progress along the reference line [m]. An episode
+    ends as a lap in `simulate_laps` does (`sim.Stepper` runs the same bookkeeping): OFF_TRACK,
+    SPIN, STALL and NUMERICAL terminate it; the lap limit and the time limit (TIMEOUT) truncate it.
     """
 
     metadata = {"render_modes": []}

@@ -1,14 +1,7 @@
 """`run_sweep`: every setup of a sweep on a local process pool or a Ray cluster, resumably.
 
-Each setup is one task (`runner.run_setup`). Its rows land in `OUT/parts/<key>.parquet` as soon
-as it finishes (atomically: a temporary name, then a rename), so an interrupted sweep keeps what
-it did and a rerun skips every setup whose part exists (the key hashes everything the result
-depends on: setup, model, track, laps, adaptation, seed, target source). At the end the parts
-are joined into `OUT/results.parquet` (atomically) and the sensitivity plots are drawn.
-
-Ray is the distributed engine (`address`: "auto", "HOST:PORT" or "ray://HOST:10001"); the
-parent only submits tasks and writes files, so workers need promod installed and the model and
-`--demos` paths readable, not the output directory.
+Each setup's rows are kept as soon as it finishes, so an interrupted sweep keeps what it did
+and a rerun skips the setups already done.
 """
 
 from __future__ import annotations
@@ -280,6 +273,16 @@ def run_sweep(
     dict
         JSON-ready figures: setups, run, skipped, laps_driven, wall_s, laps_per_s, engine,
         workers, out, results, plots, ranking.
+
+    Each setup is one task (`runner.run_setup`). Its rows land in `OUT/parts/<key>.parquet` as soon
+    as it finishes (atomically: a temporary name, then a rename), so an interrupted sweep keeps what
+    it did and a rerun skips every setup whose part exists (the key hashes everything the result
+    depends on: setup, model, track, laps, adaptation, seed, target source). At the end the parts
+    are joined into `OUT/results.parquet` (atomically) and the sensitivity plots are drawn.
+
+    Ray is the distributed engine (`address`: "auto", "HOST:PORT" or "ray://HOST:10001"); the
+    parent only submits tasks and writes files, so workers need promod installed and the model and
+    `--demos` paths readable, not the output directory.
     """
     out = Path(out)
     (out / PARTS_DIR).mkdir(parents=True, exist_ok=True)

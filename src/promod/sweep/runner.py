@@ -1,15 +1,7 @@
 """One setup of a sweep, driven by ProMoD: the unit of work a process-pool or Ray worker runs.
 
-`run_setup(task)` is a pure function of its `SetupTask` (a small frozen, picklable value): the
-same task gives the same rows on any worker, which is what lets a local pool and a Ray cluster
-agree and a rerun skip finished setups. Per process, the model, circuit and driving experience
-are loaded once and kept.
-
-The target trajectory comes from the driver's demonstrations on the track (`--demos`,
-`model.demonstrations.demonstrated_target`) or, without them, from track generalization
-(Algorithm 1, `promod.generalize`) on the setup's own envelope; with `adapt` > 0, that many
-iterations of feature adaptation (Algorithm 2, `promod.adapt`) run on the setup first. Then one
-car drives `laps` flying laps (a line drawn per lap; the network's state runs on across laps).
+`run_setup(task)` is a pure function of its `SetupTask`, which is what lets a local pool and a
+Ray cluster agree and a rerun skip finished setups.
 """
 
 from __future__ import annotations
@@ -206,6 +198,16 @@ def run_setup(task: SetupTask) -> dict[str, Any]:
     dict
         {"key", "rows": {"lap", "completed", "lap_time_s", "failure", "corner_min_speed_mps"},
         "laps", "wall_s", "drive_s"}; lap times None where a lap did not complete.
+
+    `run_setup(task)` is a pure function of its `SetupTask` (a small frozen, picklable value): the
+    same task gives the same rows on any worker. Per process, the model, circuit and driving
+    experience are loaded once and kept.
+
+    The target trajectory comes from the driver's demonstrations on the track (`--demos`,
+    `model.demonstrations.demonstrated_target`) or, without them, from track generalization
+    (Algorithm 1, `promod.generalize`) on the setup's own envelope; with `adapt` > 0, that many
+    iterations of feature adaptation (Algorithm 2, `promod.adapt`) run on the setup first. Then one
+    car drives `laps` flying laps (a line drawn per lap; the network's state runs on across laps).
     """
     t0 = time.perf_counter()
     params = setup_params(task.setup)

@@ -1,19 +1,7 @@
 """The setups of a sweep: a TOML file of named setups and/or a grid, each a preset plus overrides.
 
-    base = "av21"                       # the preset every setup starts from
-    [[setups]]
-    name = "baseline"                   # no parameters: the preset as it is
-    [[setups]]
-    name = "low-drag"
-    parameters = { downforce_scale = 0.85, "aero.cda" = 0.80 }
-    [grid]                              # every combination is a setup
-    downforce_scale = [0.9, 1.0, 1.1]
-    brake_bias = [0.52, 0.56]
-
-A parameter is a `vehicle.Setup` field (brake_bias, aero_balance, downforce_scale, grip_scale,
-power_scale, mass) or a dotted `VehicleParams` path ("aero.cda", "tire.lambda_mu_lat"). Each
-setup is re-validated as a whole (`model_validate`), so a bad value is a `ConfigError` naming the
-setup and the field, before anything is driven.
+Every setup is validated as a whole before anything is driven, so a bad value fails at once as a
+`ConfigError` naming the setup and the field (format in `load_setups`).
 """
 
 from __future__ import annotations
@@ -119,7 +107,25 @@ def _fmt(v: float) -> str:
 
 
 def load_setups(path: str | Path) -> SweepSetups:
-    """Read a setups file; every setup validated (`ConfigError`: file, setup, field)."""
+    """Read a setups file; every setup validated (`ConfigError`: file, setup, field).
+
+    The file, for example::
+
+        base = "av21"                       # the preset every setup starts from
+        [[setups]]
+        name = "baseline"                   # no parameters: the preset as it is
+        [[setups]]
+        name = "low-drag"
+        parameters = { downforce_scale = 0.85, "aero.cda" = 0.80 }
+        [grid]                              # every combination is a setup
+        downforce_scale = [0.9, 1.0, 1.1]
+        brake_bias = [0.52, 0.56]
+
+    A parameter is a `vehicle.Setup` field (brake_bias, aero_balance, downforce_scale, grip_scale,
+    power_scale, mass) or a dotted `VehicleParams` path ("aero.cda", "tire.lambda_mu_lat"). Each
+    setup is re-validated as a whole (`model_validate`), so a bad value is a `ConfigError` naming the
+    setup and the field, before anything is driven.
+    """
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"setups file {p}: no such file")

@@ -1,10 +1,6 @@
 """Sweep throughput: laps per second on a local pool and on a Ray cluster, and the 1→2 speed-up.
 
-Behind `promod bench` (pool; Ray too outside --quick) and `benchmarks/sweep_throughput.py`. The
-sweep is a grid of `setups` downforce levels on halvorsund, `laps` laps each, driven on a stored
-target (the baseline line, no generalization), so the figure is the sweep's own cost: a worker
-fitting nothing but driving. Ray workers are warmed up in the same job first (a Ray job's first
-task on a worker imports promod and torch, ~10 s), pool workers are forked (cheap).
+Behind `promod bench` (pool; Ray too outside --quick) and `benchmarks/sweep_throughput.py`.
 """
 
 from __future__ import annotations
@@ -141,6 +137,11 @@ def sweep_throughput(
     """Laps per second of one sweep at each worker count, and the speed-up from the first to the last.
 
     With `address`, on that Ray cluster (tasks in flight = workers), else on the local pool.
+
+    The sweep is a grid of `setups` downforce levels on halvorsund, `laps` laps each, driven on a
+    stored target (the baseline line, no generalization), so the figure is the sweep's own cost: a
+    worker fitting nothing but driving. Ray workers are warmed up in the same job first (a Ray job's
+    first task on a worker imports promod and torch, ~10 s), pool workers are forked (cheap).
     """
     tmp = Path(tempfile.mkdtemp(prefix="promod-sweep-bench-"))
     try:

@@ -1,12 +1,5 @@
 """Frenet coordinates on a circuit: (x, y) → (s, n) by projection, and its inverse.
 
-`s` is the distance along the reference line, wrapped to [0, length); `n` is the signed offset,
-positive to the left of the driving direction. The projection is the foot point of the point on
-the periodic cubic reference line (Newton's method on ⟨p − c(s), c'(s)⟩ = 0, in `_kernels`),
-which is continuous across the start/finish line because the line itself is periodic. A
-projection follows its start: a hint moves s at most 30 m, and a path of points (a lap, a line)
-is projected point after point near the previous s, so that neither jumps to the other level
-of a crossover, where that level may be the nearer.
 Other packages' numba kernels call the compiled `eval_line(cx, cy, ds, length, s)` and
 `project_point(cx, cy, ds, length, px, py, s0)` re-exported here (never `_kernels`).
 """
@@ -82,6 +75,14 @@ def to_frenet(
         Distance along the reference line in [0, length), the points' broadcast shape.
     n : ndarray, m
         Lateral offset, > 0 left of the driving direction, same shape.
+
+    `s` is the distance along the reference line, wrapped to [0, length); `n` is the signed offset,
+    positive to the left of the driving direction. The projection is the foot point of the point on
+    the periodic cubic reference line (Newton's method on ⟨p − c(s), c'(s)⟩ = 0, in `_kernels`),
+    which is continuous across the start/finish line because the line itself is periodic. A
+    projection follows its start: a hint moves s at most 30 m, and a path of points (a lap, a line)
+    is projected point after point near the previous s, so that neither jumps to the other level
+    of a crossover, where that level may be the nearer.
     """
     x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     shape = x.shape

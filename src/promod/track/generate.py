@@ -1,12 +1,7 @@
 """Procedural race circuits: a seeded mix of hairpins, chicanes, sweepers and straights.
 
-A circuit is drawn as a sequence of corners (clothoid in, arc, clothoid out) joined by
-straights. The signed corner angles sum to one full turn, so the heading closes by
-construction; the straight lengths are then solved, as close as possible to drawn lengths, so
-that the position closes too (a small least-squares problem with two equality constraints and
-lower bounds). Drafts whose edges cross, whose separate parts come too near each other, or whose
-length falls outside the requested range are redrawn from the same generator, so a seed always
-gives the same circuit.
+Closed by construction and redrawn from the same generator until valid, so a seed always gives
+the same circuit.
 """
 
 from __future__ import annotations
@@ -308,6 +303,14 @@ def generate_circuit(
     ------
     TrackError
         If no valid circuit is found in MAX_ATTEMPTS drafts (a too narrow `length_range`).
+
+    A circuit is drawn as a sequence of corners (clothoid in, arc, clothoid out) joined by
+    straights. The signed corner angles sum to one full turn, so the heading closes by
+    construction; the straight lengths are then solved, as close as possible to drawn lengths, so
+    that the position closes too (a small least-squares problem with two equality constraints and
+    lower bounds). Drafts whose edges cross, whose separate parts come too near each other, or whose
+    length falls outside the requested range are redrawn from the same generator, so a seed always
+    gives the same circuit.
     """
     lo, hi = (float(v) for v in length_range)
     if not (1500.0 <= lo < hi):

@@ -1,10 +1,7 @@
 """Circuit files: the TUMFTM racetrack-database CSV format, its validation, load and save.
 
-A file holds one row per centreline point, `x_m,y_m,w_tr_right_m,w_tr_left_m` (metres; widths
-from the point to the right and left track edge), under the header comment
-`# x_m,y_m,w_tr_right_m,w_tr_left_m`. The line is closed implicitly: the last point is followed
-by the first, so it should lie about one point spacing from it. Errors name the file, the line
-and the field: ``TrackError("monza.csv line 41: w_tr_left_m must be > 0, got -1.2")``.
+Errors name the file, the line and the field, so a bad file is fixed at once:
+``TrackError("monza.csv line 41: w_tr_left_m must be > 0, got -1.2")``.
 """
 
 from __future__ import annotations
@@ -222,6 +219,11 @@ def load_csv(path: str | os.PathLike[str], *, ds: float = DEFAULT_DS, smoothing:
         Largest knot spacing of the reference line.
     smoothing : float, m
         Tube radius of the smoothed reference line (`from_centerline`); 0 interpolates.
+
+    A file holds one row per centreline point, `x_m,y_m,w_tr_right_m,w_tr_left_m` (metres; widths
+    from the point to the right and left track edge), under the header comment
+    `# x_m,y_m,w_tr_right_m,w_tr_left_m`. The line is closed implicitly: the last point is followed
+    by the first, so it should lie about one point spacing from it.
     """
     cl = read_csv(path)
     validate_centerline(cl.name, cl.x, cl.y, cl.w_right, cl.w_left, lines=cl.lines)

@@ -2,17 +2,7 @@
 
 Survey centrelines (OpenStreetMap, GPS) are polylines a few metres apart whose vertices carry
 noise and kinks; an interpolating spline through them turns that into curvature spikes (Monza's
-first chicane: R 6.7 m from points whose own turning gives R ≈ 10 m). Here the line is a
-periodic sequence of points on a uniform grid of the chord-length parameter u, fitted to the
-given points by penalised least squares (a Whittaker–Henderson / P-spline smoother):
-
-    min_z  Σ_k w_k |A_k z − p_k|²  +  λ Σ_j h |Δ³ z_j / h³|²,      λ = ℓ⁶ · K / U,
-
-where A_k interpolates z linearly at the given point's parameter u_k, Δ³ is the cyclic third
-difference (∫|z'''|² du penalises changes of curvature, not curvature, so steady arcs are not
-shrunk) and ℓ is a length scale (wiggles shorter than about 2πℓ are damped). The weights w_k
-start at 1 and are raised where a point is further than `tolerance` from the line (iteratively
-reweighted least squares), so the line stays in a tube of about that radius around the data.
+first chicane: R 6.7 m from points whose own turning gives R ≈ 10 m).
 """
 
 from __future__ import annotations
@@ -74,6 +64,18 @@ def smooth_closed_line(
     deviation : ndarray, shape (K,), m
         Distance of each given point from its partner A_k z on the line (an upper bound on the
         distance to the line).
+
+    The line is a periodic sequence of points on a uniform grid of the chord-length parameter u,
+    fitted to the given points by penalised least squares (a Whittaker–Henderson / P-spline
+    smoother)::
+
+        min_z  Σ_k w_k |A_k z − p_k|²  +  λ Σ_j h |Δ³ z_j / h³|²,      λ = ℓ⁶ · K / U,
+
+    where A_k interpolates z linearly at the given point's parameter u_k, Δ³ is the cyclic third
+    difference (∫|z'''|² du penalises changes of curvature, not curvature, so steady arcs are not
+    shrunk) and ℓ is a length scale (wiggles shorter than about 2πℓ are damped). The weights w_k
+    start at 1 and are raised where a point is further than `tolerance` from the line (iteratively
+    reweighted least squares), so the line stays in a tube of about that radius around the data.
     """
     k = points.shape[0]
     u = chord_parameter(points)

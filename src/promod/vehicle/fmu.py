@@ -1,15 +1,7 @@
 """`FmuVehicle`: a team's own vehicle model, exported as an FMI 2 or 3 co-simulation FMU.
 
-Teams keep their vehicle models in their own tools and trade them as FMUs. This adapter puts
-one behind the `VehicleModel` protocol with FMPy: a TOML mapping (`FmuMapping`) names the FMU's
-variables for promod's inputs (steer, throttle, brake), its states and the parameters that
-place a car at its start. One FMU instance drives one car; a batch of B cars is B instances.
-
-The protocol is state in, state out, while an FMU keeps its state inside. An instance remembers
-the state it last produced: when `advance` is handed that state it steps on; any other state (a
-new run, a check's replay) re-initializes the instance from the `[start]` parameters. So the FMU's
-whole state must be what `[states]` reads and `[start]` can set (as for the example FMU,
-`vehicle/fmu_example.py`); hidden internal states restart from the FMU's own defaults.
+Teams keep their vehicle models in their own tools and trade them as FMUs; this adapter puts one
+behind the `VehicleModel` protocol with FMPy.
 """
 
 from __future__ import annotations
@@ -131,6 +123,16 @@ class FmuVehicle:
         required states or start parameters.
     ModelError
         Not a co-simulation FMU of FMI 2 or 3, or an FMU that fails to instantiate.
+
+    A TOML mapping (`FmuMapping`) names the FMU's variables for promod's inputs (steer, throttle,
+    brake), its states and the parameters that place a car at its start. One FMU instance drives one
+    car; a batch of B cars is B instances.
+
+    The protocol is state in, state out, while an FMU keeps its state inside. An instance remembers
+    the state it last produced: when `advance` is handed that state it steps on; any other state (a
+    new run, a check's replay) re-initializes the instance from the `[start]` parameters. So the FMU's
+    whole state must be what `[states]` reads and `[start]` can set (as for the example FMU,
+    `vehicle/fmu_example.py`); hidden internal states restart from the FMU's own defaults.
     """
 
     def __init__(self, fmu: str | Path, mapping: FmuMapping | dict | str | Path) -> None:

@@ -1,13 +1,7 @@
 """An example vehicle FMU and its mapping: a kinematic bicycle with a grip limit, built from Python.
 
-The FMU is built on the spot with pythonfmu (FMI 2) or pythonfmu3 (FMI 3) from the slave source
-below (no downloaded binary), so tests and `promod bench` can drive a real co-simulation FMU
-through `FmuVehicle`. It is also the template of a mapping file (`EXAMPLE_MAPPING`): promod's
-inputs and states on one side, the FMU's variable names on the other.
-
-Physics (1 kHz Euler substeps inside each doStep): road-wheel angle = steering-wheel angle /
-ratio, clipped to the lock; longitudinal a = throttle·min(F_max, P/v)/m − brake·a_brake − c_d·v²;
-yaw rate the kinematic v·tan(δ)/L, capped so that v·r stays within the grip a_y,max.
+Built on the spot (no downloaded binary), so tests and `promod bench` can drive a real
+co-simulation FMU through `FmuVehicle`; `EXAMPLE_MAPPING` is the template of a mapping file.
 """
 
 from __future__ import annotations
@@ -151,6 +145,14 @@ def build_example_fmu(out_dir: str | Path, *, fmi_version: int = 2) -> Path:
     pythonfmu or pythonfmu3 (the `test` extra).
 
     Returns the FMU path. Raises `ConfigError` when the builder is not installed or fails.
+
+    The FMU is built on the spot with pythonfmu (FMI 2) or pythonfmu3 (FMI 3) from the slave source
+    (`example_source`; no downloaded binary). `EXAMPLE_MAPPING` is the template of a mapping file:
+    promod's inputs and states on one side, the FMU's variable names on the other.
+
+    Physics (1 kHz Euler substeps inside each doStep): road-wheel angle = steering-wheel angle /
+    ratio, clipped to the lock; longitudinal a = throttle·min(F_max, P/v)/m − brake·a_brake − c_d·v²;
+    yaw rate the kinematic v·tan(δ)/L, capped so that v·r stays within the grip a_y,max.
     """
     module = "pythonfmu" if fmi_version == 2 else "pythonfmu3"
     source = example_source(fmi_version)

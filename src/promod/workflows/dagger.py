@@ -2,10 +2,6 @@
 
 A ProMoD policy trained on its teacher's laps drifts, in the closed loop, into states the teacher
 never visited (a steering oscillation, a hairpin entered metres off the line) and fails there.
-Here the trained model drives each track with a share of the reference driver's inputs blended
-in (`drivers.blend.BlendedDriver`), and the reference driver's own commands in those states are
-recorded as the labels: a dataset in the demonstrations' format, which a next training adds to
-the demonstrations (`promod train --demos DEMOS --demos DAGGER`).
 """
 
 from __future__ import annotations
@@ -51,6 +47,11 @@ def generate_dagger(
     `demos` holds the reference driver's demonstrations: they give each track's target
     trajectory, the lines ProMoD samples, as in `promod evaluate`. Returns what
     `generate_demonstrations` returns.
+
+    The trained model drives each track with a share of the reference driver's inputs blended in
+    (`drivers.blend.BlendedDriver`), and the reference driver's own commands in those states are
+    recorded as the labels: a dataset in the demonstrations' format, which a next training adds to
+    the demonstrations (`promod train --demos DEMOS --demos DAGGER`).
     """
     if not 0.0 <= expert_share <= 1.0:
         raise ConfigError(f"--expert-share must lie in [0, 1], got {expert_share}")

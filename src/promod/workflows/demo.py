@@ -1,20 +1,7 @@
 """The main job: ProMoD meets a circuit it has never seen, warms up, adapts and races.
 
-`promod demo --out DIR` runs the story with the shipped default model and built-in defaults on
-a built-in circuit that is not among the model's training circuits:
-
-1. track generalization (Algorithm 1): the predicted driving-line distribution from the
-   circuit's boundaries and the driver's corner experience on its known circuits;
-2. the warm-up laps on a growing share of the car's envelope;
-3. feature adaptation (Algorithm 2): lap by lap until laps complete, then speed scaling;
-4. the final laps, sampled from the adapted target, against the reference driver's laps on the
-   same circuit and car.
-
-The reference driver (`smooth`, the driver the model imitates) records its laps on the circuit
-only as the yardstick: they never feed the generalization, the warm-up or the adaptation. The
-physics (envelope, quasi-steady-state lap time) and the baseline line-tracking driver are the
-report's appendix. DIR/report.html is one self-contained page; DIR/summary.json carries every
-figure of the page (strict JSON), among them the contract `story`.
+`promod demo --out DIR` runs the story on a built-in circuit that is not among the model's
+training circuits and writes DIR/report.html and DIR/summary.json (steps in `run_demo`).
 """
 
 from __future__ import annotations
@@ -109,6 +96,21 @@ def run_demo(
     `track`: a built-in name or a CSV (default `DEFAULT_TRACK`); `laps`: ProMoD's final laps
     (and as many on the target before adaptation); `iterations`: most adaptation laps. A
     progress bar per phase on a terminal (none with `quiet`).
+
+    The story, with the shipped default model and built-in defaults:
+
+    1. track generalization (Algorithm 1): the predicted driving-line distribution from the
+       circuit's boundaries and the driver's corner experience on its known circuits;
+    2. the warm-up laps on a growing share of the car's envelope;
+    3. feature adaptation (Algorithm 2): lap by lap until laps complete, then speed scaling;
+    4. the final laps, sampled from the adapted target, against the reference driver's laps on the
+       same circuit and car.
+
+    The reference driver (`smooth`, the driver the model imitates) records its laps on the circuit
+    only as the yardstick: they never feed the generalization, the warm-up or the adaptation. The
+    physics (envelope, quasi-steady-state lap time) and the baseline line-tracking driver are the
+    report's appendix. DIR/report.html is one self-contained page; DIR/summary.json carries every
+    figure of the page (strict JSON), among them the contract `story`.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,11 +1,7 @@
 """Training one driver's ProMoD from a demonstration dataset: what `promod train` runs.
 
-Features of every completed lap of the driver on the chosen tracks (against the lap's own
-target line), the recurrent policy trained on all of them, then a model bundle, with the
-driver's track-generalization experience of those tracks beside it (`promod.generalize`). The run
-directory beside the bundle (``<out>.partial``) holds the training checkpoint, so an
-interrupted training resumes when the same command is run again; it is removed once the bundle
-is written.
+An interrupted training resumes when the same command is run again (the checkpoint sits in
+``<out>.partial`` beside the bundle).
 """
 
 from __future__ import annotations
@@ -71,6 +67,13 @@ def train_driver(
     dict
         {"epochs", "train_loss", "val_loss", "time_s", "best_epoch", "stop_reason", "laps",
         "samples", "tracks", "path"}; time_s is the whole run (features and training).
+
+    Features of every completed lap of the driver on the chosen tracks (against the lap's own
+    target line), the recurrent policy trained on all of them, then a model bundle, with the
+    driver's track-generalization experience of those tracks beside it (`promod.generalize`). The run
+    directory beside the bundle (``<out>.partial``) holds the training checkpoint, so an
+    interrupted training resumes when the same command is run again; it is removed once the bundle
+    is written.
     """
     t0 = time.perf_counter()
     paths = [Path(demos)] if isinstance(demos, (str, Path)) else [Path(d) for d in demos]

@@ -1,8 +1,7 @@
-"""CSV logs: one header row of channel names, one row per time stamp, empty cells where a channel
-was not logged (channels at lower rates). Read with pyarrow; time stamps in seconds,
-milliseconds or ISO-8601 (all with or all without a UTC offset). A long-format CSV (the
-mapping's `[long]`: one row per time stamp, channel name and value) is pivoted: each mapped
-channel is the rows carrying its name, in file order.
+"""CSV logs, wide or long format, read with pyarrow into the mapped channels.
+
+Loggers write channels at different rates, so each channel keeps only the samples it has
+(empty cells are not samples).
 """
 
 from __future__ import annotations
@@ -81,6 +80,12 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     DataError
         Unreadable file, a mapped channel or the time channel missing or ambiguous, a non-numeric
         cell, or bad time stamps (non-finite, not monotonic, not ISO-8601).
+
+    The file: one header row of channel names, one row per time stamp, empty cells where a channel
+    was not logged (channels at lower rates). Read with pyarrow; time stamps in seconds,
+    milliseconds or ISO-8601 (all with or all without a UTC offset). A long-format CSV (the
+    mapping's `[long]`: one row per time stamp, channel name and value) is pivoted: each mapped
+    channel is the rows carrying its name, in file order.
     """
     names = _header(file, mapping)
     sources = mapping.sources()

@@ -1,10 +1,6 @@
 """GPS latitude/longitude ↔ a local metric frame: the east-north tangent plane at an origin.
 
-Points go WGS84 geodetic → Earth-centred (ECEF) → east/north/up at the origin (the first fix
-unless a mapping gives one), exactly; x = east, y = north, up dropped. Accuracy against distances
-on the ground: the tangent plane shortens a distance d from the origin by about d³/(6R²)
-(< 1 mm within 5 km, R ≈ 6371 km); logging no altitude (h = 0 assumed) moves a point by about
-Δh·d/R horizontally (≈ 2 cm for 50 m of elevation change 2 km from the origin).
+Logs give positions in WGS84 degrees; circuits and the schema are in metres (x = east, y = north).
 """
 
 from __future__ import annotations
@@ -48,6 +44,12 @@ def geodetic_to_enu(
     -------
     x, y : ndarray, m
         East and north of the origin.
+
+    Points go WGS84 geodetic → Earth-centred (ECEF) → east/north/up at the origin (the first fix
+    unless a mapping gives one), exactly; x = east, y = north, up dropped. Accuracy against distances
+    on the ground: the tangent plane shortens a distance d from the origin by about d³/(6R²)
+    (< 1 mm within 5 km, R ≈ 6371 km); logging no altitude (h = 0 assumed) moves a point by about
+    Δh·d/R horizontally (≈ 2 cm for 50 m of elevation change 2 km from the origin).
     """
     lat, lon = np.broadcast_arrays(np.asarray(lat, float), np.asarray(lon, float))
     x, y, z = _ecef(lat, lon, np.asarray(h, float))

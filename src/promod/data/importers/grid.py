@@ -1,16 +1,7 @@
 """Irregular, multi-rate channels onto one uniform time grid (the control rate), gaps flagged.
 
-Each channel is cleaned on its own: non-finite values are dropped (a channel logged at a lower
-rate leaves empty cells in a wide CSV), time stamps must be finite and non-decreasing, repeated
-samples (same stamp, same value) are dropped, and several different values at one stamp are a
-receive-time burst: a logger that stamps messages when it receives them writes a buffer of
-samples at once, so the burst's samples are placed on the channel's own sample interval inside
-the times their stamps allow (`_spread`; `bursts = "first"` keeps the first value instead). The
-grid spans the time in which every channel (or every channel named in `span`) has data,
-t = t0 + k/rate. Each channel is read at its own rate: a grid point between two of its samples
-at most ``max(max_gap_s, gap_intervals · its median sample interval)`` apart is interpolated
-(linearly; hold channels keep the earlier value); one inside a longer hole, or outside the
-channel's own span, is a gap: the channel's value there is NaN and flagged.
+Each channel is cleaned and read at its own rate, so a slow channel is interpolated between its
+samples and a hole in it is flagged, not filled.
 """
 
 from __future__ import annotations
@@ -194,6 +185,18 @@ def resample_channels(
         Per field, NaN in its holes.
     holes : dict of str to ndarray, shape (K,), bool
         Per field, True in its holes.
+
+    Each channel is cleaned on its own: non-finite values are dropped (a channel logged at a lower
+    rate leaves empty cells in a wide CSV), time stamps must be finite and non-decreasing, repeated
+    samples (same stamp, same value) are dropped, and several different values at one stamp are a
+    receive-time burst: a logger that stamps messages when it receives them writes a buffer of
+    samples at once, so the burst's samples are placed on the channel's own sample interval inside
+    the times their stamps allow (`_spread`; `bursts = "first"` keeps the first value instead). The
+    grid spans the time in which every channel (or every channel named in `span`) has data,
+    t = t0 + k/rate. Each channel is read at its own rate: a grid point between two of its samples
+    at most ``max(max_gap_s, gap_intervals · its median sample interval)`` apart is interpolated
+    (linearly; hold channels keep the earlier value); one inside a longer hole, or outside the
+    channel's own span, is a gap: the channel's value there is NaN and flagged.
     """
     cleaned = [(ch, *_clean(ch, file, bursts)) for ch in channels]
     spanning = [c for c in cleaned if span is None or c[0].field in span] or cleaned

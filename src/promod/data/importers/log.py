@@ -1,17 +1,7 @@
 """Importing one telemetry log: read (per format) → SI → common grid → position → laps → dataset.
 
-Pipeline: the format's reader returns the mapped channels raw; units are converted (steering
-road-wheel angles × steering ratio, brake pressure / maximum pressure); pedal channels must lie in
-0..1 after conversion within ±0.05 (then clipped; beyond, the unit is wrong: `DataError`); all
-channels go onto the common grid over the positions' time span, each at its own rate
-(`grid.resample_channels`: holes beyond a channel's limit are NaN and flagged); lat/lon become
-tangent-plane x/y (`gps`); unmapped vx and psi are derived from the positions (speed and course
-over ground; psi NaN below 1 m/s), and so is vx inside the speed channel's holes (flagged
-`vx_derived`, not `gap`); s, n come from the track when one is given, else s is distance
-travelled since the lap began and n is NaN; the log is split into laps (`laps`). A lap is
-complete when bounded by two crossings with no hole in the positions; holes in other channels
-flag their samples (`gap`) and keep the lap. A lap with a position hole keeps its samples
-(flagged) with completed = False and lap_time NaN.
+A real log becomes laps in the schema the reference driver's recordings use, so every command
+reads both alike; the pipeline's steps are in `import_log`.
 """
 
 from __future__ import annotations
@@ -78,6 +68,19 @@ def import_log(
         ``{"laps": completed laps, "lap_time_s": [their times, s], "partial_laps": n (out and
         in laps, laps with position holes), "gap_laps": n (laps with a flagged sample),
         "derived_speed_samples": n (`vx_derived`), "samples": rows, "path": str}``.
+
+    Pipeline: the format's reader returns the mapped channels raw; units are converted (steering
+    road-wheel angles × steering ratio, brake pressure / maximum pressure); pedal channels must lie in
+    0..1 after conversion within ±0.05 (then clipped; beyond, the unit is wrong: `DataError`); all
+    channels go onto the common grid over the positions' time span, each at its own rate
+    (`grid.resample_channels`: holes beyond a channel's limit are NaN and flagged); lat/lon become
+    tangent-plane x/y (`gps`); unmapped vx and psi are derived from the positions (speed and course
+    over ground; psi NaN below 1 m/s), and so is vx inside the speed channel's holes (flagged
+    `vx_derived`, not `gap`); s, n come from the track when one is given, else s is distance
+    travelled since the lap began and n is NaN; the log is split into laps (`laps`). A lap is
+    complete when bounded by two crossings with no hole in the positions; holes in other channels
+    flag their samples (`gap`) and keep the lap. A lap with a position hole keeps its samples
+    (flagged) with completed = False and lap_time NaN.
     """
     check_dataset_target(out_dir, overwrite)
     mapping = load_mapping(mapping_path)

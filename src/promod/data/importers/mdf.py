@@ -1,7 +1,7 @@
-"""ASAM MDF (3 and 4) logs through asammdf: each channel with its own time stamps (its group's
-master channel, seconds since the measurement start), so channels at different rates come in
-as they were logged. The mapping's `[time]` table is unused here; units are the mapping's (the
-file's unit strings are not trusted: loggers write them freely).
+"""ASAM MDF (3 and 4) logs through asammdf, each channel with its own time stamps.
+
+Channels at different rates come in as they were logged; units come from the mapping, since
+loggers write the file's unit strings freely.
 """
 
 from __future__ import annotations
@@ -29,6 +29,11 @@ def read_mdf(file: Path, mapping: LogMapping) -> list[RawChannel]:
     DataError
         asammdf missing, an unreadable file, a mapped channel missing or not numeric, bad time
         stamps (non-finite, not monotonic).
+
+    Each channel comes with its own time stamps (its group's master channel, seconds since the
+    measurement start), so channels at different rates come in as they were logged. The mapping's
+    `[time]` table is unused here; units are the mapping's (the file's unit strings are not trusted:
+    loggers write them freely).
     """
     try:
         from asammdf import MDF
