@@ -8,8 +8,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "promod"
 # model/bundles/ holds shipped artifacts' code, not promod's own modules
 SKIP = ("model/bundles/",)
-# owned elsewhere for now: tests/data/test_mapping.py reads the TOML example from this module's __doc__
-NOT_YET = {"data/importers/mapping.py"}
+NOT_YET: set[str] = set()
 # a package's one-line summary: an `__init__.py` (or `_types.py`, shared aliases) may say only what
 ONE_LINE_OK = ("__init__.py", "_types.py")
 MODULES = sorted(

@@ -1,5 +1,7 @@
 """The mapping file: validated once, every problem one DataError line naming file and field."""
 
+from pathlib import Path
+
 import pytest
 from data_helpers import mapping_text, one_line_error
 
@@ -18,12 +20,9 @@ def test_the_example_mapping_loads(path):
     assert set(m.sources()) == {"vx", "steer", "throttle", "brake", "ay", "r", "gear", "lat", "lon", "lap"}
 
 
-def test_module_docstring_example_is_valid(path):
-    import promod.data.importers.mapping as mod
-
-    example = mod.__doc__.split("::", 1)[1].split("\n\n")
-    text = "\n".join(line[4:] for line in "\n\n".join(example[1:-1]).splitlines())
-    path.write_text(text)
+def test_documented_example_is_valid(path):
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "mapping.md").read_text(encoding="utf-8")
+    path.write_text(doc.split("```toml\n", 1)[1].split("```", 1)[0])
     assert load_mapping(path).channels["steer"].angle == "road_wheel"
 
 

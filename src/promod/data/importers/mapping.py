@@ -1,49 +1,7 @@
 """The mapping file: how a log's channels become schema fields (TOML, validated by pydantic).
 
-Example (``mapping.toml``)::
-
-    steering_ratio = 15.0            # steering-wheel angle / road-wheel angle
-    brake_max_pressure_bar = 100.0   # pressure that counts as full brake
-
-    [meta]                           # written on every lap (defaults shown)
-    driver = "unknown"               # session defaults to the log's file stem,
-    vehicle = "unknown"              # track to the circuit's name (or "unknown")
-    setup_id = "default"
-
-    [time]                           # CSV only; MDF uses each channel's own time stamps
-    channel = "Time"
-    format = "iso8601"               # or "seconds", "milliseconds"
-
-    [sampling]
-    rate_hz = 50.0                   # the common grid (the control rate)
-    max_gap_s = 0.5                  # longest hole interpolated; beyond it samples are gaps
-    gap_intervals = 2.5              # ... unless within this many of the channel's own intervals
-    bursts = "spread"                # several values at one stamp: spread back, or "first"
-    on_gap = "flag"                  # or "error"
-
-    [long]                           # optional: a long-format CSV (time, name, value per row)
-    name = "Channel"                 # the column holding channel names
-    value = "Value"                  # the column holding their values (time: [time].channel)
-
-    [position]                       # lat/lon (WGS84) or x/y
-    lat = { name = "GPS_Lat", unit = "deg" }
-    lon = { name = "GPS_Lon", unit = "deg" }
-    origin = [48.0, 11.0]            # optional ENU origin (lat, lon deg); default: first fix
-
-    [laps]
-    method = "column"                # or "line": the track's s = 0, or `line` when given
-    column = "Lap"
-
-    [channels]                       # field = { name, unit, scale = 1.0, offset = 0.0 }
-    vx = { name = "Speed", unit = "km/h" }
-    gear = { name = "Gear", max_gap_s = 30.0 }    # logged on change: held up to 30 s
-    steer = { name = "SteerAngle", unit = "deg", angle = "road_wheel" }
-    brake = { name = "BrakePressure", unit = "bar" }
-
-Units per field are listed in `units.UNITS`; `scale` multiplies after conversion (−1 flips a
-sign convention) and `offset` [SI] is added last: a compass heading (clockwise from north, deg)
-becomes the schema's psi (counter-clockwise from east) with ``scale = -1.0, offset = 1.5707963``.
-A typo (unknown key), an unknown unit or a missing ratio is a `DataError`.
+Its reference, with an example of every table, is docs/mapping.md; a typo (unknown key), an
+unknown unit or a missing ratio is a `DataError`.
 """
 
 from __future__ import annotations
