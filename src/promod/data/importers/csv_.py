@@ -102,25 +102,7 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
     iso = mapping.time.format == "iso8601"
     types = {n: pa.float64() for n in wanted.values()}
     types[mapping.time.channel] = pa.string() if iso else pa.float64()
-    try:
-        table = pacsv.read_csv(
-            file,
-            read_options=pacsv.ReadOptions(
-                skip_rows=mapping.skip_rows + 1,
-                column_names=_unique(names),
-                skip_rows_after_names=mapping.skip_rows_after_header,
-                encoding="utf8",
-            ),
-            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
-            convert_options=pacsv.ConvertOptions(
-                include_columns=list(dict.fromkeys(wanted.values())),
-                column_types=types,
-                strings_can_be_null=True,
-            ),
-        )
-    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
-        msg = str(exc).splitlines()[0]
-        raise DataError(f"{file}: {msg}") from None
+    table = _read_table(file, mapping, names, list(dict.fromkeys(wanted.values())), types)
     tname = mapping.time.channel
     t = _parse_time(table.column(tname), mapping.time.format, file, tname)
     check_time(t, str(file), mapping.time.channel)
@@ -129,6 +111,25 @@ def read_csv(file: Path, mapping: LogMapping) -> list[RawChannel]:
         values = table.column(ch.name).to_numpy(zero_copy_only=False).astype(float)
         out.append(RawChannel(field, ch.name, t, values, hold=field in HOLD_FIELDS, max_gap_s=ch.max_gap_s))
     return out
+
+
+def _read_table(file: Path, mapping: LogMapping, names: list[str], columns: list[str], types: dict) -> pa.Table:
+    """The given columns of the CSV with the mapping's header rows and delimiter (one DataError line
+    for a malformed file)."""
+    try:
+        return pacsv.read_csv(
+            file,
+            read_options=pacsv.ReadOptions(
+                skip_rows=mapping.skip_rows + 1,
+                column_names=_unique(names),
+                skip_rows_after_names=mapping.skip_rows_after_header,
+                encoding="utf8",
+            ),
+            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
+            convert_options=pacsv.ConvertOptions(include_columns=columns, column_types=types, strings_can_be_null=True),
+        )
+    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+        raise DataError(f"{file}: {str(exc).splitlines()[0]}") from None
 
 
 def _read_long(file: Path, mapping: LogMapping, names: list[str]) -> list[RawChannel]:
@@ -140,24 +141,7 @@ def _read_long(file: Path, mapping: LogMapping, names: list[str]) -> list[RawCha
             raise DataError(f"{file}: column '{name}' ({role}) not in the file; it has {listed}")
     iso = mapping.time.format == "iso8601"
     types = {tname: pa.string() if iso else pa.float64(), long.name: pa.string(), long.value: pa.string()}
-    try:
-        table = pacsv.read_csv(
-            file,
-            read_options=pacsv.ReadOptions(
-                skip_rows=mapping.skip_rows + 1,
-                column_names=_unique(names),
-                skip_rows_after_names=mapping.skip_rows_after_header,
-                encoding="utf8",
-            ),
-            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter),
-            convert_options=pacsv.ConvertOptions(
-                include_columns=list(dict.fromkeys((tname, long.name, long.value))),
-                column_types=types,
-                strings_can_be_null=True,
-            ),
-        )
-    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
-        raise DataError(f"{file}: {str(exc).splitlines()[0]}") from None
+    table = _read_table(file, mapping, names, list(dict.fromkeys((tname, long.name, long.value))), types)
     t_all = _parse_time(table.column(tname), mapping.time.format, file, tname)
     channel = np.asarray(pc.utf8_trim_whitespace(table.column(long.name)).to_pylist(), object)
     value = table.column(long.value).to_pylist()
