@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -19,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from promod._io import dumps_json
+from promod._io import atomic_file, dumps_json, write_atomic
 from promod._types import FloatArray
 from promod.data import Dataset
 from promod.data.records import LapData
@@ -212,16 +211,8 @@ class Experience:
             arrays[f"t{i}_dev_dy"] = (t.w_dy - t.mu_dy).astype(np.float16)
             arrays[f"t{i}_mu_kappa"] = t.mu_kappa.astype(np.float32)
             arrays[f"t{i}_s_circuit"] = t.s_circuit.astype(np.float32)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
-            os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide a shipped file from other users
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_file(path, "wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
         return path
 
     @classmethod
@@ -472,15 +463,7 @@ def attach_experience(model_path: str | os.PathLike[str], experience: Experience
     if isinstance(files, list) and EXPERIENCE_FILE not in files:
         files.append(EXPERIENCE_FILE)
     text = dumps_json(spec, indent=2, sort_keys=spec_path.name == "manifest.json") + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{spec_path.name}.", suffix=".tmp", dir=path)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, spec_path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(spec_path, text)
     return out
 
 
