@@ -7,13 +7,13 @@ Errors name the file, the line and the field, so a bad file is fixed at once:
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from promod._io import atomic_file
 from promod._types import FloatArray, IntArray
 from promod.errors import TrackError
 from promod.track.circuit import DEFAULT_DS, DEFAULT_SMOOTHING, Circuit, from_centerline
@@ -245,14 +245,8 @@ def write_centerline(
     """Write columns in the TUMFTM format (micrometre resolution) via a temporary file + rename."""
     path = Path(path)
     data = np.column_stack([x, y, w_right, w_left]).astype(float)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            np.savetxt(fh, data, fmt="%.6f", delimiter=",", header=HEADER[2:], comments="# ")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "w") as fh:
+        np.savetxt(fh, data, fmt="%.6f", delimiter=",", header=HEADER[2:], comments="# ")
     return path
 
 
