@@ -240,7 +240,8 @@ def exchange(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
 
 
 def json_ready(data: Any) -> Any:
-    """`data` with NaN and ±inf as None, numpy scalars and arrays as Python values, tuples as lists.
+    """`data` with NaN and ±inf as None, numpy scalars and arrays as Python values, tuples and sets
+    (sorted) as lists.
 
     Walks dicts (keys as str), lists, tuples and numpy arrays; other values pass unchanged (so
     `json.dumps` still rejects what it cannot write).
@@ -249,6 +250,8 @@ def json_ready(data: Any) -> Any:
         return {(k if isinstance(k, str) else str(_scalar(k))): json_ready(v) for k, v in data.items()}
     if isinstance(data, (list, tuple)):
         return [json_ready(v) for v in data]
+    if isinstance(data, (set, frozenset)):
+        return [json_ready(v) for v in sorted(data)]
     if isinstance(data, np.ndarray):
         return json_ready(data.tolist())
     data = _scalar(data)

@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from promod._io import atomic_dir, dumps_json
 from promod.adapt.process import AdaptConfig, AdaptState, IterationLog, summary
-from promod.data import fsync_tree, replace_dir
 from promod.errors import ModelError
 from promod.model.target_trajectory import TargetTrajectory
 
@@ -38,18 +36,7 @@ def is_adaptation(path: str | os.PathLike[str]) -> bool:
 
 
 def _json(data: Any) -> str:
-    def clean(v: Any) -> Any:
-        if isinstance(v, dict):
-            return {str(k): clean(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple, set)):
-            return [clean(x) for x in (sorted(v) if isinstance(v, set) else v)]
-        if isinstance(v, np.generic):
-            v = v.item()
-        if isinstance(v, float) and not np.isfinite(v):
-            return None
-        return v
-
-    return json.dumps(clean(data), indent=2, allow_nan=False) + "\n"
+    return dumps_json(data, indent=2) + "\n"
 
 
 def save_adaptation(
@@ -87,8 +74,7 @@ def save_adaptation(
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists() and not (path.is_dir() and (is_adaptation(path) or not any(path.iterdir()))):
         raise ModelError(f"{path}: exists and is not an adaptation artifact; refusing to replace it")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
-    try:
+    with atomic_dir(path) as tmp:
         drive = state.best if state.best is not None else state.target
         drive.save(tmp / "target.npz")
         state.target.save(tmp / "next.npz")
@@ -125,14 +111,6 @@ def save_adaptation(
             "files": sorted(p.name for p in tmp.iterdir()) + [MANIFEST],
         }
         (tmp / MANIFEST).write_text(_json(man), encoding="utf-8")
-        for p in tmp.iterdir():
-            os.chmod(p, 0o644)
-        os.chmod(tmp, 0o755)
-        fsync_tree(tmp)
-        replace_dir(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 

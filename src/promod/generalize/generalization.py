@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from promod._io import dumps_json
+from promod._io import atomic_dir, dumps_json
 from promod._types import FloatArray
 from promod.errors import ModelError
 from promod.generalize.driving_line import build_driving_line
@@ -148,8 +146,9 @@ class Generalization:
         built beside it under a temporary name, then renamed over it."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-        try:
+        if path.exists() and not (path / META_FILE).is_file():
+            raise ModelError(f"{path}: exists and is not a generalization directory; choose another --out")
+        with atomic_dir(path) as tmp:
             self.target.save(tmp / TARGET_FILE)
             np.savez_compressed(
                 tmp / LINES_FILE,
@@ -173,18 +172,6 @@ class Generalization:
                 "time_s": self.time_s if np.isfinite(self.time_s) else None,
             }
             (tmp / META_FILE).write_text(dumps_json(meta, indent=2) + "\n", encoding="utf-8")
-            if path.exists():
-                if not (path / META_FILE).is_file():
-                    raise ModelError(f"{path}: exists and is not a generalization directory; choose another --out")
-                old = path.with_name(f".{path.name}.old-{os.getpid()}")
-                os.replace(path, old)
-                os.replace(tmp, path)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, path)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
         return path
 
     @classmethod
