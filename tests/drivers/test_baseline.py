@@ -154,13 +154,10 @@ def test_every_builtin_circuit(car, name):
     assert np.all((ratio > LAP_RATIO[0]) & (ratio < LAP_RATIO[1])), ratio
 
 
-def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_path):
+def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_path, interpreted):
     """act_batch interpreted (NUMBA_DISABLE_JIT=1) gives the compiled inputs (a twin)."""
     import json
-    import os
     import pickle
-    import subprocess
-    import sys
 
     from promod.drivers import _kernels as K
 
@@ -183,16 +180,9 @@ def test_control_law_runs_without_jit(car, small_circuit, ostravel_driver, tmp_p
         "K.act_batch(state, 0.02, *args)\n"
         "print(json.dumps(args[-1].tolist()))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
-        timeout=300,
-    )
+    out = interpreted(code)
     K.act_batch(state, 0.02, *args)
-    assert_allclose(np.array(json.loads(out.stdout)), drv._out, rtol=1e-10, atol=1e-12)
+    assert_allclose(np.array(json.loads(out)), drv._out, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(drv._out))
 
 

@@ -1,10 +1,7 @@
 """Reference drivers on the AV-21: conformance, laps at racing pace, human variation, setups."""
 
 import json
-import os
 import pickle
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -223,7 +220,7 @@ def test_lap_on_a_real_circuit(car, shared_tracks):
     assert LAP_RATIO[0] < st["ratio"] < LAP_RATIO[1], st
 
 
-def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path):
+def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path, interpreted):
     """act_batch interpreted (NUMBA_DISABLE_JIT=1) gives the compiled inputs (a twin)."""
     d = drivers["geometric"]
     gen = np.random.default_rng(9)
@@ -246,16 +243,9 @@ def test_control_law_runs_without_jit(car, small_circuit, drivers, tmp_path):
         "K.act_batch(state, 0.01, *args)\n"
         "print(json.dumps(args[-2].tolist()))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
-        timeout=300,
-    )
+    out = interpreted(code)
     K.act_batch(state, 0.01, *args)
-    assert_allclose(np.array(json.loads(out.stdout)), d._out, rtol=1e-10, atol=1e-12)
+    assert_allclose(np.array(json.loads(out)), d._out, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(d._out))
 
 

@@ -1,9 +1,6 @@
 """QSS speed profile against analytic cases, scipy integration and an unrolled open run."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -146,7 +143,7 @@ def test_bad_input_is_rejected(env, kwargs, match):
         speed_profile(args.pop("curvature"), args.pop("ds"), env, **args)
 
 
-def test_kernels_run_without_jit(rng, env):
+def test_kernels_run_without_jit(rng, env, interpreted):
     kappa = smooth_curvature(rng, 600, 2.0)
     code = (
         "import json, sys, numpy as np\n"
@@ -166,13 +163,5 @@ def test_kernels_run_without_jit(rng, env):
             "k": kappa.tolist(),
         }
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        input=payload,
-        capture_output=True,
-        text=True,
-        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
-        check=True,
-        timeout=120,
-    )
-    assert_allclose(np.array(json.loads(out.stdout)), speed_profile(kappa, 2.0, env).v, rtol=1e-12)
+    out = interpreted(code, stdin=payload, timeout=120)
+    assert_allclose(np.array(json.loads(out)), speed_profile(kappa, 2.0, env).v, rtol=1e-12)

@@ -1,9 +1,6 @@
 """Features x = [x_LP, x_P]: analytic cases, signs, wrap-around, live = recorded, JIT = no-JIT."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -420,7 +417,7 @@ def test_live_features_equal_recorded_features(track, tmp_path):
 # ------------------------------------------------------------------ JIT = no-JIT
 
 
-def test_features_run_without_jit(track, rng, tmp_path):
+def test_features_run_without_jit(track, rng, tmp_path, interpreted):
     """compute_features interpreted (NUMBA_DISABLE_JIT=1) gives the compiled features."""
     s = rng.uniform(0.0, track.length, 4)
     s[0] = track.length - 0.5
@@ -447,15 +444,8 @@ def test_features_run_without_jit(track, rng, tmp_path):
         "tgt = TargetLines(c.s, c.length, d['tx'], d['ty'], d['tv'])\n"
         "print(json.dumps(compute_features(car, tgt, c).tolist()))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
-        timeout=120,
-    )
-    assert_allclose(np.array(json.loads(out.stdout)), want, rtol=1e-10, atol=1e-12)
+    out = interpreted(code, timeout=120)
+    assert_allclose(np.array(json.loads(out)), want, rtol=1e-10, atol=1e-12)
     assert np.all(np.isfinite(want))
 
 

@@ -1,9 +1,5 @@
 """The recurrent policy: config validation, the torch module, and its numpy twin."""
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 import torch
@@ -158,7 +154,7 @@ def test_non_finite_features_stay_in_their_car(cell, dtype, rng):
     assert np.all(np.isfinite(pol.step(rng.normal(size=(3, 5)))))
 
 
-def test_numpy_policy_kernels_run_without_jit():
+def test_numpy_policy_kernels_run_without_jit(interpreted):
     code = (
         "import numpy as np, torch; from promod.model.policy import RecurrentPolicy, NumpyPolicy\n"
         "for cell in ('gru', 'lstm'):\n"
@@ -170,6 +166,4 @@ def test_numpy_policy_kernels_run_without_jit():
         "    out = NumpyPolicy.from_module(m, dtype=np.float32).run(x)\n"  # the rational tanh
         "    assert np.abs(out - ref).max() < 1e-5, np.abs(out - ref).max()\n"
     )
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr[-2000:]
+    interpreted(code)

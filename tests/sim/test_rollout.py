@@ -230,12 +230,9 @@ def test_check_driver_accepts_a_good_and_rejects_bad_drivers(toy, circle):
             check_driver(bad, toy, circle)
 
 
-def test_simulator_kernels_run_without_jit(toy, circle, tmp_path):
+def test_simulator_kernels_run_without_jit(toy, circle, tmp_path, interpreted):
     """The same closed loop under NUMBA_DISABLE_JIT=1 (a twin: compiled = interpreted)."""
     import json
-    import os
-    import subprocess
-    import sys
     from pathlib import Path
 
     code = (
@@ -250,15 +247,8 @@ def test_simulator_kernels_run_without_jit(toy, circle, tmp_path):
         "                    batch=2, start_speed=np.array([30.0, 35.0]), rng=np.random.default_rng(0))\n"
         "print(json.dumps([res.lap_times.tolist(), res[1][0].trace.n.tolist()]))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
-        timeout=300,
-    )
-    lap_times, n = json.loads(out.stdout.strip().splitlines()[-1])
+    out = interpreted(code)
+    lap_times, n = json.loads(out.strip().splitlines()[-1])
     res = run(toy, ConstantDriver(toy.steer_for(1 / 99.0)), circle, batch=2, start_speed=np.array([30.0, 35.0]))
     assert_allclose(lap_times, res.lap_times, rtol=1e-12)
     assert_allclose(n, res[1][0].trace.n, rtol=1e-9, atol=1e-9)
