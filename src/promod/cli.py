@@ -376,7 +376,10 @@ def drive(
     ] = 0,
     vehicle_fmu: Annotated[
         Path | None,
-        typer.Option(help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car (needs --fmu-mapping)."),
+        typer.Option(
+            help="Drive this FMI 2/3 co-simulation FMU instead of the preset's car, with any driver "
+            "(needs --fmu-mapping; the preset still gives the envelope the speeds are planned on)."
+        ),
     ] = None,
     fmu_mapping: Annotated[
         Path | None, typer.Option(help="TOML mapping of the FMU's variables to promod's inputs and states.")
@@ -401,26 +404,7 @@ def drive(
 
     with _user_errors():
         _check_drive_size(laps, batch)
-        if driver == "promod" and (target is None or (target / "generalization.json").is_file()):
-            from promod.workflows.promod_drive import drive_promod
-
-            summary = drive_promod(
-                load_track(track),
-                load_preset(preset),
-                model=model or None,
-                target=target,
-                laps=laps,
-                batch=batch,
-                seed=seed,
-                warmup_laps=warmup_laps,
-            )
-            if as_json:
-                _emit(summary, True)
-            else:
-                _emit(summary["laps"], False, f"{driver} on {track}")
-                if summary["warmup"]:
-                    _emit(summary["warmup"], False, "warm-up")
-            return
+        circuit, params = load_track(track), load_preset(preset)
         vehicle = None
         if vehicle_fmu is not None or fmu_mapping is not None:
             from promod.errors import ConfigError
@@ -429,35 +413,36 @@ def drive(
             if vehicle_fmu is None or fmu_mapping is None:
                 raise ConfigError("--vehicle-fmu and --fmu-mapping go together: give both")
             vehicle = FmuVehicle(vehicle_fmu, fmu_mapping)
-        if target is not None:
-            from promod.adapt.run import drive_target
-            from promod.model.library import resolve_model
+        try:
+            if driver == "promod" or target is not None:
+                from promod.workflows.promod_drive import drive_promod
 
-            driver = "promod"
-            result = drive_target(
-                load_track(track),
-                target,
-                model=resolve_model(model or None),
-                params=load_preset(preset),
-                laps=laps,
-                batch=batch,
-                seed=seed,
-            )
-        else:
-            _, result = drive_laps(
-                load_track(track),
-                load_preset(preset),
-                driver=driver,
-                laps=laps,
-                batch=batch,
-                seed=seed,
-                vehicle=vehicle,
-            )
-        summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
+                driver = "promod"  # a --target is ProMoD's
+                summary = drive_promod(
+                    circuit,
+                    params,
+                    model=model or None,
+                    target=target,
+                    laps=laps,
+                    batch=batch,
+                    seed=seed,
+                    warmup_laps=warmup_laps,
+                    vehicle=vehicle,
+                )
+            else:
+                _, result = drive_laps(
+                    circuit, params, driver=driver, laps=laps, batch=batch, seed=seed, vehicle=vehicle
+                )
+                summary = {"laps": [lap_summary(lap) for car in result for lap in car]}
+        finally:
+            if vehicle is not None:
+                vehicle.close()
         if as_json:
             _emit(summary, True)
         else:
             _emit(summary["laps"], False, f"{driver} on {track}")
+            if summary.get("warmup"):
+                _emit(summary["warmup"], False, "warm-up")
 
 
 @app.command()

@@ -24,6 +24,7 @@ from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim.driver import Observation
 from promod.track import Circuit
+from promod.vehicle.layout import STATE_FIELDS
 
 __all__ = ["ProModDriver"]
 
@@ -47,6 +48,9 @@ class ProModDriver:
         The circuit driven (the target's track).
     sample_lines : bool
         Draw a line per car and lap (True, ProMoD); False: every car follows the mean line.
+    state_fields : sequence of str
+        The columns of the states it observes: the driven model's `state_fields` (default the
+        native `SingleTrack`'s); an `FmuVehicle` has its own.
     """
 
     def __init__(
@@ -56,6 +60,7 @@ class ProModDriver:
         circuit: Circuit,
         *,
         sample_lines: bool = True,
+        state_fields: Sequence[str] = STATE_FIELDS,
     ) -> None:
         if isinstance(bundle, Bundle):
             members = [bundle]
@@ -81,6 +86,7 @@ class ProModDriver:
         self.target = target
         self.circuit = circuit
         self.sample_lines = sample_lines
+        self.state_fields: tuple[str, ...] = tuple(state_fields)
         self.policy = members[0].policy() if len(members) == 1 else PolicyEnsemble([m.policy() for m in members])
         mean = target.mean_lines()
         self.mean_line: TargetLines = mean
@@ -92,7 +98,9 @@ class ProModDriver:
         self.lines = self._draw(batch)
         self.laps_started = np.zeros(batch, dtype=np.int64)
         self.policy.reset(batch)
-        self._features = LiveFeatures(batch, self._columns, preview_times=self.preview_times, v_min=self.v_min)
+        self._features = LiveFeatures(
+            batch, self._columns, preview_times=self.preview_times, v_min=self.v_min, fields=self.state_fields
+        )
         self._prev = np.zeros((batch, 3))
         self._out = np.zeros((batch, 3))
         self._t_prev: float | None = None

@@ -1,7 +1,8 @@
-"""ProMoD on any circuit: what `promod generalize` and `promod drive --driver promod` run.
+"""ProMoD on any circuit and any car: what `promod generalize` and `promod drive --driver promod` run.
 
 Without a stored target the circuit is generalized (Algorithm 1) and warmed up first; nothing of
-the circuit's demonstrations is read, there may be none.
+the circuit's demonstrations is read, there may be none. The car is the preset's `SingleTrack` or
+any `VehicleModel` (an `FmuVehicle`), the preset then giving the envelope the speeds plan on.
 """
 
 from __future__ import annotations
@@ -17,12 +18,14 @@ import numpy as np
 from promod.drivers.promod_driver import ProModDriver
 from promod.generalize import Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpSchedule, warm_up
+from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, run_schedule, warm_up
+from promod.lapsim.envelope import Envelope
+from promod.model.bundle import Bundle
 from promod.model.ensemble import load_model
 from promod.model.library import resolve_model
 from promod.sim import simulate_laps
 from promod.track import Circuit
-from promod.vehicle import SingleTrack, VehicleParams
+from promod.vehicle import SingleTrack, VehicleModel, VehicleParams
 
 __all__ = ["drive_promod", "generalize_to_dir"]
 
@@ -68,21 +71,34 @@ def drive_promod(
     samples: int = 32,
     schedule: WarmUpSchedule | None = None,
     warmup_laps: int | None = None,
+    vehicle: VehicleModel | None = None,
 ) -> dict[str, Any]:
     """ProMoD's laps on `circuit`: {"laps": [lap_summary...], "warmup": [{envelope_fraction,
     completed, lap_time_s}], "envelope_fraction", "generalize_s"}.
 
-    With `target` (a `promod generalize` directory) it drives that target, no warm-up;
-    otherwise it generalizes (`samples` lines, rng from `seed`) and warms up first (`schedule`,
-    default `WarmUpSchedule` up to the experience's ceiling; `warmup_laps` caps its laps).
+    With `target` a `promod generalize` directory it drives that target, no warm-up; with a
+    target .npz or a `promod adapt` directory, that target (its laps drawn as
+    `adapt.run.drive_target` draws them; envelope_fraction None); without, it generalizes
+    (`samples` lines, rng from `seed`) and warms up first (`schedule`, default `WarmUpSchedule`
+    up to the experience's ceiling; `warmup_laps` caps its laps). `vehicle` is the car of the
+    warm-up and the laps (default `SingleTrack(params)`); its `state_fields` feed the features.
     """
     from promod.workflows.runs import lap_summary
 
     members = load_model(resolve_model(model))
+    car = vehicle if vehicle is not None else SingleTrack(params)
+    fields = tuple(car.state_fields)
     seeds = np.random.SeedSequence(seed).spawn(3)
-    env = vehicle_envelope(params)
     warm: list[dict[str, Any]] = []
     gen_s = None
+    if target is not None and not (Path(target) / "generalization.json").is_file():
+        from promod.adapt.artifact import load_target
+
+        driver = ProModDriver(members, load_target(target), circuit, state_fields=fields)
+        res = simulate_laps(car, driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seed))
+        laps_out = [lap_summary(lap) for c in res for lap in c]
+        return {"laps": laps_out, "warmup": [], "envelope_fraction": None, "generalize_s": None}
+    env = vehicle_envelope(params)
     if target is not None:
         gen = Generalization.load(Path(target))
     else:
@@ -100,17 +116,48 @@ def drive_promod(
         sched = schedule or WarmUpSchedule(ceiling=experience.envelope_ceiling())
         if warmup_laps is not None:
             sched = replace(sched, max_laps=int(warmup_laps))
-        result, gen = warm_up(
-            gen, circuit, members, params, schedule=sched, rng=np.random.default_rng(seeds[1]), envelope=env
-        )
+        warm_rng = np.random.default_rng(seeds[1])
+        if vehicle is None:
+            result, gen = warm_up(gen, circuit, members, params, schedule=sched, rng=warm_rng, envelope=env)
+        else:
+            result, gen = _warm_up_on(vehicle, gen, circuit, members, schedule=sched, rng=warm_rng, envelope=env)
         warm = [lap.as_dict() for lap in result.laps]
-    driver = ProModDriver(members, gen.target, circuit)
-    res = simulate_laps(
-        SingleTrack(params), driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seeds[2])
-    )
+    driver = ProModDriver(members, gen.target, circuit, state_fields=fields)
+    res = simulate_laps(car, driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seeds[2]))
     return {
         "laps": [lap_summary(lap) for car in res for lap in car],
         "warmup": warm,
         "envelope_fraction": gen.envelope_fraction,
         "generalize_s": gen_s,
     }
+
+
+def _warm_up_on(
+    vehicle: VehicleModel,
+    generalization: Generalization,
+    circuit: Circuit,
+    members: list[Bundle],
+    *,
+    schedule: WarmUpSchedule,
+    rng: np.random.Generator,
+    envelope: Envelope,
+) -> tuple[WarmUpResult, Generalization]:
+    """`generalize.warmup.warm_up` on any car (the same schedule, shares and seeds): one flying lap
+    per share with ProMoD reading `vehicle`'s state fields."""
+    seeds = iter(rng.spawn(schedule.max_laps))
+    targets: dict[float, Generalization] = {}
+    fields = tuple(vehicle.state_fields)
+
+    def at(f: float) -> Generalization:
+        key = round(f, 6)
+        if key not in targets:
+            targets[key] = generalization.with_envelope(circuit, f, envelope=envelope)
+        return targets[key]
+
+    def drive_lap(f: float) -> tuple[bool, float]:
+        driver = ProModDriver(members, at(f).target, circuit, state_fields=fields)
+        lap = simulate_laps(vehicle, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
+        return bool(lap.completed), float(lap.lap_time)
+
+    result = run_schedule(schedule, drive_lap)
+    return result, at(result.fraction)
