@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from promod.adapt.lap_analysis import (
+    LINE_HALF,
     Corridor,
     analyse_driving_line,
     balance,
@@ -31,16 +32,30 @@ from promod.errors import ModelError
 from promod.lapsim.envelope import Envelope, envelope_from_vehicle
 from promod.lapsim.qss import lateral_limit
 from promod.model.bundle import Bundle
+from promod.model.target_lines import TargetLines
 from promod.model.target_trajectory import TargetTrajectory
 from promod.sim import LapResult, simulate_laps
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleParams
 
-__all__ = ["AdaptConfig", "AdaptState", "IterationLog", "adapt", "simulate", "start_state", "summary"]
+__all__ = [
+    "AdaptConfig",
+    "AdaptState",
+    "IterationLog",
+    "adapt",
+    "simulate",
+    "simulate_samples",
+    "simulate_with_samples",
+    "start_state",
+    "summary",
+]
 
 #: Speed factors of adaptSpeed for the 1st, 2nd, … failure at the same corner (the paper needs
 #: up to five iterations per turn; a steeper sequence gets there in fewer).
 SPEED_FACTORS = (0.96, 0.92, 0.88, 0.84, 0.80, 0.76)
+#: How far ahead [m] the policy sees its target line: its longest preview (2 s) at the top speed
+#: of the circuits (≈ 75 m/s). A line move cannot make the car fail before it is in view.
+PREVIEW_M = 150.0
 #: History arrays kept per iteration for the report (float32 traces, the mean target).
 TRACE_KEYS = ("t", "s", "n", "x", "y", "speed", "steer", "throttle", "brake", "sideslip", "balance")
 
@@ -65,9 +80,10 @@ class AdaptConfig:
     envelope_tries : int
         At most this many checkInEnvelope observations per corner in all.
     samples : int
-        After a completed lap on the mean, this many laps on lines sampled from the target (the
-        distribution ProMoD drives from); a corner where one of them fails is adapted as a
-        failure of the mean is, and nothing is sped up while any fails. 0: the mean alone.
+        Laps on lines sampled from the target (the distribution ProMoD drives from), driven in
+        one batch with the mean lap (a few cars cost little more than one); after a completed
+        lap on the mean, each corner where one of them fails is adapted as a failure of the mean
+        is, and nothing is sped up while any fails. 0: the mean alone.
     stop_when_settled : bool
         End early once `settle_laps` iterations in a row changed nothing (the mean lap would be
         the same again; the sampled laps, drawn anew each time, found nothing either: a few
@@ -82,7 +98,7 @@ class AdaptConfig:
     scale_max: float = SCALE_MAX
     envelope_points: int = 1
     envelope_tries: int = 2
-    samples: int = 4
+    samples: int = 7
     stop_when_settled: bool = True
     settle_laps: int = 3
 
@@ -202,8 +218,8 @@ class AdaptState:
         `AdaptConfig.envelope_tries` each: an excursion the line cannot cure is the policy's)
     pending : dict or None
         What the last completed lap led to: {"iteration", "corners", "factors" (scaled straights),
-        "envelope" (corners of envelope fixes), "before"} (before: the target without them, to go
-        back to if the next lap fails at those corners or after those straights).
+        "envelope" (corners of envelope fixes), "envelope_s" (their places), "before"} (before:
+        the target without them, to go back to if the next lap fails where they act, `_blame`).
     history : list of dict
         Per iteration the driven trace and the mean target driven (arrays, for the report).
     """
@@ -249,24 +265,42 @@ def simulate_samples(
     return [car_laps[0] for car_laps in simulate_laps(car, driver, circuit, batch=size, laps=1, rng=rng)]
 
 
-def _worst_sample(laps: Sequence[LapResult], info: TrackInfo) -> LapResult | None:
-    """The failed sampled lap to adapt after: one at the corner most of them failed in (the
-    earliest such failure); None when all completed."""
+class _MeanAndSamples(ProModDriver):
+    """ProMoD with car 0 on the target's mean line and every other car on a sampled line."""
+
+    def reset(self, batch: int, *, rng: np.random.Generator) -> None:
+        super().reset(batch, rng=rng)
+        x, y, v = (a.copy() for a in (self.lines.x, self.lines.y, self.lines.v))
+        x[0], y[0], v[0] = self.mean_line.x[0], self.mean_line.y[0], self.mean_line.v[0]
+        self.lines = TargetLines(self.lines.s, self.lines.length, x, y, v)
+
+
+def simulate_with_samples(
+    target: TargetTrajectory,
+    members: Sequence[Bundle],
+    circuit: Circuit,
+    car: SingleTrack,
+    size: int,
+    *,
+    rng: np.random.Generator,
+) -> tuple[LapResult, list[LapResult]]:
+    """`simulate` and `size` laps on sampled lines in one batch of 1 + size cars: the mean lap
+    and the sampled ones (a batch of a few cars costs little more than one car)."""
+    driver = _MeanAndSamples(list(members), target, circuit, sample_lines=True)
+    laps = [car_laps[0] for car_laps in simulate_laps(car, driver, circuit, batch=1 + size, laps=1, rng=rng)]
+    return laps[0], laps[1:]
+
+
+def _sample_failures(laps: Sequence[LapResult], info: TrackInfo) -> list[LapResult]:
+    """The failed sampled laps to adapt after, one per corner they failed in (the earliest
+    failure there), corners where most failed first; [] when all completed."""
     failed = [lap for lap in laps if not lap.completed and np.isfinite(lap.failure_s)]
-    if not failed:
-        return None
-    corners = [failed_corner(lap, info) for lap in failed]
-    counts: dict[int, int] = {}
-    for c in corners:
-        if c is not None:
-            counts[c.index] = counts.get(c.index, 0) + 1
-    if not counts:
-        return failed[0]
-    top = max(counts, key=lambda k: counts[k])
-    return min(
-        (lap for lap, c in zip(failed, corners, strict=True) if c is not None and c.index == top),
-        key=lambda lap: float(lap.failure_s),
-    )
+    by_corner: dict[int | None, list[LapResult]] = {}
+    for lap in failed:
+        c = failed_corner(lap, info)
+        by_corner.setdefault(None if c is None else c.index, []).append(lap)
+    order = sorted(by_corner, key=lambda k: (-len(by_corner[k]), -1 if k is None else k))
+    return [min(by_corner[k], key=lambda lap: float(lap.failure_s)) for k in order]
 
 
 def _distance(lap: LapResult, length: float) -> float:
@@ -339,14 +373,15 @@ def adapt(
 ) -> AdaptState:
     """Run `iterations` more iterations of Algorithm 2 on `state` (changed in place, returned).
 
-    Per iteration ProMoD drives one flying lap on the mean of the current target (`simulate`). A
-    failed lap gives a line observation before the failed corner's apex (`analyse_driving_line`)
-    and, when none is found or the car slid (`slip_check`), a lower target speed into that corner
-    (`adapt_speed`; each further failure there lowers it more). A completed lap is followed by
-    `config.samples` laps on sampled lines, whose failures are treated alike; when all complete,
-    smaller corridor excursions become line observations (`check_in_envelope`) and under-used
-    straights get more target speed (`speed_scaling`). What a completed lap led to is taken back
-    when the next lap fails at those corners or after those straights.
+    Per iteration ProMoD drives one flying lap on the mean of the current target, in one batch
+    with `config.samples` laps on sampled lines (`simulate_with_samples`). A failed lap gives a
+    line observation before the failed corner's apex (`analyse_driving_line`) and, when none is
+    found or the car slid (`slip_check`), a lower target speed into that corner (`adapt_speed`;
+    each further failure there lowers it more). When the mean lap completed, the sampled laps'
+    failures are treated alike (one per corner they failed in); when all complete, smaller
+    corridor excursions become line observations (`check_in_envelope`) and under-used straights
+    get more target speed (`speed_scaling`). What a completed lap led to is taken back when the
+    next lap fails where it acts (`_blame`); any other failure of that lap is adapted as usual.
 
     Parameters
     ----------
@@ -389,7 +424,10 @@ def adapt(
         i = len(state.iterations)
         target = state.target
         tau = calc_mean_trajectory(target, circuit)
-        lap = simulate(target, members, circuit, car, rng=seeds[k]) if lap_fn is None else lap_fn(target, seeds[k])
+        if lap_fn is None:
+            lap, drawn = simulate_with_samples(target, members, circuit, car, config.samples, rng=seeds[k])
+        else:
+            lap, drawn = lap_fn(target, seeds[k]), None
         rec = IterationLog(
             i,
             is_completed(lap),
@@ -401,12 +439,15 @@ def adapt(
         state.history.append(_record(lap, tau, params))
         samples: list[LapResult] = []
         if lap.completed and config.samples > 0:
-            srng = np.random.default_rng(seeds[k].integers(2**63))
-            samples = (
-                simulate_samples(target, members, circuit, car, config.samples, rng=srng)
-                if sample_fn is None
-                else sample_fn(target, config.samples, srng)
-            )
+            if drawn is not None:
+                samples = drawn
+            else:
+                srng = np.random.default_rng(seeds[k].integers(2**63))
+                samples = (
+                    simulate_samples(target, members, circuit, car, config.samples, rng=srng)
+                    if sample_fn is None
+                    else sample_fn(target, config.samples, srng)
+                )
             rec.samples, rec.samples_completed = len(samples), sum(s.completed for s in samples)
             for s in samples:
                 if not s.completed and s.failure is not None:
@@ -422,40 +463,49 @@ def adapt(
             rec.lap_time_s = float(lap.lap_time)
             if state.best_iteration is None or _best_key(rec) > _best_key(state.iterations[state.best_iteration]):
                 state.best, state.best_iteration = target, i
-        fail_lap = lap if not lap.completed else _worst_sample(samples, info)
+        failures = [lap] if not lap.completed else _sample_failures(samples, info)
+        fail_lap = failures[0] if failures else None
         pending, state.pending = state.pending, None
-        corner = failed_corner(fail_lap, info) if fail_lap is not None else None
         if not lap.completed:
-            rec.corner = None if corner is None else corner.index
-        blamed_s: list[int] = []
-        blamed_e: list[int] = []
-        if pending is not None and corner is not None:
-            n_c = len(info.corners)
-            blamed_s = [c for c in pending["corners"] if corner.index in (c, (c + 1) % n_c)]
-            blamed_e = [c for c in pending.get("envelope", []) if corner.index in ((c - 1) % n_c, c, (c + 1) % n_c)]
+            c0 = failed_corner(lap, info)
+            rec.corner = None if c0 is None else c0.index
+        blamed_s: set[int] = set()
+        blamed_e: set[int] = set()
+        unexplained = []
+        for f_lap in failures:
+            corner = failed_corner(f_lap, info)
+            if corner is None:
+                continue
+            bs, be = _blame(pending, corner, float(f_lap.failure_s), info) if pending is not None else ([], [])
+            blamed_s |= set(bs)
+            blamed_e |= set(be)
+            if not (bs or be):
+                unexplained.append((corner, f_lap))
         if blamed_s or blamed_e:  # what the last completed lap led to made this one fail: take it back
             target = pending["before"]
+            tau = calc_mean_trajectory(target, circuit)
             for c, f in zip(pending["corners"], pending["factors"], strict=True):
                 state.scaled[c] = state.scaled.get(c, 1.0) / f
-            state.blocked |= set(blamed_s)
+            state.blocked |= blamed_s
             for c in blamed_e:
                 state.envelope_tries[c] = config.envelope_tries
-            rec.reverted = sorted(set(blamed_s) | set(blamed_e))
-        elif fail_lap is not None:
-            if corner is not None:
-                state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
-                line = analyse_driving_line(fail_lap, info, corridor, target, tau, circuit)
-                if line is not None:
-                    target = cond(target, [line])
-                    rec.observations.append(line)
-                rec.slip = slip_check(fail_lap, params)
-                if line is None or rec.slip:
-                    tau = calc_mean_trajectory(target, circuit)
-                    f = _speed_factor(config, state.attempts[corner.index], tau, info, corner, envelope)
-                    obs = adapt_speed(target, tau, info, corner, float(fail_lap.failure_s), f)
-                    target = cond(target, [obs])
-                    rec.observations.append(obs)
-        else:
+            rec.reverted = sorted(blamed_s | blamed_e)
+        for corner, f_lap in unexplained:  # every other failed corner is adapted (Algorithm 2)
+            state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
+            line = analyse_driving_line(f_lap, info, corridor, target, tau, circuit)
+            if line is not None:
+                target = cond(target, [line])
+                rec.observations.append(line)
+                tau = calc_mean_trajectory(target, circuit)
+            slip = slip_check(f_lap, params)
+            rec.slip = slip if rec.slip is None else (rec.slip or slip)
+            if line is None or slip:
+                f = _speed_factor(config, state.attempts[corner.index], tau, info, corner, envelope)
+                obs = adapt_speed(target, tau, info, corner, float(f_lap.failure_s), f)
+                target = cond(target, [obs])
+                rec.observations.append(obs)
+                tau = calc_mean_trajectory(target, circuit)
+        if fail_lap is None:
             before = target
             env = [
                 o
@@ -490,6 +540,7 @@ def adapt(
                     "corners": corners,
                     "factors": factors,
                     "envelope": [o.info["corner"] for o in env],
+                    "envelope_s": [o.s_ref for o in env],
                     "before": before,
                 }
         state.target = target
@@ -502,6 +553,33 @@ def adapt(
         if config.stop_when_settled and calm >= config.settle_laps:
             break
     return state
+
+
+def _blame(pending: dict[str, Any], corner: Corner, failure_s: float, info: TrackInfo) -> tuple[list[int], list[int]]:
+    """What the last completed lap led to that a failure (of the mean lap or a sampled one, at
+    `failure_s` in `corner`) takes back: (scaled straights, envelope fixes), each by the corner
+    index it was logged at.
+
+    A scaling of the straight after corner c is blamed for a failure from c's apex (where the
+    faster straight begins) to 40 m past the next corner's exit (the corner it is braked for):
+    more speed can only hurt where it is driven and where it is braked off, and a failure before
+    c's apex was there without it. An envelope fix at corner c (its line move centred at
+    s_fix, `LINE_HALF` either side) is blamed for a failure from where the policy first sees the
+    move (`PREVIEW_M` before it) to 40 m past the next corner's exit.
+    """
+    n_c = len(info.corners)
+    blamed_s = []
+    for c in pending["corners"]:
+        start, nxt = info.corners[c], info.corners[(c + 1) % n_c]
+        if info.ahead(start.apex_s, failure_s) <= info.ahead(start.apex_s, nxt.exit_s) + 40.0:
+            blamed_s.append(c)
+    blamed_e = []
+    envelope = pending.get("envelope", [])
+    for c, s_fix in zip(envelope, pending.get("envelope_s", [info.corners[c].apex_s for c in envelope]), strict=True):
+        start, nxt = s_fix - LINE_HALF - PREVIEW_M, info.corners[(c + 1) % n_c]
+        if info.ahead(start, failure_s) <= info.ahead(start, nxt.exit_s) + 40.0:
+            blamed_e.append(c)
+    return blamed_s, blamed_e
 
 
 def _best_key(rec: IterationLog) -> tuple[bool, int, float]:
