@@ -10,6 +10,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -28,7 +29,7 @@ from promod.sweep.runner import SetupTask, corners_of, run_setup
 from promod.sweep.setups import SweepSetups, effective_value
 from promod.track.library import load_track
 
-__all__ = ["RESULTS_FILE", "read_results", "run_sweep", "sweep_tasks"]
+__all__ = ["RAY_TASK_OPTIONS", "RESULTS_FILE", "read_results", "run_sweep", "start_ray_workers", "sweep_tasks"]
 
 RESULTS_FILE = "results.parquet"
 PARTS_DIR = "parts"
@@ -173,26 +174,111 @@ def _one_blas_thread():
 
 
 def _worker_init() -> None:
+    """A forked pool worker on one thread: its BLAS, and torch's pool (the parent imported torch
+    before ONE_THREAD was set, so a fork inherits the parent's thread count)."""
     for set_, _ in _blas_calls():
         set_(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
-def _ray_results(tasks: list[SetupTask], address: str, workers: int | None):
+#: How every sweep task runs on Ray: one CPU, one retry, one thread. `start_ray_workers` uses the
+#: same runtime environment, so the workers it starts are those the sweep's tasks run on.
+RAY_TASK_OPTIONS: dict[str, Any] = {"num_cpus": 1, "max_retries": 1, "runtime_env": {"env_vars": ONE_THREAD}}
+
+
+def _connect_ray(address: str):
+    """`ray`, connected to `address` (a ConfigError naming the way out otherwise); and whether
+    this call connected (then the caller disconnects)."""
     try:
         import ray
     except ImportError:
         raise ConfigError("--address needs Ray: pip install ray") from None
-    started = not ray.is_initialized()
-    if started:
-        try:
-            ray.init(address=address, log_to_driver=False, logging_level="ERROR")
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise ConfigError(
-                f"--address {address}: cannot connect to a Ray cluster ({exc}); start one with "
-                "`ray start --head` or check the address"
-            ) from None
+    if ray.is_initialized():
+        return ray, False
     try:
-        remote = ray.remote(num_cpus=1, max_retries=1, runtime_env={"env_vars": ONE_THREAD})(run_setup)
+        ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise ConfigError(
+            f"--address {address}: cannot connect to a Ray cluster ({exc}); start one with "
+            "`ray start --head` or check the address"
+        ) from None
+    return ray, True
+
+
+class _Rendezvous:
+    """Counts the distinct worker processes that arrived (a Ray actor in `start_ray_workers`)."""
+
+    def __init__(self) -> None:
+        self.pids: set[int] = set()
+
+    def arrive(self, pid: int) -> int:
+        self.pids.add(pid)
+        return len(self.pids)
+
+    def count(self) -> int:
+        return len(self.pids)
+
+
+def _ready_worker(task: SetupTask, rendezvous, n: int, deadline: float) -> int:
+    """Run `task` (imports promod, loads the model, circuit and target, maps the compiled
+    kernels), then hold this worker until `n` workers have done so; its pid."""
+    import ray
+
+    run_setup(task)
+    ray.get(rendezvous.arrive.remote(os.getpid()))
+    while ray.get(rendezvous.count.remote()) < n and time.time() < deadline:
+        time.sleep(0.02)
+    return os.getpid()
+
+
+def start_ray_workers(address: str, n: int, task: SetupTask, *, timeout: float = 300.0) -> list[int]:
+    """Start `n` sweep workers on the Ray cluster at `address` and warm each with `task`; their pids.
+
+    A Ray job's workers are started on its first tasks, and a worker's first setup pays for
+    importing promod and torch and loading the model (~5 s here). Warming them with a sweep of a
+    few short setups does not make sure that each worker ran one: the first worker may run them
+    all while the second still starts, which then starts inside the next sweep's time. Here each
+    warming task waits, after its setup, until `n` distinct workers have run theirs, so the `n`
+    workers the next sweep of this job runs on are up and warm. Call it connected to the cluster
+    (`ray.init`) and keep the connection for the sweep: workers belong to the job.
+
+    Raises
+    ------
+    ConfigError
+        More workers than the cluster has CPUs, or fewer than `n` up within `timeout` s (a
+        cluster whose CPUs are busy).
+    """
+    ray, _ = _connect_ray(address)
+    cpus = int(ray.cluster_resources().get("CPU", 0))
+    if n > cpus:  # a waiting task lends its CPU back: more workers would start than can run at once
+        raise ConfigError(f"Ray cluster {address} has {cpus} CPUs: it cannot run {n} sweep workers at once")
+    deadline = time.time() + timeout
+    rendezvous = ray.remote(num_cpus=0)(_Rendezvous).remote()
+    try:
+        ready = ray.remote(**RAY_TASK_OPTIONS)(_ready_worker)
+        pids = ray.get([ready.remote(task, rendezvous, n, deadline) for _ in range(n)], timeout=timeout + 60)
+    except ray.exceptions.GetTimeoutError:
+        pids = []
+    except ray.exceptions.RayTaskError as exc:  # the setup's own error: its one line
+        if isinstance(exc.cause, PromodError):
+            raise exc.cause from None
+        raise
+    finally:
+        ray.kill(rendezvous)
+    if len(set(pids)) < n:
+        raise ConfigError(
+            f"Ray cluster {address}: {len(set(pids))} of {n} sweep workers came up in {timeout:.0f} s; "
+            "give the cluster more CPUs or ask for fewer workers"
+        )
+    return pids
+
+
+def _ray_results(tasks: list[SetupTask], address: str, workers: int | None):
+    ray, started = _connect_ray(address)
+    try:
+        remote = ray.remote(**RAY_TASK_OPTIONS)(run_setup)
         pending = {}
         queue = list(tasks)
         limit = workers or len(tasks)  # tasks in flight at once (the cluster schedules them on its CPUs)

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from promod.errors import ConfigError, ModelError
-from promod.sweep.engine import run_sweep, sweep_tasks
+from promod.sweep.engine import run_sweep, start_ray_workers, sweep_tasks
 from promod.sweep.runner import SetupTask
 from promod.sweep.setups import SetupSpec, SweepSetups
 
@@ -140,8 +140,9 @@ def sweep_throughput(
 
     The sweep is a grid of `setups` downforce levels on halvorsund, `laps` laps each, driven on a
     stored target (the baseline line, no generalization), so the figure is the sweep's own cost: a
-    worker fitting nothing but driving. Ray workers are warmed up in the same job first (a Ray job's
-    first task on a worker imports promod and torch, ~10 s), pool workers are forked (cheap).
+    worker fitting nothing but driving. Before each Ray sweep `engine.start_ray_workers` brings up
+    its `w` workers in the same job, each warmed by a short setup (a Ray job's first task on a
+    worker imports promod and torch, ~5 s); pool workers are forked (cheap) within the time.
     """
     tmp = Path(tempfile.mkdtemp(prefix="promod-sweep-bench-"))
     try:
@@ -155,9 +156,8 @@ def sweep_throughput(
             ray.init(address=address, log_to_driver=False, logging_level="ERROR")
         try:
             for w in workers:
-                if ray is not None:  # warm every worker of this job: one short setup each
-                    warm = _tasks(target, max(w, 2), 1, seed + 1000 + w)
-                    run_sweep(warm, tmp / f"warm{w}", address=address, workers=w, plots=False)
+                if ray is not None:  # w workers of this job up, each warmed by a short setup
+                    start_ray_workers(address, w, _tasks(target, 1, 1, seed + 1000)[0])
                 res = run_sweep(tasks, tmp / f"run{w}", address=address, workers=w, plots=False)
                 rates[str(w)] = res["laps_driven"] / res["wall_s"]
         finally:
