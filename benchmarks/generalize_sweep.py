@@ -62,11 +62,12 @@ def main() -> None:
     ap.add_argument("--tracks", default="", help="comma-separated subset (default: all 23)")
     ap.add_argument("--report", action="store_true", help="also OUT/report/ (figures per circuit)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--model", default=None, help="model directory or shipped name (default: the shipped default)")
     args = ap.parse_args()
     csvs = sorted(TRACKS.glob("*.csv"))
     names = [t for t in args.tracks.split(",") if t] or [c.stem for c in csvs]
     dataset = Dataset.open(args.demos)
-    model = resolve_model(None)
+    model = resolve_model(args.model)
     args.out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict] = {}
     table = args.out / "table.md"

@@ -33,7 +33,16 @@ def test_stops_when_laps_stop_improving():
     sched = WarmUpSchedule(patience=3)
     result = run_schedule(sched, lambda f: (True, 90.0))  # faster shares give nothing
     assert len(result.laps) == 4  # the first lap, then three without improvement
-    assert result.fraction == pytest.approx(sched.start)
+    assert result.fraction == pytest.approx(sched.start + sched.step)  # as fast: the higher share is kept
+
+
+def test_keeps_the_highest_clean_share_unless_its_laps_are_slower_than_the_scatter():
+    sched = WarmUpSchedule(start=0.88, step=0.03, ceiling=0.946, patience=2)
+    noisy = {0.88: 94.85, 0.91: 94.69, 0.94: 92.84, 0.946: 93.0}  # Hockenheim's warm-up: one lap's luck
+    result = run_schedule(sched, lambda f: (True, noisy[round(f, 3)]))
+    assert result.fraction == pytest.approx(0.946)
+    sliding = {0.88: 94.85, 0.91: 94.69, 0.94: 92.84, 0.946: 94.0}  # 1.2 % slower: the car slides there
+    assert run_schedule(sched, lambda f: (True, sliding[round(f, 3)])).fraction == pytest.approx(0.94)
 
 
 def test_keeps_stepping_back_until_a_lap_completes_and_stops_at_max_laps():

@@ -11,7 +11,7 @@ import json
 import os
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -39,6 +39,7 @@ __all__ = [
     "attach_experience",
     "build_experience",
     "build_promp",
+    "fit_pace_shape",
     "experience_from_dataset",
     "experience_path",
     "load_experience",
@@ -148,27 +149,40 @@ class Experience:
         Basis-centre spacing used on every track (a new track must use the same).
     band : dict
         Keyword arguments of the elastic band used for every mean line.
+    pace_shape : (float, float)
+        How the driver splits an envelope share f between the lateral limit (f^a) and the
+        longitudinal ones (f^b) (`reduced_envelope`): fitted on the known tracks' lap times
+        (`fit_pace_shape`); (1, 1), one share for all, in files that predate it.
+    pace_fit : dict
+        How that fit went: {"lateral_share", "longitudinal_share" (at the ceiling),
+        "rms_pct", "one_share_rms_pct" (known tracks' band laps against the driver's)}.
     """
 
     driver: str
     tracks: tuple[TrackExperience, ...]
     spacing: float = DEFAULT_SPACING
     band: Mapping[str, Any] = field(default_factory=dict)
+    pace_shape: tuple[float, float] = (1.0, 1.0)
+    pace_fit: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.tracks:
             raise ModelError(f"experience of {self.driver!r}: no known track")
         object.__setattr__(self, "tracks", tuple(self.tracks))
         object.__setattr__(self, "band", dict(self.band))
+        object.__setattr__(self, "pace_shape", (float(self.pace_shape[0]), float(self.pace_shape[1])))
+        object.__setattr__(self, "pace_fit", dict(self.pace_fit))
 
     @property
     def names(self) -> list[str]:
         return [t.name for t in self.tracks]
 
     def without(self, names: Iterable[str]) -> Experience:
-        """The experience less some tracks (a leave-one-out check); ModelError if none is left."""
+        """The experience less some tracks (a leave-one-out check); ModelError if none is left.
+        The pace shape is kept (a property of the driver, fitted once on all its tracks)."""
         drop = set(names)
-        return Experience(self.driver, tuple(t for t in self.tracks if t.name not in drop), self.spacing, self.band)
+        kept = tuple(t for t in self.tracks if t.name not in drop)
+        return Experience(self.driver, kept, self.spacing, self.band, self.pace_shape, self.pace_fit)
 
     def envelope_ceiling(self) -> float:
         """The share of the envelope the driver used on its known tracks (median; 1.0 unknown)."""
@@ -191,6 +205,8 @@ class Experience:
             "driver": self.driver,
             "spacing": self.spacing,
             "band": self.band,
+            "pace_shape": list(self.pace_shape),
+            "pace_fit": self.pace_fit,
             "tracks": [],
         }
         arrays: dict[str, np.ndarray] = {}
@@ -251,7 +267,15 @@ class Experience:
                         _nan(tm.get("lap_time_s")),
                     )
                 )
-            return cls(str(meta["driver"]), tuple(tracks), float(meta["spacing"]), dict(meta.get("band") or {}))
+            shape = tuple(float(x) for x in meta.get("pace_shape") or (1.0, 1.0))  # older files: one share
+            return cls(
+                str(meta["driver"]),
+                tuple(tracks),
+                float(meta["spacing"]),
+                dict(meta.get("band") or {}),
+                (shape[0], shape[1]),
+                dict(meta.get("pace_fit") or {}),
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"{path}: experience file is incomplete ({exc!r}); build it again") from exc
 
@@ -343,6 +367,68 @@ def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, itera
     return 0.5 * (lo + hi)
 
 
+def fit_pace_shape(
+    laps: Sequence[tuple[Circuit, float]], envelope: Envelope, ceiling: float
+) -> tuple[tuple[float, float], dict[str, Any]]:
+    """How the driver splits its share of the envelope between cornering and the pedals.
+
+    The one share (`pace_fraction` per track, median: `ceiling`) scales the lateral and the
+    longitudinal limits alike; a driver need not: near the grip limit in a corner, further from
+    the limits under braking and while combining braking with turning (trail braking) or power
+    with it. Two shares (lateral f_lat, longitudinal f_long) are fitted by least squares of the
+    known tracks' QSS lap on each mean line against the driver's median lap time there; as the
+    exponents of `reduced_envelope`'s shape, f_lat = ceiling^a and f_long = ceiling^b, so
+    the share 1 stays P itself and the warm-up's lower shares reduce both limits. Kept only
+    when it fits the known tracks better than the one share; else (1, 1).
+
+    Parameters
+    ----------
+    laps : sequence of (line, lap_time_s)
+        Per known track its mean line (a Circuit) and the driver's median lap time [s].
+    envelope : Envelope
+        The car's full envelope P.
+    ceiling : float
+        The one share (`Experience.envelope_ceiling`).
+
+    Returns
+    -------
+    shape : (a, b)
+    fit : dict
+        {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct"}.
+    """
+    from scipy.optimize import minimize
+
+    laps = [(line, t) for line, t in laps if np.isfinite(t)]
+
+    def shape_of(shares: tuple[float, float]) -> tuple[float, float]:
+        return float(np.log(shares[0]) / np.log(ceiling)), float(np.log(shares[1]) / np.log(ceiling))
+
+    def rms(shares: tuple[float, float]) -> float:
+        env = reduced_envelope(envelope, ceiling, shape_of(shares))
+        err = [speed_profile(np.asarray(ln.curvature), ln.ds, env, closed=True).lap_time / t - 1.0 for ln, t in laps]
+        return float(np.sqrt(np.mean(np.square(err))))
+
+    if len(laps) < 3 or not FRACTION_RANGE[0] < ceiling < 1.0:  # two shares need tracks to tell them apart
+        return (1.0, 1.0), {}
+    one = rms((ceiling, ceiling))
+    lo, hi = FRACTION_RANGE[0], 0.999  # below P (an exponent > 0)
+    res = minimize(
+        lambda x: rms((float(np.clip(x[0], lo, hi)), float(np.clip(x[1], lo, hi)))),
+        np.array([ceiling, ceiling]),
+        method="Nelder-Mead",
+        options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 200},
+    )
+    f_lat, f_long = (float(np.clip(x, lo, hi)) for x in res.x)
+    two = rms((f_lat, f_long))
+    fit = {
+        "lateral_share": f_lat,
+        "longitudinal_share": f_long,
+        "rms_pct": 100.0 * two,
+        "one_share_rms_pct": 100.0 * one,
+    }
+    return (shape_of((f_lat, f_long)) if two < one else (1.0, 1.0)), fit
+
+
 def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[FloatArray, FloatArray]], float]:
     """The lines of a driver's completed laps and their median lap time [s].
 
@@ -385,17 +471,22 @@ def build_experience(
     """
     if "bending" in band:
         bendings = (float(band.pop("bending")),)
-    best: tuple[float, list[TrackExperience], float] | None = None
+    best: tuple[float, list[TrackExperience], float, list[tuple[Circuit, float]]] | None = None
     for bending in bendings:
-        tracks = []
+        tracks, laps = [], []
         for _, (circuit, lines, lap_time) in per_track.items():
             mean_line = build_driving_line(circuit, spacing=spacing, bending=bending, **band)
             tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
+            laps.append((mean_line.line, float(lap_time)))
         offset = float(np.mean(np.concatenate([np.abs(t.mu_dy) for t in tracks])))
         if best is None or offset < best[0]:
-            best = (offset, tracks, bending)
+            best = (offset, tracks, bending, laps)
     assert best is not None
-    return Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
+    exp = Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
+    if envelope is None:
+        return exp
+    shape, fit = fit_pace_shape(best[3], envelope, exp.envelope_ceiling())
+    return replace(exp, pace_shape=shape, pace_fit=fit)
 
 
 def experience_from_dataset(

@@ -71,6 +71,9 @@ class Generalization:
     driver : str
     time_s : float
         Wall time of `generalize_track` (all steps to the fitted target).
+    pace_shape : (float, float)
+        The driver's split of a share between the lateral and the longitudinal limits
+        (`Experience.pace_shape`), which every share's speeds use.
     """
 
     track: str
@@ -88,6 +91,7 @@ class Generalization:
     mean_n: FloatArray
     driver: str
     time_s: float = float("nan")
+    pace_shape: tuple[float, float] = (1.0, 1.0)
 
     @property
     def samples(self) -> int:
@@ -117,7 +121,7 @@ class Generalization:
             self.line_kappa,
             self.line_step,
             self.line_s,
-            reduced_envelope(env, fraction),
+            reduced_envelope(env, fraction, self.pace_shape),
             self.driver,
         )
         return replace(self, target=target, envelope_fraction=float(fraction), qss_lap_time_s=float(np.median(laps)))
@@ -166,6 +170,7 @@ class Generalization:
                 "track": self.track,
                 "driver": self.driver,
                 "envelope_fraction": self.envelope_fraction,
+                "pace_shape": list(self.pace_shape),
                 "qss_lap_time_s": self.qss_lap_time_s,
                 "windows": self.windows,
                 "matches": self.matches,
@@ -206,9 +211,16 @@ class Generalization:
                 arrays["mean_n"],
                 str(meta["driver"]),
                 float("nan") if meta.get("time_s") is None else float(meta["time_s"]),
+                _shape(meta.get("pace_shape")),
             )
         except (OSError, KeyError, ValueError) as exc:
             raise ModelError(f"{path}: generalization is incomplete ({exc!r}); generalize again") from exc
+
+
+def _shape(x: Any) -> tuple[float, float]:
+    """A stored pace shape; (1, 1) in directories that predate it."""
+    a, b = (float(v) for v in (x or (1.0, 1.0)))
+    return a, b
 
 
 def _need(params: VehicleParams | None) -> VehicleParams:
@@ -264,7 +276,8 @@ def generalize_track(
     rng : numpy Generator
         The draws.
     envelope_fraction : float
-        Share of P for the speeds (the warm-up starts below 1).
+        Share of P for the speeds (the warm-up starts below 1), split between the limits by the
+        experience's `pace_shape`.
     window_m, stride_m : float, m
         EstimateVariance's window and stride.
     mean_offset : bool
@@ -289,7 +302,15 @@ def generalize_track(
     x, y, _, s_line = lines_on_grid(mean_line, dy, s_grid)
     kappa, step = offset_geometry(mean_line, dy)
     target, laps = _fit_target(
-        circuit, s_grid, x, y, kappa, step, s_line, reduced_envelope(env, envelope_fraction), experience.driver
+        circuit,
+        s_grid,
+        x,
+        y,
+        kappa,
+        step,
+        s_line,
+        reduced_envelope(env, envelope_fraction, experience.pace_shape),
+        experience.driver,
     )
     # σ of dy at the band's knots, put on the circuit's grid
     phi = mean_line.design
@@ -317,6 +338,7 @@ def generalize_track(
         mean_n,
         experience.driver,
         time.perf_counter() - t0,
+        experience.pace_shape,
     )
 
 

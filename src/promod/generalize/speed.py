@@ -34,24 +34,35 @@ def vehicle_envelope(params: VehicleParams) -> Envelope:
     return env
 
 
-def reduced_envelope(envelope: Envelope, fraction: float) -> Envelope:
+def reduced_envelope(envelope: Envelope, fraction: float, shape: tuple[float, float] = (1.0, 1.0)) -> Envelope:
     """The share `fraction` of P for the preparation and warm-up laps.
 
-    Longitudinal limits as `Envelope.scaled` (forward and braking acceleration times the share,
-    top speed kept). The lateral limit is scaled in speed, a_y'(v) = f · a_y(v / √f): at every
-    speed the tightest curvature allowed is the full envelope's at v / √f, so every corner's
-    QSS speed falls by √f, hairpins included. `Envelope.scaled` multiplies a_y instead, which
-    at the lowest speeds, where the limit is the turning circle at full lock (a_y ∝ v²), makes a
-    hairpin that needs full lock undriveable at any speed: the QSS crawls through Spielberg's
-    Remus at 8 m/s where the reference drives 18 m/s, and the car stalls. Keeping the lock part
-    whole instead (as the reference drivers' own reduced envelopes do) leaves the hairpin at
-    full speed on every warm-up lap.
+    `shape` = (a, b) splits the share between the limits the way the driver does: the lateral
+    limit gets f_lat = fraction^a, the longitudinal ones f_long = fraction^b (`Experience.pace_shape`,
+    fitted on the driver's known tracks; (1, 1): one share for all, and fraction 1 is P itself
+    whatever the shape).
+
+    Longitudinal limits as `Envelope.scaled` (forward and braking acceleration times f_long, top
+    speed kept). The lateral limit is scaled in speed, a_y'(v) = f · a_y(v / √f) with f = f_lat:
+    at every speed the tightest curvature allowed is the full envelope's at v / √f, so every
+    corner's QSS speed falls by √f, hairpins included. `Envelope.scaled` multiplies a_y instead,
+    which at the lowest speeds, where the limit is the turning circle at full lock (a_y ∝ v²),
+    makes a hairpin that needs full lock undriveable at any speed: the QSS crawls through
+    Spielberg's Remus at 8 m/s where the reference drives 18 m/s, and the car stalls. Keeping the
+    lock part whole instead (as the reference drivers' own reduced envelopes do) leaves the
+    hairpin at full speed on every warm-up lap.
     """
     if not 0.0 < fraction <= 1.5:
         raise ModelError(f"envelope share must be in (0, 1.5], got {fraction}")
-    out = envelope.scaled(fraction)
+    a, b = (float(x) for x in shape)
+    if not (a > 0.0 and b > 0.0):
+        raise ModelError(f"envelope shape exponents must be > 0, got {shape}")
+    f_lat, f_long = fraction**a, fraction**b
+    if not (0.0 < f_lat <= 1.5 and 0.0 < f_long <= 1.5):
+        raise ModelError(f"envelope share {fraction} with shape {shape} leaves (0, 1.5]: {f_lat:.3f}, {f_long:.3f}")
+    out = envelope.scaled(f_long)
     v = np.asarray(envelope.v, dtype=float)
-    ay = fraction * np.interp(v / np.sqrt(fraction), v, np.asarray(envelope.ay_max, dtype=float))
+    ay = f_lat * np.interp(v / np.sqrt(f_lat), v, np.asarray(envelope.ay_max, dtype=float))
     return replace(out, ay_max=ay)
 
 

@@ -38,8 +38,14 @@ class WarmUpSchedule:
       without improvement once some lap has completed;
     - the warm-up stops after `patience` laps in a row without improvement, or at `max_laps`.
 
-    The share kept is that of the fastest completed lap below every share that failed (`floor`
-    when none completed): the share the driver then races at.
+    The share kept is the highest at which a lap completed, below every share that failed, whose
+    fastest lap is within `lap_scatter` of the fastest lap of all (`floor` when none completed):
+    the share the driver then races at. Not simply the share of the fastest single lap: one
+    lap's time scatters by about half a percent (motor noise, the sampled line), as much as a
+    step of the share is worth near the ceiling, so the fastest lap often lies one step lower by
+    chance (Hockenheim: 92.84 s at 0.94, 93.0 s and 93.1 s at 0.946, then a median of 93.43 s
+    over 16 laps at the 0.94 kept). A share whose laps are slower than that (the car slides) is
+    not kept.
 
     Attributes
     ----------
@@ -57,6 +63,9 @@ class WarmUpSchedule:
         Most warm-up laps.
     min_gain : float
         Relative lap-time gain that counts as an improvement.
+    lap_scatter : float
+        Relative lap-time scatter of single laps: a higher share is kept when its fastest lap is
+        within it of the fastest lap.
     """
 
     start: float = 0.85
@@ -67,6 +76,7 @@ class WarmUpSchedule:
     patience: int = 2
     max_laps: int = 12
     min_gain: float = 1e-3
+    lap_scatter: float = 5e-3
 
     def __post_init__(self) -> None:
         if not (0.0 < self.floor <= self.start <= 1.5 and self.floor <= self.ceiling <= 1.5):
@@ -76,6 +86,8 @@ class WarmUpSchedule:
             )
         if not (self.step > 0 and self.back > 0 and self.patience >= 1 and self.max_laps >= 1 and self.min_gain >= 0):
             raise ConfigError("warm-up: step and back must be > 0, patience and max_laps ≥ 1, min_gain ≥ 0")
+        if not 0.0 <= self.lap_scatter < 0.1:
+            raise ConfigError(f"warm-up: lap_scatter must be in [0, 0.1), got {self.lap_scatter}")
 
     def first(self) -> float:
         return min(self.start, self.ceiling)
@@ -107,7 +119,7 @@ class WarmUpLap:
 
 @dataclass(frozen=True)
 class WarmUpResult:
-    """The warm-up laps and the share kept (that of the fastest completed lap)."""
+    """The warm-up laps and the share kept (the highest that completed below every failure)."""
 
     laps: list[WarmUpLap] = field(default_factory=list)
     fraction: float = 1.0
@@ -148,7 +160,11 @@ def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bo
                 nxt = f
         f = nxt
     ok = [lap for lap in laps if lap.completed and lap.envelope_fraction < failed_at]
-    kept = min(ok, key=lambda lap: lap.lap_time_s).envelope_fraction if ok else schedule.floor
+    if ok:
+        fastest = min(lap.lap_time_s for lap in ok)
+        kept = max(lap.envelope_fraction for lap in ok if lap.lap_time_s <= fastest * (1.0 + schedule.lap_scatter))
+    else:
+        kept = schedule.floor
     return WarmUpResult(laps, float(kept))
 
 

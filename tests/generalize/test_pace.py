@@ -1,0 +1,79 @@
+"""EstimateSpeed's pace: the envelope share split between the limits, fitted on known tracks."""
+
+import json
+
+import numpy as np
+import pytest
+
+from promod.generalize import Experience, build_promp, generalize_track
+from promod.generalize.experience import fit_pace_shape
+from promod.generalize.speed import reduced_envelope, vehicle_envelope
+from promod.lapsim.qss import speed_profile
+from promod.track import builtin
+from promod.vehicle import load_preset
+
+
+@pytest.fixture(scope="module")
+def env():
+    return vehicle_envelope(load_preset("av21"))
+
+
+def test_the_shape_splits_the_share_and_leaves_p_whole_at_one(env):
+    whole = reduced_envelope(env, 1.0, (0.5, 1.7))
+    np.testing.assert_allclose(whole.ay_max, env.ay_max)
+    np.testing.assert_allclose(whole.ax_min, env.ax_min)
+    one = reduced_envelope(env, 0.9)
+    assert np.array_equal(reduced_envelope(env, 0.9, (1.0, 1.0)).ay_max, one.ay_max)
+    split = reduced_envelope(env, 0.9, (0.5, 2.0))
+    np.testing.assert_allclose(split.ax_min, env.ax_min * 0.81)
+    np.testing.assert_allclose(split.ay_max, reduced_envelope(env, 0.9**0.5).ay_max)
+
+
+def test_fit_pace_shape_recovers_a_drivers_split_from_lap_times(env):
+    lines = [builtin(name) for name in ("halvorsund", "ironmere", "fenwyck", "corvaine")]
+    ceiling, truth = 0.95, (0.6, 1.8)  # f_lat 0.970, f_long 0.912
+    drv = reduced_envelope(env, ceiling, truth)
+    laps = [(c, speed_profile(np.asarray(c.curvature), c.ds, drv, closed=True).lap_time) for c in lines]
+    shape, fit = fit_pace_shape(laps, env, ceiling)
+    assert fit["rms_pct"] < 0.02 < fit["one_share_rms_pct"]
+    assert fit["lateral_share"] == pytest.approx(ceiling**0.6, abs=2e-3)
+    assert fit["longitudinal_share"] == pytest.approx(ceiling**1.8, abs=5e-3)
+    assert shape[0] < 1.0 < shape[1]
+    # lap times of one share: the one share fits as well, nothing to split
+    one = reduced_envelope(env, ceiling)
+    laps = [(c, speed_profile(np.asarray(c.curvature), c.ds, one, closed=True).lap_time) for c in lines]
+    shape, fit = fit_pace_shape(laps, env, ceiling)
+    assert fit["rms_pct"] < 0.02 and shape == pytest.approx((1.0, 1.0), abs=0.05)
+
+
+def _track(mean_line, seed=0):
+    rng = np.random.default_rng(seed)
+    dy = 0.2 * rng.standard_normal((4, mean_line.basis.n_basis)) @ mean_line.design.T
+    x = mean_line.x - np.sin(mean_line.phi) * dy
+    y = mean_line.y + np.cos(mean_line.phi) * dy
+    return build_promp(mean_line, [(x[i], y[i]) for i in range(4)], lap_time_s=60.0, envelope=None)
+
+
+def test_the_pace_shape_travels_with_experience_and_generalization(mean_line, circuit, tmp_path, env):
+    exp = Experience("synthetic", (_track(mean_line),), pace_shape=(0.5, 1.7), pace_fit={"rms_pct": 0.3})
+    back = Experience.load(exp.save(tmp_path / "exp.npz"))
+    assert back.pace_shape == (0.5, 1.7) and back.pace_fit == {"rms_pct": 0.3}
+    assert back.without(["nothing"]).pace_shape == (0.5, 1.7)
+    # a file from before the pace shape: one share for all
+    with np.load(tmp_path / "exp.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    del meta["pace_shape"], meta["pace_fit"]
+    np.savez_compressed(tmp_path / "old.npz", meta=np.array(json.dumps(meta)), **arrays)
+    assert Experience.load(tmp_path / "old.npz").pace_shape == (1.0, 1.0)
+
+    params = load_preset("av21")
+    kw = {"samples": 4, "envelope_fraction": 0.9, "envelope": env}
+    split = generalize_track(circuit, exp, params, rng=np.random.default_rng(0), **kw)
+    plain = generalize_track(circuit, Experience("synthetic", exp.tracks), params, rng=np.random.default_rng(0), **kw)
+    assert split.pace_shape == (0.5, 1.7)
+    assert split.qss_lap_time_s != pytest.approx(plain.qss_lap_time_s, rel=1e-4)
+    again = split.with_envelope(circuit, 0.9, envelope=env)
+    assert again.qss_lap_time_s == pytest.approx(split.qss_lap_time_s, rel=1e-9)
+    loaded = type(split).load(split.save(tmp_path / "gen"))
+    assert loaded.pace_shape == (0.5, 1.7)
