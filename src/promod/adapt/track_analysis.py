@@ -49,6 +49,8 @@ class MeanTrajectory:
     kappa : ndarray, shape (M,), 1/m
         Signed curvature of the mean line (> 0 turning left), smoothed over `SMOOTH_M`.
     length : float, m
+    spacing : float, m
+        Spacing of the target's basis functions (0: unknown), the finest detail it represents.
     """
 
     s: FloatArray
@@ -59,6 +61,7 @@ class MeanTrajectory:
     dt: FloatArray
     kappa: FloatArray
     length: float
+    spacing: float = 0.0
 
     @property
     def ds(self) -> float:
@@ -90,7 +93,9 @@ def calc_mean_trajectory(target: TargetTrajectory, circuit: Circuit) -> MeanTraj
     seg = np.hypot(np.roll(x, -1) - x, np.roll(y, -1) - y)
     v = np.clip((seg + np.roll(seg, 1)) / (dtc + np.roll(dtc, 1)), V_MIN, None)
     _, n = circuit.to_frenet(x, y, s_hint=target.s)
-    return MeanTrajectory(target.s.copy(), x, y, n, v, dt, _curvature(x, y, target.ds), target.length)
+    return MeanTrajectory(
+        target.s.copy(), x, y, n, v, dt, _curvature(x, y, target.ds), target.length, float(p.basis.spacing)
+    )
 
 
 @lru_cache(maxsize=8)
@@ -186,12 +191,23 @@ def analyse_track(tau: MeanTrajectory) -> TrackInfo:
     is that peak; entry and exit are where |κ| falls below `EDGE_SHARE` of the apex's (searched
     between the neighbouring peaks). The lap is periodic: the profile is tiled three times so
     corners across the start line are found once.
+
+    Peaks and dips are searched on the speed averaged over two basis spacings, then placed at
+    the raw profile's extreme within a spacing: a basis cannot represent detail finer than its
+    spacing, and a steep braking profile fitted with it rings at two spacings (a generalized
+    target braking from 80 to 13 m/s rose and fell by 3-4 m/s every 24 m, and each dip was
+    taken for a corner, the hairpin's braking point put 10 m before its apex).
     """
     m, ds, L = tau.s.size, tau.ds, tau.length
-    v3 = np.tile(tau.v, 3)
+    half = int(round(tau.spacing / ds))  # the moving average spans 2·half + 1 ≈ two spacings
+    v_avg = np.convolve(np.concatenate([tau.v[m - half :], tau.v, tau.v[:half]]), np.ones(2 * half + 1), "valid")
+    v3 = np.tile(v_avg / (2 * half + 1), 3)
+    raw3 = np.tile(tau.v, 3)
     mins, _ = find_peaks(-v3, prominence=MIN_DIP)
     maxs, _ = find_peaks(v3, prominence=0.5)
     mins = mins[(mins >= m) & (mins < 2 * m)]
+    mins = np.array([i - half + int(np.argmin(raw3[i - half : i + half + 1])) for i in mins], dtype=int)
+    maxs = np.array([i - half + int(np.argmax(raw3[max(i - half, 0) : i + half + 1])) for i in maxs], dtype=int)
     corners = []
     for i in mins:
         k = i % m
