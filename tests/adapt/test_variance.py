@@ -65,3 +65,14 @@ def test_observation_round_trips_through_json():
     assert back.kind == "speed" and back.s_ref == 22.0 and back.info == {"corner": 3}
     assert_allclose(back.y, obs.y)
     assert_allclose(back.s, obs.s)
+
+
+def test_keep_spread_shifts_the_distribution_without_narrowing_it(processed, tau, info, circuit):
+    s0 = info.corners[1].entry_s
+    obs = _line_obs(tau, circuit, s0, 0.8)
+    narrowed, shifted = cond(processed, [obs]), cond(processed, [obs], keep_spread=True)
+    assert_allclose(shifted.promp.mean, narrowed.promp.mean)
+    assert np.array_equal(shifted.promp.cov, processed.promp.cov)
+    ix = processed.promp.var_index("x")[0]
+    c = lambda t: t.promp.marginal_cov(np.array([s0]))[0, ix, ix]  # noqa: E731
+    assert c(narrowed) < 0.5 * c(processed) and c(shifted) == c(processed)

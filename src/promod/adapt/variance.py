@@ -7,7 +7,7 @@ once with a PSD taper F_k, an observation at one corner reaches only k metres al
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -132,15 +132,24 @@ def process_variance(
     return TargetTrajectory(target.promp.masked(f), target.s, target.length, target.driver, target.track)
 
 
-def cond(target: TargetTrajectory, observations: Sequence[Observation]) -> TargetTrajectory:
+def cond(
+    target: TargetTrajectory, observations: Sequence[Observation], *, keep_spread: bool = False
+) -> TargetTrajectory:
     """cond: condition the target on each observation in turn (Eq. (10)-(12)).
 
     The covariance is expected to be masked already (`process_variance`); conditioning keeps it
     local, as the posterior of a masked prior only changes within the taper's reach.
+
+    keep_spread: take the posterior mean (Eq. (11)) but keep the covariance as it was: the
+    distribution is shifted, not narrowed. The observations that keep the line or the speed
+    where they are over a window (a few cm, a fraction of a percent) otherwise leave the
+    driver's lap-to-lap spread there near zero, and laps sampled from the adapted target are
+    then all alike.
     """
     for obs in observations:
         cov = np.einsum("mq,qr->mqr", obs.var, np.eye(obs.var.shape[1]))  # (m, q, q), diagonal
-        target = target.condition(obs.s, obs.y, cov, variables=obs.variables, joseph=False)
+        post = target.condition(obs.s, obs.y, cov, variables=obs.variables, joseph=False)
+        target = replace(post, promp=replace(post.promp, cov=target.promp.cov)) if keep_spread else post
     return target
 
 
