@@ -34,15 +34,17 @@ def _twin(state, u, h, steps):
     """The example FMU's physics written again in numpy: an independent route to its states."""
     x, y, yaw, v = state
     r = 0.0
-    ratio, lock, wb, mass, power, f_max = 15.0, 0.279, 2.9718, 790.0, 353e3, 14000.0
-    a_brake, c_drag, ay_max = 40.0, 0.5 * 1.225 * 0.8581 / 790.0, 40.0
+    ratio, lock, wb, mass, power, f_max = 15.0, 0.279, 2.9718, 790.0, 0.92 * 353e3, 8150.0
+    c_drag, c_roll = 0.5 * 1.225 * 0.8581 / 790.0, 0.012 * 9.80665
     out = []
     for _ in range(steps):
         delta = min(max(u[0] / ratio, -lock), lock)
         for _ in range(round(h / 1e-3)):
-            a = u[1] * min(f_max, power / max(v, 1.0)) / mass - u[2] * a_brake * (v > 0) - c_drag * v * v
+            brake = min(u[2] * 40.0, 15.4 + 0.00258 * v * v) * (v > 0)
+            a = u[1] * min(f_max, power / max(v, 1.0)) / mass - brake - c_drag * v * v - c_roll * (v > 0)
             v_new = max(0.0, v + a * 1e-3)
             r_kin = v_new * math.tan(delta) / wb
+            ay_max = 19.64 + 0.0014 * v_new * v_new
             if abs(v_new * r_kin) > ay_max:
                 r_kin = math.copysign(ay_max / max(v_new, 1e-9), r_kin)
             r += (r_kin - r) * 1e-3 / 0.08
@@ -75,6 +77,9 @@ def test_states_match_an_independent_twin(fmu_path):
     for b, (x0, yaw0, v0) in enumerate([(0.0, 0.2, 30.0), (5.0, -1.0, 60.0)]):
         ref = _twin((x0, 1.0, yaw0, v0), u[b], 0.01, 50)
         np.testing.assert_allclose(trace[b, :, [0, 1, 2, 3]].T, ref, rtol=1e-12, atol=1e-9)  # round-off
+    vx, gear = (trace[:, :, model.state_fields.index(f)] for f in ("vx", "gear"))
+    shift = np.array([27.4, 42.7, 57.9, 71.7, 83.3])  # the av21's gears at its shift-up rpm [m/s]
+    assert np.array_equal(gear, 1.0 + (vx[..., None] > shift).sum(axis=-1)) and set(gear[1]) >= {3.0, 4.0}
     model.close()
 
 

@@ -77,7 +77,7 @@ def _strict(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-@pytest.mark.slow  # ~10 s: generalize, a warm-up lap and a flying lap of the FMU car (~12k doSteps)
+@pytest.mark.slow  # 4-10 s: generalize, a warm-up lap and a flying lap of the FMU car (~12k doSteps)
 def test_drive_cli_promod_laps_the_fmu_car(fmu2, tmp_path):
     from typer.testing import CliRunner
 

@@ -1,4 +1,4 @@
-"""An example vehicle FMU and its mapping: a kinematic bicycle with a grip limit, built from Python.
+"""An example vehicle FMU and its mapping: a kinematic bicycle with the av21's figures, built from Python.
 
 Built on the spot (no downloaded binary), so tests and `promod bench` can drive a real
 co-simulation FMU through `FmuVehicle`; `EXAMPLE_MAPPING` is the template of a mapping file.
@@ -24,11 +24,14 @@ _PHYSICS = """
         for _ in range(n):
             v = self.vx
             drive = thr * min(self.f_max, self.power / max(v, 1.0)) / self.mass
-            a = drive - brk * self.a_brake * (1.0 if v > 0.0 else 0.0) - self.c_drag * v * v
+            resist = self.c_drag * v * v + (self.c_roll if v > 0.0 else 0.0)
+            brake = min(brk * self.a_brake, self.b_grip + self.k_brake * v * v) if v > 0.0 else 0.0
+            a = drive - brake - resist
             v_new = max(0.0, v + a * dt)
             r_kin = v_new * math.tan(delta) / self.wheelbase
-            if abs(v_new * r_kin) > self.ay_max:
-                r_kin = math.copysign(self.ay_max / max(v_new, 1e-9), r_kin)
+            ay_max = self.ay_max + self.k_grip * v_new * v_new
+            if abs(v_new * r_kin) > ay_max:
+                r_kin = math.copysign(ay_max / max(v_new, 1e-9), r_kin)
             r = self.r + (r_kin - self.r) * dt / self.tau_yaw
             self.yaw += r * dt
             self.x += v_new * math.cos(self.yaw) * dt
@@ -36,10 +39,12 @@ _PHYSICS = """
             self.ax = (v_new - v) / dt
             self.ay = v_new * r
             self.vx, self.r, self.delta = v_new, r, delta
+        self.gear = 1.0 + sum(1.0 for v_up in self.shift_speeds if self.vx > v_up)
 
     def exit_initialization_mode(self):
         self.x, self.y, self.yaw, self.vx, self.r = self.x0, self.y0, self.yaw0, self.vx0, self.r0
         self.ax = self.ay = self.delta = 0.0
+        self.gear = 1.0 + sum(1.0 for v_up in self.shift_speeds if self.vx > v_up)
         return {ok}
 
     def do_step(self, current_time, step_size):
@@ -54,13 +59,16 @@ from {module} import {base}, {causality}, {variability}, {real}
 
 class {name}({base}):
     author = "promod"
-    description = "kinematic bicycle with a grip limit (promod's example vehicle FMU)"
+    description = "kinematic bicycle with a grip limit, the av21's figures (promod's example vehicle FMU)"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.ratio, self.max_steer, self.wheelbase = 15.0, 0.279, 2.9718
-        self.mass, self.power, self.f_max = 790.0, 353e3, 14000.0
-        self.a_brake, self.c_drag, self.ay_max = 40.0, 0.5 * 1.225 * 0.8581 / 790.0, 40.0
+        self.mass, self.power, self.f_max = 790.0, 0.92 * 353e3, 8150.0
+        self.c_drag, self.c_roll = 0.5 * 1.225 * 0.8581 / 790.0, 0.012 * 9.80665
+        self.a_brake, self.b_grip, self.k_brake = 40.0, 15.4, 0.00258
+        self.ay_max, self.k_grip = 19.64, 0.0014
+        self.shift_speeds = (27.4, 42.7, 57.9, 71.7, 83.3)
         self.tau_yaw = 0.08
         self.x0 = self.y0 = self.yaw0 = self.vx0 = self.r0 = 0.0
         self.steer_wheel = self.throttle = self.brake = 0.0
@@ -151,8 +159,16 @@ def build_example_fmu(out_dir: str | Path, *, fmi_version: int = 2) -> Path:
     promod's inputs and states on one side, the FMU's variable names on the other.
 
     Physics (1 kHz Euler substeps inside each doStep): road-wheel angle = steering-wheel angle /
-    ratio, clipped to the lock; longitudinal a = throttle·min(F_max, P/v)/m − brake·a_brake − c_d·v²;
-    yaw rate the kinematic v·tan(δ)/L, capped so that v·r stays within the grip a_y,max.
+    ratio, clipped to the lock; longitudinal a = throttle·min(F_x,max, η·P/v)/m − min(brake·a_b,
+    b_0 + k_b·v²) − c_d·v² − c_r·g; yaw rate the kinematic v·tan(δ)/L, capped so that v·r stays
+    within the grip a_y,max + k_y·v²; gear (a diagnostic output) from speed at the shift points.
+
+    The figures are the av21 preset's (`vehicle/presets/av21.toml`): mass, power and driveline
+    efficiency, drag area, rolling resistance, wheelbase, steering ratio and lock, the pedal's
+    brake torque (a_b: 10 kN m at full pedal) and the speeds where its gears reach the shift-up
+    rpm; traction (1.05 g), the braking and the lateral grip the tires allow are fitted
+    to its envelope (`envelope_from_vehicle`: lateral 20.9 / 23.7 / 26.5 m/s² and full braking
+    17.7 / 22.3 / 28.0 m/s² at 30 / 50 / 70 m/s). No tires: no sideslip (vy = 0), no slip losses.
     """
     module = "pythonfmu" if fmi_version == 2 else "pythonfmu3"
     source = example_source(fmi_version)
