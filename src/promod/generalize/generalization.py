@@ -137,6 +137,7 @@ class Generalization:
             "line_std_m": {"median": float(np.median(std)), "p90": float(np.percentile(std, 90))},
             "qss_lap_time_s": float(self.qss_lap_time_s),
             "envelope_fraction": float(self.envelope_fraction),
+            "pace_shape": [float(x) for x in self.pace_shape],
             "matches": [
                 {k: m[k] for k in ("s_start_m", "s_end_m", "source_track", "source_s_m", "mirrored")}
                 for m in self.matches

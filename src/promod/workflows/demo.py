@@ -368,7 +368,13 @@ def _summary(
         "track": track_info(circuit),
         "training_tracks": training,
         "generalization": gen.summary() | {"time_s": gen.time_s, "corridor_coverage_pct": coverage},
-        "warmup": {"laps": [lap.as_dict() for lap in warm.laps], "envelope_fraction": warm.fraction},
+        "warmup": {
+            "laps": [lap.as_dict() for lap in warm.laps],
+            "envelope_fraction": warm.fraction,
+            # the share split as the driver splits it on its known tracks (Experience.pace_shape)
+            "lateral_share": warm.fraction ** gen.pace_shape[0],
+            "longitudinal_share": warm.fraction ** gen.pace_shape[1],
+        },
         "adaptation": adapted,
         "promod_before_adaptation": prior
         | {"lap_time_ratio": ratio_before, "laps_detail": [lap_summary(x) for x in before_laps]},
@@ -418,7 +424,11 @@ def _write_report(
         [
             ["circuit in the model's training data", "yes" if st["in_training"] else "no"],
             ["warm-up laps", st["warmup_laps"]],
-            ["envelope share after the warm-up", sj["warmup"]["envelope_fraction"]],
+            ["envelope share after the warm-up", _fmt(sj["warmup"]["envelope_fraction"], ".3f")],
+            [
+                "of it: lateral limit, longitudinal limits (the driver's split on its known circuits)",
+                f"{sj['warmup']['lateral_share']:.3f}, {sj['warmup']['longitudinal_share']:.3f}",
+            ],
             [
                 "first complete adaptation iteration (0: the first lap)",
                 "none" if st["first_complete_iteration"] is None else st["first_complete_iteration"],
