@@ -77,7 +77,7 @@ def _strict(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-@pytest.mark.slow  # 4-10 s: generalize, a warm-up lap and a flying lap of the FMU car (~12k doSteps)
+@pytest.mark.slow  # 6-15 s: generalize, a warm-up lap and a flying lap of the FMU car, a lap on a stored target
 def test_drive_cli_promod_laps_the_fmu_car(fmu2, tmp_path):
     from typer.testing import CliRunner
 
@@ -93,3 +93,11 @@ def test_drive_cli_promod_laps_the_fmu_car(fmu2, tmp_path):
     lap = out["laps"][0]
     assert lap["completed"] and 40.0 < lap["lap_time_s"] < 90.0
     assert math.isfinite(out["envelope_fraction"])
+    # --target: a stored target (the baseline's line at 93 % of its speed), no warm-up
+    from promod.sweep.throughput import bench_target
+
+    target = bench_target(tmp_path)
+    res = CliRunner().invoke(app, [str(a) for a in args] + ["--target", str(target), "--laps", "1", "--json"])
+    assert res.exit_code == 0, res.output
+    out = _strict(res.output)
+    assert out["warmup"] == [] and out["envelope_fraction"] is None and out["laps"][0]["completed"]
