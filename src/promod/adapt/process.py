@@ -272,10 +272,19 @@ class _MeanAndSamples(ProModDriver):
     """ProMoD with car 0 on the target's mean line and every other car on a sampled line."""
 
     def reset(self, batch: int, *, rng: np.random.Generator) -> None:
+        if batch == 1:  # the mean line alone: nothing to draw (a draw factorizes Σ_w, ~0.3 s)
+            self.sample_lines = False
+            super().reset(batch, rng=rng)
+            self.sample_lines = True
+            return
         super().reset(batch, rng=rng)
         x, y, v = (a.copy() for a in (self.lines.x, self.lines.y, self.lines.v))
         x[0], y[0], v[0] = self.mean_line.x[0], self.mean_line.y[0], self.mean_line.v[0]
         self.lines = TargetLines(self.lines.s, self.lines.length, x, y, v)
+
+    def _new_laps(self, cars: np.ndarray) -> None:
+        """Nothing: a car that crossed the line has driven its one lap (a new draw would
+        factorize Σ_w again, once per step on which some car finishes)."""
 
 
 def simulate_with_samples(
