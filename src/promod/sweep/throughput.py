@@ -131,12 +131,46 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
             os.environ["RAY_AUTH_TOKEN_PATH"] = old
 
 
+def _cpu_ticks() -> tuple[dict[int, int], set[int]]:
+    """CPU ticks (user + system) of every process, and the pids of this process's descendants
+    (its pool workers, a local Ray cluster it started); empty where there is no /proc."""
+    ticks, parent = {}, {}
+    for name in os.listdir("/proc") if os.path.isdir("/proc") else ():
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat", encoding="ascii", errors="replace") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        pid = int(name)
+        parent[pid], ticks[pid] = int(fields[1]), int(fields[11]) + int(fields[12])
+    ours, grew = {os.getpid()}, True
+    while grew:
+        more = {pid for pid, pp in parent.items() if pp in ours} - ours
+        ours |= more
+        grew = bool(more)
+    return ticks, ours
+
+
+def _other_cores(before: tuple[dict[int, int], set[int]], seconds: float) -> float | None:
+    """Cores that processes other than this one and its descendants used since `before`."""
+    after = _cpu_ticks()
+    if not before[0] or seconds <= 0:
+        return None
+    ours = before[1] | after[1]
+    used = sum(t - before[0][pid] for pid, t in after[0].items() if pid in before[0] and pid not in ours)
+    return max(0.0, used / os.sysconf("SC_CLK_TCK") / seconds)
+
+
 def sweep_throughput(
     *, workers: Sequence[int] = (1, 2), address: str | None = None, setups: int = 4, laps: int = 2, seed: int = 0
 ) -> dict[str, Any]:
     """Laps per second of one sweep at each worker count, and the speed-up from the first to the last.
 
     With `address`, on that Ray cluster (tasks in flight = workers), else on the local pool.
+    `other_load_cores` says, per worker count, how many cores other processes of the machine
+    used meanwhile (None without /proc): a speed-up is only what the cores left allowed.
 
     The sweep is a grid of `setups` downforce levels on halvorsund, `laps` laps each, driven on a
     stored target (the baseline line, no generalization), so the figure is the sweep's own cost: a
@@ -149,6 +183,7 @@ def sweep_throughput(
         target = bench_target(tmp)
         tasks = _tasks(target, setups, laps, seed)
         rates: dict[str, float] = {}
+        others: dict[str, float | None] = {}
         ray = None
         if address is not None:
             import ray
@@ -158,8 +193,10 @@ def sweep_throughput(
             for w in workers:
                 if ray is not None:  # w workers of this job up, each warmed by a short setup
                     start_ray_workers(address, w, _tasks(target, 1, 1, seed + 1000)[0])
+                before = _cpu_ticks()
                 res = run_sweep(tasks, tmp / f"run{w}", address=address, workers=w, plots=False)
                 rates[str(w)] = res["laps_driven"] / res["wall_s"]
+                others[str(w)] = _other_cores(before, res["wall_s"])
         finally:
             if ray is not None:
                 ray.shutdown()
@@ -170,6 +207,7 @@ def sweep_throughput(
             "laps_per_setup": laps,
             "laps_per_s": rates,
             "speedup": rates[last] / rates[first],
+            "other_load_cores": others,
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
