@@ -76,3 +76,23 @@ def test_keep_spread_shifts_the_distribution_without_narrowing_it(processed, tau
     ix = processed.promp.var_index("x")[0]
     c = lambda t: t.promp.marginal_cov(np.array([s0]))[0, ix, ix]  # noqa: E731
     assert c(narrowed) < 0.5 * c(processed) and c(shifted) == c(processed)
+
+
+def test_separate_moves_only_the_variables_an_observation_is_for(processed, tau, info, circuit):
+    s0 = info.corners[1].entry_s
+    p = processed.promp
+    nb = p.basis.n_basis
+    (ix, iy), (it,) = p.var_index(("x", "y")), p.var_index(("dt",))
+    block = lambda m, i: m[i * nb : (i + 1) * nb]  # noqa: E731
+    joint = cond(processed, [_line_obs(tau, circuit, s0, 0.8)])
+    line = cond(processed, [_line_obs(tau, circuit, s0, 0.8)], separate=True)
+    assert np.max(np.abs(block(joint.promp.mean, it) - block(p.mean, it))) > 0  # the line drags the speed along
+    assert np.array_equal(block(line.promp.mean, it), block(p.mean, it))
+    assert_allclose(block(line.promp.mean, ix), block(joint.promp.mean, ix))
+    dt = float(tau.at(tau.dt, s0))
+    speed = Observation("speed", [s0], ("dt",), [[0.9 * dt]], [(0.001 * dt) ** 2], s0)
+    quick = cond(processed, [speed], separate=True)
+    assert np.array_equal(block(quick.promp.mean, ix), block(p.mean, ix))
+    assert np.array_equal(block(quick.promp.mean, iy), block(p.mean, iy))
+    after = calc_mean_trajectory(quick, circuit)
+    assert abs(float(after.at(after.dt, s0)) - 0.9 * dt) < 0.02 * dt  # the speed itself moved

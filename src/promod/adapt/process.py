@@ -91,6 +91,8 @@ class AdaptConfig:
     settle_laps : int
     keep_spread : bool
         Conditioning shifts the target's distribution without narrowing it (`cond`).
+    separate : bool
+        A line fix moves only the line's mean, a speed fix only the speed's (`cond`).
     """
 
     bandwidth: float = DEFAULT_BANDWIDTH
@@ -104,6 +106,7 @@ class AdaptConfig:
     stop_when_settled: bool = True
     settle_laps: int = 3
     keep_spread: bool = False
+    separate: bool = True
 
     def to_json(self) -> dict[str, Any]:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -506,7 +509,7 @@ def adapt(
             state.attempts[corner.index] = state.attempts.get(corner.index, 0) + 1
             line = analyse_driving_line(f_lap, info, corridor, target, tau, circuit)
             if line is not None:
-                target = cond(target, [line], keep_spread=config.keep_spread)
+                target = cond(target, [line], keep_spread=config.keep_spread, separate=config.separate)
                 rec.observations.append(line)
                 tau = calc_mean_trajectory(target, circuit)
             slip = slip_check(f_lap, params)
@@ -514,7 +517,7 @@ def adapt(
             if line is None or slip:
                 f = _speed_factor(config, state.attempts[corner.index], tau, info, corner, envelope)
                 obs = adapt_speed(target, tau, info, corner, float(f_lap.failure_s), f)
-                target = cond(target, [obs], keep_spread=config.keep_spread)
+                target = cond(target, [obs], keep_spread=config.keep_spread, separate=config.separate)
                 rec.observations.append(obs)
                 tau = calc_mean_trajectory(target, circuit)
         if fail_lap is None:
@@ -526,7 +529,7 @@ def adapt(
             ][: config.envelope_points]
             for obs in env:
                 state.envelope_tries[obs.info["corner"]] = state.envelope_tries.get(obs.info["corner"], 0) + 1
-                target = cond(target, [obs], keep_spread=config.keep_spread)
+                target = cond(target, [obs], keep_spread=config.keep_spread, separate=config.separate)
                 rec.observations.append(obs)
             tau = calc_mean_trajectory(target, circuit) if env else tau
             scaling = speed_scaling(
@@ -540,7 +543,7 @@ def adapt(
                 cap=config.scale_max,
             )
             if scaling:
-                target = cond(target, scaling, keep_spread=config.keep_spread)
+                target = cond(target, scaling, keep_spread=config.keep_spread, separate=config.separate)
                 rec.observations += scaling
             corners = [o.info["corner"] for o in scaling]
             factors = [o.info["factor"] for o in scaling]

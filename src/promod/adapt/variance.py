@@ -132,8 +132,17 @@ def process_variance(
     return TargetTrajectory(target.promp.masked(f), target.s, target.length, target.driver, target.track)
 
 
+#: The variables each kind of observation is for: a line fix says where the car should be, a
+#: speed fix how fast; each also observes the other variables where they are (kept).
+MOVES = {"line": ("x", "y"), "envelope": ("x", "y"), "speed": ("dt",), "scaling": ("dt",)}
+
+
 def cond(
-    target: TargetTrajectory, observations: Sequence[Observation], *, keep_spread: bool = False
+    target: TargetTrajectory,
+    observations: Sequence[Observation],
+    *,
+    keep_spread: bool = False,
+    separate: bool = False,
 ) -> TargetTrajectory:
     """cond: condition the target on each observation in turn (Eq. (10)-(12)).
 
@@ -145,11 +154,24 @@ def cond(
     where they are over a window (a few cm, a fraction of a percent) otherwise leave the
     driver's lap-to-lap spread there near zero, and laps sampled from the adapted target are
     then all alike.
+
+    separate: the mean of the variables an observation is not for (`MOVES`) stays exactly
+    where it was. Observing them where they are pins them at the observation's points only:
+    between and beyond the points the demonstrations' line-speed covariances still carry the
+    change over (a line fix at kestrevale's hairpin apex lowered the target speed 6 % in the
+    braking zone 130 m before it, and the car spun there).
     """
     for obs in observations:
         cov = np.einsum("mq,qr->mqr", obs.var, np.eye(obs.var.shape[1]))  # (m, q, q), diagonal
         post = target.condition(obs.s, obs.y, cov, variables=obs.variables, joseph=False)
-        target = replace(post, promp=replace(post.promp, cov=target.promp.cov)) if keep_spread else post
+        p, q = target.promp, post.promp
+        mean = q.mean
+        if separate:
+            nb = p.basis.n_basis
+            mean = p.mean.copy()
+            for i in p.var_index(MOVES[obs.kind]):
+                mean[i * nb : (i + 1) * nb] = q.mean[i * nb : (i + 1) * nb]
+        target = replace(post, promp=replace(q, mean=mean, cov=p.cov if keep_spread else q.cov))
     return target
 
 
