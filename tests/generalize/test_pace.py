@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from promod.generalize import Experience, build_promp, generalize_track
-from promod.generalize.experience import fit_pace_shape
+from promod.generalize import Experience, TrackExperience, build_promp, generalize_track
+from promod.generalize.experience import fit_pace_shape, lap_surface
 from promod.generalize.speed import reduced_envelope, vehicle_envelope
 from promod.lapsim.qss import speed_profile
+from promod.promp import Basis
 from promod.track import builtin
 from promod.vehicle import load_preset
 
@@ -29,20 +30,33 @@ def test_the_shape_splits_the_share_and_leaves_p_whole_at_one(env):
     np.testing.assert_allclose(split.ay_max, reduced_envelope(env, 0.9**0.5).ay_max)
 
 
-def test_fit_pace_shape_recovers_a_drivers_split_from_lap_times(env):
+def _known(circuit, lap_time, env):
+    """A known track with nothing but its lap surface and the driver's lap time."""
+    nb = 4
+    basis = Basis(circuit.length, nb, circuit.length / nb, True)
+    z = np.zeros(nb)
+    return TrackExperience(circuit.name, basis, np.zeros((2, nb)), z, z, 0.95, lap_time, lap_surface(circuit, env))
+
+
+def test_fit_pace_shape_recovers_a_drivers_split_from_lap_times_also_leaving_a_track_out(env):
     lines = [builtin(name) for name in ("halvorsund", "ironmere", "fenwyck", "corvaine")]
     ceiling, truth = 0.95, (0.6, 1.8)  # f_lat 0.970, f_long 0.912
     drv = reduced_envelope(env, ceiling, truth)
-    laps = [(c, speed_profile(np.asarray(c.curvature), c.ds, drv, closed=True).lap_time) for c in lines]
-    shape, fit = fit_pace_shape(laps, env, ceiling)
-    assert fit["rms_pct"] < 0.02 < fit["one_share_rms_pct"]
+    tracks = [_known(c, speed_profile(np.asarray(c.curvature), c.ds, drv, closed=True).lap_time, env) for c in lines]
+    shape, fit = fit_pace_shape(tracks, ceiling)
+    assert fit["rms_pct"] < 0.02 < fit["one_share_rms_pct"] and fit["tracks"] == 4
     assert fit["lateral_share"] == pytest.approx(ceiling**0.6, abs=2e-3)
     assert fit["longitudinal_share"] == pytest.approx(ceiling**1.8, abs=5e-3)
     assert shape[0] < 1.0 < shape[1]
+    # a track left out: the shape is fitted again on the others alone
+    exp = Experience("synthetic", tuple(tracks), pace_shape=shape, pace_fit=fit)
+    three = exp.without([lines[0].name])
+    assert three.pace_fit["tracks"] == 3 and three.pace_shape == pytest.approx(shape, rel=0.05)
+    assert exp.without([]) is exp
     # lap times of one share: the one share fits as well, nothing to split
     one = reduced_envelope(env, ceiling)
-    laps = [(c, speed_profile(np.asarray(c.curvature), c.ds, one, closed=True).lap_time) for c in lines]
-    shape, fit = fit_pace_shape(laps, env, ceiling)
+    tracks = [_known(c, speed_profile(np.asarray(c.curvature), c.ds, one, closed=True).lap_time, env) for c in lines]
+    shape, fit = fit_pace_shape(tracks, ceiling)
     assert fit["rms_pct"] < 0.02 and shape == pytest.approx((1.0, 1.0), abs=0.05)
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "build_experience",
     "build_promp",
     "fit_pace_shape",
+    "lap_surface",
     "experience_from_dataset",
     "experience_path",
     "load_experience",
@@ -58,6 +59,9 @@ FLOOR = 1e-6
 BENDINGS = (1.0e4, 1.0e5, 1.0e6)
 #: Bracket of the envelope share searched for a driver's pace (Envelope.scaled allows ≤ 1.5).
 FRACTION_RANGE = (0.5, 1.5)
+#: Lateral and longitudinal shares over which each known track's lap-time surface is tabulated
+#: (`lap_surface`, a 5 × 5 grid) and within which the pace shape is fitted.
+SURFACE_RANGE = (0.82, 0.999)
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +88,10 @@ class TrackExperience:
         median lap time (NaN when unknown): how hard this driver pushed here.
     lap_time_s : float
         The driver's median lap time on its lines (NaN when unknown).
+    lap_surface : ndarray, shape (6,), or None
+        The QSS lap on the mean line as a function of the lateral and the longitudinal share
+        (`lap_surface`): what `fit_pace_shape` fits the driver's split on, also without the
+        track's own laps when it is left out. None when unknown.
     """
 
     name: str
@@ -93,6 +101,7 @@ class TrackExperience:
     s_circuit: FloatArray
     envelope_fraction: float = float("nan")
     lap_time_s: float = float("nan")
+    lap_surface: FloatArray | None = None
 
     def __post_init__(self) -> None:
         nb = self.basis.n_basis
@@ -102,6 +111,8 @@ class TrackExperience:
         object.__setattr__(self, "w_dy", w)
         object.__setattr__(self, "mu_kappa", np.asarray(self.mu_kappa, dtype=float))
         object.__setattr__(self, "s_circuit", np.asarray(self.s_circuit, dtype=float))
+        if self.lap_surface is not None:
+            object.__setattr__(self, "lap_surface", np.asarray(self.lap_surface, dtype=float).reshape(6))
 
     @property
     def laps(self) -> int:
@@ -179,10 +190,17 @@ class Experience:
 
     def without(self, names: Iterable[str]) -> Experience:
         """The experience less some tracks (a leave-one-out check); ModelError if none is left.
-        The pace shape is kept (a property of the driver, fitted once on all its tracks)."""
+        The pace shape is fitted again on the tracks kept (from their lap surfaces), so that a
+        track left out gives nothing to its own speeds; one share when a surface is missing."""
         drop = set(names)
         kept = tuple(t for t in self.tracks if t.name not in drop)
-        return Experience(self.driver, kept, self.spacing, self.band, self.pace_shape, self.pace_fit)
+        if len(kept) == len(self.tracks):
+            return self
+        exp = Experience(self.driver, kept, self.spacing, self.band)
+        if self.pace_shape == (1.0, 1.0) and not self.pace_fit:
+            return exp
+        shape, fit = fit_pace_shape(kept, exp.envelope_ceiling())
+        return replace(exp, pace_shape=shape, pace_fit=fit)
 
     def envelope_ceiling(self) -> float:
         """The share of the envelope the driver used on its known tracks (median; 1.0 unknown)."""
@@ -220,6 +238,7 @@ class Experience:
                     "width": b.width,
                     "envelope_fraction": _json_float(t.envelope_fraction),
                     "lap_time_s": _json_float(t.lap_time_s),
+                    "lap_surface": None if t.lap_surface is None else [float(c) for c in t.lap_surface],
                     "laps": t.laps,
                 }
             )
@@ -265,6 +284,7 @@ class Experience:
                         arrays[f"t{i}_s_circuit"],
                         _nan(tm.get("envelope_fraction")),
                         _nan(tm.get("lap_time_s")),
+                        None if tm.get("lap_surface") is None else np.asarray(tm["lap_surface"], dtype=float),
                     )
                 )
             shape = tuple(float(x) for x in meta.get("pace_shape") or (1.0, 1.0))  # older files: one share
@@ -314,7 +334,7 @@ def build_promp(
     lap_time_s : float, s
         The driver's median lap time on these lines (NaN: unknown).
     envelope : Envelope, optional
-        The car's full envelope: with a lap time it gives `envelope_fraction`.
+        The car's full envelope: with a lap time it gives `envelope_fraction` and `lap_surface`.
 
     Returns
     -------
@@ -325,9 +345,10 @@ def build_promp(
     line = mean_line.line
     dy = np.stack([_offsets_on(line, mean_line.s, np.asarray(x, float), np.asarray(y, float)) for x, y in lines_xy])
     w = mean_line.fit_weights(dy)
-    fraction = float("nan")
+    fraction, surface = float("nan"), None
     if envelope is not None and np.isfinite(lap_time_s):
         fraction = pace_fraction(line, envelope, lap_time_s)
+        surface = lap_surface(line, envelope)
     return TrackExperience(
         mean_line.circuit.name,
         mean_line.basis,
@@ -336,6 +357,7 @@ def build_promp(
         mean_line.circuit_s_at(mean_line.basis.centres),
         fraction,
         float(lap_time_s),
+        surface,
     )
 
 
@@ -367,26 +389,54 @@ def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, itera
     return 0.5 * (lo + hi)
 
 
-def fit_pace_shape(
-    laps: Sequence[tuple[Circuit, float]], envelope: Envelope, ceiling: float
-) -> tuple[tuple[float, float], dict[str, Any]]:
+def _shape_envelope(envelope: Envelope, f_lat: float, f_long: float) -> Envelope:
+    """P with lateral share f_lat and longitudinal share f_long (`reduced_envelope` at share
+    f_lat with the shape that gives f_long)."""
+    return reduced_envelope(envelope, f_lat, (1.0, float(np.log(f_long) / np.log(f_lat))))
+
+
+def _surface_terms(f_lat: FloatArray | float, f_long: FloatArray | float) -> FloatArray:
+    u, w = np.log(f_lat), np.log(f_long)
+    return np.stack(np.broadcast_arrays(np.ones_like(u), u, w, u * u, u * w, w * w), axis=-1)
+
+
+def lap_surface(line: Circuit, envelope: Envelope) -> FloatArray:
+    """ln of the QSS lap [s] on `line` as a quadratic in (ln f_lat, ln f_long), the lateral and
+    the longitudinal share: 6 coefficients, least squares on a 5 × 5 grid over SURFACE_RANGE
+    (within about 1e-4 of the exact lap there)."""
+    g = np.linspace(*SURFACE_RANGE, 5)
+    a, b = np.meshgrid(g, g, indexing="ij")
+    laps = [
+        speed_profile(np.asarray(line.curvature), line.ds, _shape_envelope(envelope, fl, fx), closed=True).lap_time
+        for fl, fx in zip(a.ravel(), b.ravel(), strict=True)
+    ]
+    coef, *_ = np.linalg.lstsq(_surface_terms(a.ravel(), b.ravel()), np.log(laps), rcond=None)
+    return coef
+
+
+def fit_pace_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[tuple[float, float], dict[str, Any]]:
     """How the driver splits its share of the envelope between cornering and the pedals.
 
     The one share (`pace_fraction` per track, median: `ceiling`) scales the lateral and the
     longitudinal limits alike; a driver need not: near the grip limit in a corner, further from
     the limits under braking and while combining braking with turning (trail braking) or power
     with it. Two shares (lateral f_lat, longitudinal f_long) are fitted by least squares of the
-    known tracks' QSS lap on each mean line against the driver's median lap time there; as the
-    exponents of `reduced_envelope`'s shape, f_lat = ceiling^a and f_long = ceiling^b, so
-    the share 1 stays P itself and the warm-up's lower shares reduce both limits. Kept only
-    when it fits the known tracks better than the one share; else (1, 1).
+    known tracks' QSS lap on each mean line (`TrackExperience.lap_surface`) against the
+    driver's median lap time there, within SURFACE_RANGE; as the exponents of
+    `reduced_envelope`'s shape, f_lat = ceiling^a and f_long = ceiling^b, so the share 1 stays P
+    itself and the warm-up's lower shares reduce both limits. Kept only when it fits the known
+    tracks better than the one share; else (1, 1).
+
+    Lap times identify the split weakly: the 12 training tracks' fit (0.972, 0.909) is carried by
+    a few short ones (without ironmere it turns to (0.93, 0.98)), and a fit of the aimed speed
+    traces on the driver's own lines splits the other way (0.94 lateral, 0.96–0.99
+    longitudinal). The shape is what makes band lines, the lines Algorithm 1 drives, take the
+    driver's lap times: a lap-time equivalent, not the driver's g-g diagram.
 
     Parameters
     ----------
-    laps : sequence of (line, lap_time_s)
-        Per known track its mean line (a Circuit) and the driver's median lap time [s].
-    envelope : Envelope
-        The car's full envelope P.
+    tracks : sequence of TrackExperience
+        The known tracks; those without a lap surface or a lap time are left out.
     ceiling : float
         The one share (`Experience.envelope_ceiling`).
 
@@ -394,39 +444,35 @@ def fit_pace_shape(
     -------
     shape : (a, b)
     fit : dict
-        {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct"}.
+        {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct", "tracks"}.
     """
     from scipy.optimize import minimize
 
-    laps = [(line, t) for line, t in laps if np.isfinite(t)]
-
-    def shape_of(shares: tuple[float, float]) -> tuple[float, float]:
-        return float(np.log(shares[0]) / np.log(ceiling)), float(np.log(shares[1]) / np.log(ceiling))
-
-    def rms(shares: tuple[float, float]) -> float:
-        env = reduced_envelope(envelope, ceiling, shape_of(shares))
-        err = [speed_profile(np.asarray(ln.curvature), ln.ds, env, closed=True).lap_time / t - 1.0 for ln, t in laps]
-        return float(np.sqrt(np.mean(np.square(err))))
-
-    if len(laps) < 3 or not FRACTION_RANGE[0] < ceiling < 1.0:  # two shares need tracks to tell them apart
+    known = [t for t in tracks if t.lap_surface is not None and np.isfinite(t.lap_time_s)]
+    if len(known) < 3 or not SURFACE_RANGE[0] < ceiling < 1.0:  # two shares need tracks to tell them apart
         return (1.0, 1.0), {}
-    one = rms((ceiling, ceiling))
-    lo, hi = FRACTION_RANGE[0], 0.999  # below P (an exponent > 0)
-    res = minimize(
-        lambda x: rms((float(np.clip(x[0], lo, hi)), float(np.clip(x[1], lo, hi)))),
-        np.array([ceiling, ceiling]),
-        method="Nelder-Mead",
-        options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 200},
-    )
-    f_lat, f_long = (float(np.clip(x, lo, hi)) for x in res.x)
-    two = rms((f_lat, f_long))
+    coef = np.stack([t.lap_surface for t in known])
+    times = np.array([t.lap_time_s for t in known])
+    lo, hi = SURFACE_RANGE
+
+    def rms(shares: FloatArray) -> float:
+        f = np.clip(shares, lo, hi)
+        return float(np.sqrt(np.mean(np.square(np.exp(coef @ _surface_terms(f[0], f[1])) / times - 1.0))))
+
+    one = rms(np.array([ceiling, ceiling]))
+    res = minimize(rms, np.array([ceiling, ceiling]), method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-9})
+    f_lat, f_long = (float(x) for x in np.clip(res.x, lo, hi))
+    two = rms(np.array([f_lat, f_long]))
     fit = {
         "lateral_share": f_lat,
         "longitudinal_share": f_long,
         "rms_pct": 100.0 * two,
         "one_share_rms_pct": 100.0 * one,
+        "tracks": len(known),
     }
-    return (shape_of((f_lat, f_long)) if two < one else (1.0, 1.0)), fit
+    if not two < one:
+        return (1.0, 1.0), fit
+    return (float(np.log(f_lat) / np.log(ceiling)), float(np.log(f_long) / np.log(ceiling))), fit
 
 
 def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[FloatArray, FloatArray]], float]:
@@ -471,21 +517,18 @@ def build_experience(
     """
     if "bending" in band:
         bendings = (float(band.pop("bending")),)
-    best: tuple[float, list[TrackExperience], float, list[tuple[Circuit, float]]] | None = None
+    best: tuple[float, list[TrackExperience], float] | None = None
     for bending in bendings:
-        tracks, laps = [], []
+        tracks = []
         for _, (circuit, lines, lap_time) in per_track.items():
             mean_line = build_driving_line(circuit, spacing=spacing, bending=bending, **band)
             tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
-            laps.append((mean_line.line, float(lap_time)))
         offset = float(np.mean(np.concatenate([np.abs(t.mu_dy) for t in tracks])))
         if best is None or offset < best[0]:
-            best = (offset, tracks, bending, laps)
+            best = (offset, tracks, bending)
     assert best is not None
     exp = Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
-    if envelope is None:
-        return exp
-    shape, fit = fit_pace_shape(best[3], envelope, exp.envelope_ceiling())
+    shape, fit = fit_pace_shape(exp.tracks, exp.envelope_ceiling())
     return replace(exp, pace_shape=shape, pace_fit=fit)
 
 
