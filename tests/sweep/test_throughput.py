@@ -24,9 +24,9 @@ def test_other_load_leaves_out_this_process_and_its_children():
         pytest.skip("no /proc")
     child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
-        ticks, ours = _cpu_ticks()
-        assert {os.getpid(), child.pid} <= ours and os.getpid() in ticks
-        assert _other_cores((ticks, ours), 0.5) >= 0.0
+        busy, ticks, ours = _cpu_ticks()
+        assert {os.getpid(), child.pid} <= ours and os.getpid() in ticks and busy > 0
+        assert _other_cores((busy, ticks, ours), 0.5) >= 0.0
     finally:
         child.kill()
         child.wait()

@@ -131,11 +131,17 @@ def local_ray_cluster(num_cpus: int = 2, *, timeout: float = 180.0) -> Iterator[
             os.environ["RAY_AUTH_TOKEN_PATH"] = old
 
 
-def _cpu_ticks() -> tuple[dict[int, int], set[int]]:
-    """CPU ticks (user + system) of every process, and the pids of this process's descendants
-    (its pool workers, a local Ray cluster it started); empty where there is no /proc."""
-    ticks, parent = {}, {}
-    for name in os.listdir("/proc") if os.path.isdir("/proc") else ():
+def _cpu_ticks() -> tuple[int, dict[int, int], set[int]]:
+    """The machine's busy CPU ticks; each process's ticks (its own and its reaped children's);
+    the pids of this process and its descendants (pool workers, a local Ray cluster it started,
+    with the processes of its group). Zero and empty where there is no /proc."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            user, nice, system, _idle, _iowait, irq, softirq = (int(v) for v in fh.readline().split()[1:8])
+    except OSError:
+        return 0, {}, set()
+    ticks, parent, group = {}, {}, {}
+    for name in os.listdir("/proc"):
         if not name.isdigit():
             continue
         try:
@@ -144,23 +150,27 @@ def _cpu_ticks() -> tuple[dict[int, int], set[int]]:
         except OSError:  # ended meanwhile
             continue
         pid = int(name)
-        parent[pid], ticks[pid] = int(fields[1]), int(fields[11]) + int(fields[12])
+        parent[pid], group[pid], ticks[pid] = int(fields[1]), int(fields[2]), sum(int(v) for v in fields[11:15])
     ours, grew = {os.getpid()}, True
     while grew:
         more = {pid for pid, pp in parent.items() if pp in ours} - ours
         ours |= more
         grew = bool(more)
-    return ticks, ours
+    # a Ray cluster's daemons leave their parent but keep the process group it was started in
+    groups = {group[pid] for pid in ours if pid in group} - {os.getpgrp()}
+    ours |= {pid for pid, g in group.items() if g in groups}
+    return user + nice + system + irq + softirq, ticks, ours
 
 
-def _other_cores(before: tuple[dict[int, int], set[int]], seconds: float) -> float | None:
-    """Cores that processes other than this one and its descendants used since `before`."""
-    after = _cpu_ticks()
-    if not before[0] or seconds <= 0:
+def _other_cores(before: tuple[int, dict[int, int], set[int]], seconds: float) -> float | None:
+    """Cores that processes other than this one and its descendants used since `before`: the
+    machine's busy time less ours (a descendant that ended is in its parent's reaped ticks)."""
+    busy, ticks, ours = _cpu_ticks()
+    if not before[1] or not ticks or seconds <= 0:
         return None
-    ours = before[1] | after[1]
-    used = sum(t - before[0][pid] for pid, t in after[0].items() if pid in before[0] and pid not in ours)
-    return max(0.0, used / os.sysconf("SC_CLK_TCK") / seconds)
+    mine = sum(t - before[1].get(pid, 0) for pid, t in ticks.items() if pid in ours)
+    mine -= sum(before[1][pid] for pid in before[2] - ticks.keys() if pid in before[1])  # ended: counted again
+    return max(0.0, (busy - before[0] - mine) / os.sysconf("SC_CLK_TCK") / seconds)
 
 
 def sweep_throughput(
