@@ -171,7 +171,7 @@ def cond(
             mean = p.mean.copy()
             for i in p.var_index(MOVES[obs.kind]):
                 mean[i * nb : (i + 1) * nb] = q.mean[i * nb : (i + 1) * nb]
-        target = replace(post, promp=replace(q, mean=mean, cov=p.cov if keep_spread else q.cov))
+        target = replace(post, promp=(p if keep_spread else q).with_mean(mean))  # keeps the Σ_w factor
     return target
 
 

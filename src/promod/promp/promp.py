@@ -8,6 +8,7 @@ Paraschos et al. 2018 §2.2), optionally with a masked covariance (Eq. (13), `pr
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -17,6 +18,7 @@ import scipy.linalg as sla
 
 from promod._types import FloatArray
 from promod.errors import ModelError
+from promod.promp._kernels import chol_downdate
 from promod.promp.basis import Basis
 from promod.promp.taper import mask_covariance
 
@@ -299,11 +301,29 @@ class ProMP:
         z = rng.standard_normal((int(size), self.dim))
         return self.mean + z @ self._root.T
 
-    @cached_property
+    @property
     def _root(self) -> FloatArray:
-        """A square root of Σ_w, computed once (Σ_w never changes): a closed loop that draws a
-        line per car and lap would otherwise factor a ~800×800 matrix at every start line."""
+        """A square root A of Σ_w (A Aᵀ = Σ_w), see `_factor`."""
+        return self._factor[0]
+
+    @cached_property
+    def _factor(self) -> tuple[FloatArray, bool]:
+        """(A, is_cholesky): a square root of Σ_w, computed once (Σ_w never changes): a closed
+        loop that draws a line per car and lap would otherwise factor a ~1000×1000 matrix at
+        every start line. `condition` hands its posterior the downdated factor when this one is
+        a Cholesky factor and was computed already, and `with_mean` hands it on unchanged."""
         return _sqrt_psd(self.cov, "ProMP.sample")
+
+    def with_mean(self, mean: FloatArray) -> ProMP:
+        """This ProMP with another mean μ_w and the same Σ_w: the read-only array itself and its
+        factor, if computed (no copy, no new factorization)."""
+        mean = np.array(mean, dtype=float)
+        if mean.shape != (self.dim,) or not np.all(np.isfinite(mean)):
+            raise ModelError(f"ProMP.with_mean: mean must have shape ({self.dim},) and be finite, got {mean.shape}")
+        mean.setflags(write=False)
+        out = copy.copy(self)  # the fields and the cached factor, shared
+        object.__setattr__(out, "mean", mean)
+        return out
 
     def sample_trajectories(self, s: FloatArray, size: int, *, rng: np.random.Generator) -> FloatArray:
         """Sampled trajectories Ψ_s w*, shape (size, n_s, n_vars) (Eq. (6))."""
@@ -407,10 +427,14 @@ class ProMP:
         mean = self.mean + gain @ (y - h @ self.mean)  # Eq. (10)
         if not joseph:
             post = prior - gain @ sh.T  # Eq. (11): Σ - L Ψᵀ Σ
-            return ProMP(self.basis, self.variables, mean, 0.5 * (post + post.T), self.ridge)
-        a = np.eye(self.dim) - gain @ h
-        post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
-        return ProMP(self.basis, self.variables, mean, post, self.ridge)
+            out = ProMP(self.basis, self.variables, mean, 0.5 * (post + post.T), self.ridge)
+        else:
+            a = np.eye(self.dim) - gain @ h
+            post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
+            out = ProMP(self.basis, self.variables, mean, post, self.ridge)
+        if taper is None:
+            _hand_on_factor(self, out, sh, factor[0])
+        return out
 
 
 # --------------------------------------------------------------------------- helpers
@@ -453,10 +477,37 @@ def _observation_cov(cov: FloatArray | float, m: int, q: int) -> FloatArray:
     return 0.5 * (r + r.T)
 
 
-def _sqrt_psd(cov: FloatArray, where: str) -> FloatArray:
-    """A matrix A with A Aᵀ = cov for a symmetric PSD cov (Cholesky, else eigen)."""
+def _hand_on_factor(prior: ProMP, post: ProMP, sh: FloatArray, innov_lower: FloatArray) -> None:
+    """Give `post` the Cholesky factor of its Σ_w from the prior's, if the prior has one.
+
+    Σ_new = Σ - ΣΨ (Σ*_y + ΨᵀΣΨ)⁻¹ ΨᵀΣ = Σ - VᵀV with V = C⁻¹ (ΣΨ)ᵀ, C the lower factor of
+    Σ*_y + ΨᵀΣΨ: k = m·q rank-1 downdates of the prior's factor (`chol_downdate`, O(k·D²)),
+    the factor of Σ_new to round-off. Nothing when the prior's factor was never computed (no
+    draw, no cost) or is an eigen root, or when the downdate finds Σ_new not positive definite
+    (the next draw then factorizes Σ_new itself).
+    """
+    if "_factor" not in prior.__dict__:
+        return
+    root, is_chol = prior.__dict__["_factor"]
+    if not is_chol:
+        return
+    v = sla.solve_triangular(innov_lower, sh.T, lower=True, check_finite=False)  # (k, D)
+    nz = np.flatnonzero(np.any(v != 0.0, axis=0))
+    if nz.size == 0:
+        post.__dict__["_factor"] = (root, True)
+        return
+    upper = np.array(root.T, order="C")  # R = Lᵀ (a copy), rows contiguous for the kernel
+    if not chol_downdate(upper, np.ascontiguousarray(v), int(nz[0])):
+        return
+    upper.setflags(write=False)
+    post.__dict__["_factor"] = (upper.T, True)
+
+
+def _sqrt_psd(cov: FloatArray, where: str) -> tuple[FloatArray, bool]:
+    """(A, is_cholesky): A Aᵀ = cov for a symmetric PSD cov (the lower Cholesky factor, else an
+    eigen root)."""
     try:
-        return np.linalg.cholesky(cov)
+        return np.linalg.cholesky(cov), True
     except np.linalg.LinAlgError:
         lam, vec = np.linalg.eigh(cov)
         scale = max(float(np.abs(lam).max()), np.finfo(float).tiny)
@@ -466,4 +517,4 @@ def _sqrt_psd(cov: FloatArray, where: str) -> FloatArray:
                 f"{lam.min():.3g}, largest {scale:.3g}); mask it with a PSD taper "
                 "(promod.promp.taper) and raise shrinkage"
             ) from None
-        return vec * np.sqrt(np.clip(lam, 0.0, None))
+        return vec * np.sqrt(np.clip(lam, 0.0, None)), False
