@@ -85,3 +85,23 @@ def test_bad_s_raises():
         b.at([1.0, np.nan])
     with pytest.raises(ModelError, match="1-D"):
         b.at(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize(("length", "n_basis", "width"), [(4978.0, 415, None), (120.0, 12, None), (50.0, 4, 30.0)])
+def test_fast_offsets_and_basis_are_the_plain_formulas_bit_for_bit(length, n_basis, width):
+    """offsets without the float modulo, Φ without the exps that underflow: the same bits."""
+    b = Basis(length, n_basis, width)
+    rng = np.random.default_rng(0)
+    c, h = b.centres, b.width**2
+    for s in (
+        np.linspace(0.0, length, 1001),
+        rng.uniform(-3 * length, 3 * length, 2000),
+        c + 0.5 * length,  # offsets of exactly ±L/2, where the modulo rounds to L
+        np.nextafter(c + 0.5 * length, 0.0),
+        np.array([0.0, -0.0, length]),
+    ):
+        d = np.mod(s, length)[:, None] - c[None, :]
+        d = (d + 0.5 * length) % length - 0.5 * length
+        phi = sum(np.exp(-((d + k * length) ** 2) / (2.0 * h)) for k in (0.0, -1.0, 1.0))
+        assert np.array_equal(b.offsets(s), d)
+        assert np.array_equal(b.at(s), phi)

@@ -17,6 +17,9 @@ from promod.errors import ModelError
 
 __all__ = ["Basis"]
 
+#: exp(x) is exactly 0.0 in float64 for every x below this (the least subnormal is exp(-744.4)).
+EXP_UNDERFLOW = -746.0
+
 
 @dataclass(frozen=True, slots=True)
 class Basis:
@@ -101,11 +104,18 @@ class Basis:
     def offsets(self, s: FloatArray | float) -> FloatArray:
         """Signed distance s - c_j, shape (len(s), n_basis), m; periodic: wrapped into [-L/2, L/2)."""
         s = _as_s(s)
-        if self.periodic:
-            s = np.mod(s, self.length)
-        d = s[:, None] - self.centres[None, :]
-        if self.periodic:
-            d = (d + 0.5 * self.length) % self.length - 0.5 * self.length
+        if not self.periodic:
+            return s[:, None] - self.centres[None, :]
+        length = self.length
+        d = np.mod(s, length)[:, None] - self.centres[None, :]
+        # (d + L/2) % L - L/2 without the slow float modulo: d + L/2 lies in (-L/2, 3L/2), where
+        # numpy's % is x + L below 0 (rounded; it may round to L, which it keeps), x - L (exact)
+        # from L on and x itself between: the same values, bit for bit
+        d += 0.5 * length
+        below, above = d < 0.0, d >= length
+        np.add(d, length, out=d, where=below)
+        np.subtract(d, length, out=d, where=above)
+        d -= 0.5 * length
         return d
 
     def at(self, s: FloatArray | float) -> FloatArray:
@@ -126,9 +136,11 @@ class Basis:
         """
         d = self.offsets(s)
         h = self.width**2
-        phi = np.exp(-(d**2) / (2.0 * h))  # Eq. (1)
-        if self.periodic:
-            for k in (-1.0, 1.0):
+        q = -(d**2) / (2.0 * h)
+        phi = np.zeros_like(q)
+        np.exp(q, out=phi, where=q > EXP_UNDERFLOW)  # Eq. (1); exp is exactly 0 elsewhere
+        if self.periodic and (0.5 * self.length) ** 2 / (2.0 * h) < -EXP_UNDERFLOW:
+            for k in (-1.0, 1.0):  # the images are |d ± L| ≥ L/2 away: 0 on all but tiny laps
                 phi += np.exp(-((d + k * self.length) ** 2) / (2.0 * h))
         return phi
 
