@@ -164,12 +164,12 @@ def _cpu_ticks() -> tuple[int, dict[int, int], set[int]]:
 
 def _other_cores(before: tuple[int, dict[int, int], set[int]], seconds: float) -> float | None:
     """Cores that processes other than this one and its descendants used since `before`: the
-    machine's busy time less ours (a descendant that ended is in its parent's reaped ticks)."""
+    machine's busy time less ours (a pool worker that ended is in our reaped ticks; one of ours
+    that ended unreaped meanwhile, as Ray's auto-reaped workers, counts as another's)."""
     busy, ticks, ours = _cpu_ticks()
     if not before[1] or not ticks or seconds <= 0:
         return None
     mine = sum(t - before[1].get(pid, 0) for pid, t in ticks.items() if pid in ours)
-    mine -= sum(before[1][pid] for pid in before[2] - ticks.keys() if pid in before[1])  # ended: counted again
     return max(0.0, (busy - before[0] - mine) / os.sysconf("SC_CLK_TCK") / seconds)
 
 
