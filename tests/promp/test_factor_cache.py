@@ -98,3 +98,15 @@ def test_downdate_kernel_against_cholesky_and_its_interpreted_twin(rng):
 def test_downdate_kernel_says_when_the_result_is_not_positive_definite(rng):
     upper = np.eye(5)
     assert not chol_downdate(upper, np.full((1, 5), 2.0), 0)
+
+
+def test_posterior_arrays_are_read_only_and_exactly_symmetric(rng):
+    prior = tapered_promp(rng)
+    for joseph in (False, True):
+        post = prior.condition([20.0, 90.0], rng.standard_normal((2, 2)), 0.01, variables=("x", "dt"), joseph=joseph)
+        assert np.array_equal(post.cov, post.cov.T)
+        assert not (post.cov.flags.writeable or post.mean.flags.writeable)
+        h = prior.observation_matrix([20.0, 90.0], ("x", "dt"))
+        assert_allclose(
+            prior._cov_times_obs(prior.cov, [20.0, 90.0], ("x", "dt")), prior.cov @ h.T, rtol=1e-12, atol=1e-14
+        )

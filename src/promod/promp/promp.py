@@ -314,6 +314,32 @@ class ProMP:
         a Cholesky factor and was computed already, and `with_mean` hands it on unchanged."""
         return _sqrt_psd(self.cov, "ProMP.sample")
 
+    @classmethod
+    def _own(cls, basis: Basis, variables: tuple[str, ...], mean: FloatArray, cov: FloatArray, ridge: float) -> ProMP:
+        """A ProMP on arrays this module just made (finite, cov exactly symmetric): taken as
+        they are, made read-only, without __post_init__'s copies."""
+        out = object.__new__(cls)
+        mean.setflags(write=False)
+        cov.setflags(write=False)
+        for name, value in (("basis", basis), ("variables", variables), ("mean", mean), ("cov", cov)):
+            object.__setattr__(out, name, value)
+        object.__setattr__(out, "ridge", ridge)
+        return out
+
+    def _cov_times_obs(
+        self, cov: FloatArray, s: FloatArray | float, variables: str | Sequence[str] | None
+    ) -> FloatArray:
+        """Σ Ψ_{s'} (D, m·q, point-major columns, as `observation_matrix`ᵀ) from the blocks of Σ
+        that Ψ_{s'} does not zero: Σ[:, block v] Φ_{s'}ᵀ per observed variable v (1/n_vars of
+        the flops of the dense product)."""
+        idx = self.var_index(variables)
+        phi = self.basis.at(s)
+        nb = self.basis.n_basis
+        out = np.empty((self.dim, phi.shape[0], len(idx)))
+        for a, v in enumerate(idx):
+            out[:, :, a] = cov[:, v * nb : (v + 1) * nb] @ phi.T
+        return out.reshape(self.dim, phi.shape[0] * len(idx))
+
     def with_mean(self, mean: FloatArray) -> ProMP:
         """This ProMP with another mean μ_w and the same Σ_w: the read-only array itself and its
         factor, if computed (no copy, no new factorization)."""
@@ -413,7 +439,7 @@ class ProMP:
                 "ProMP.condition: observation covariance Σ*_y is not positive definite; give "
                 "each observed value a variance > 0"
             ) from exc
-        sh = prior @ h.T  # Σ Ψ, (D, mq)
+        sh = self._cov_times_obs(prior, s, variables)  # Σ Ψ, (D, mq)
         innov = r + h @ sh  # Σ*_y + Ψᵀ Σ Ψ
         innov = 0.5 * (innov + innov.T)
         try:
@@ -423,15 +449,18 @@ class ProMP:
                 "ProMP.condition: Σ*_y + ΨᵀΣΨ is not positive definite (observation points too "
                 "close for their confidence?); raise the observation variance"
             ) from exc
-        gain = sla.cho_solve(factor, sh.T).T  # Eq. (12): L = ΣΨ(Σ*_y + ΨᵀΣΨ)⁻¹
+        gain = sla.cho_solve(factor, sh.T, check_finite=False).T  # Eq. (12): L = ΣΨ(Σ*_y + ΨᵀΣΨ)⁻¹
         mean = self.mean + gain @ (y - h @ self.mean)  # Eq. (10)
         if not joseph:
             post = prior - gain @ sh.T  # Eq. (11): Σ - L Ψᵀ Σ
-            out = ProMP(self.basis, self.variables, mean, 0.5 * (post + post.T), self.ridge)
         else:
             a = np.eye(self.dim) - gain @ h
             post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
-            out = ProMP(self.basis, self.variables, mean, post, self.ridge)
+        post += post.T  # symmetric to the last bit, as __post_init__ would make it (no copy)
+        post *= 0.5
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(post))):
+            raise ModelError("ProMP.condition: the posterior has non-finite values")
+        out = ProMP._own(self.basis, self.variables, mean, post, self.ridge)
         if taper is None:
             _hand_on_factor(self, out, sh, factor[0])
         return out
