@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.testing import assert_allclose
 
-from promod.promp import Basis, ProMP, factor_matrix
+from promod.promp import Basis, ProMP, _kernels, factor_matrix
 from promod.promp._kernels import chol_downdate
 
 L = 240.0
@@ -80,7 +80,7 @@ def test_an_eigen_root_is_not_downdated(rng):
     assert_allclose(a, fresh(post).sample(4, rng=np.random.default_rng(2)), rtol=0, atol=0)
 
 
-def test_downdate_kernel_against_cholesky_and_its_interpreted_twin(rng):
+def test_downdate_kernel_against_cholesky_and_its_interpreted_twin(rng, monkeypatch):
     d, k = 30, 4
     a = rng.standard_normal((d, d))
     cov = a @ a.T + d * np.eye(d)
@@ -89,6 +89,7 @@ def test_downdate_kernel_against_cholesky_and_its_interpreted_twin(rng):
     upper = np.ascontiguousarray(np.linalg.cholesky(cov).T)
     compiled, interpreted = upper.copy(), upper.copy()
     assert chol_downdate(compiled, v.copy(), 7)
+    monkeypatch.setattr(_kernels, "_rotate", _kernels._rotate.py_func)  # all of it interpreted
     assert chol_downdate.py_func(interpreted, v.copy(), 7)
     assert_allclose(compiled, interpreted, rtol=1e-13, atol=1e-13)
     assert_allclose(compiled.T, np.linalg.cholesky(cov - v.T @ v), rtol=1e-12, atol=1e-12)
