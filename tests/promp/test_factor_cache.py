@@ -111,3 +111,28 @@ def test_posterior_arrays_are_read_only_and_exactly_symmetric(rng):
         assert_allclose(
             prior._cov_times_obs(prior.cov, [20.0, 90.0], ("x", "dt")), prior.cov @ h.T, rtol=1e-12, atol=1e-14
         )
+
+
+def test_local_products_on_a_long_lap_equal_the_dense_ones(rng):
+    """Far from a few points Φ is exactly 0 and the tapered Σ_w exactly 0: marginal_cov and the
+    posterior skip those products, the values are the dense formulas' (bit for bit far away)."""
+    basis = Basis(3000.0, 250)  # 12 m spacing: Φ is exactly 0 beyond ~460 m
+    d = 2 * basis.n_basis
+    a = rng.standard_normal((d, d)) / np.sqrt(d)
+    prior = ProMP(basis, ("x", "y"), rng.standard_normal(d), a @ a.T + 0.05 * np.eye(d))
+    prior = prior.masked(factor_matrix(basis, 150.0))
+    s = np.array([1000.0, 1010.0, 1030.0])
+    psi = basis.block(s, 2)  # variable-major rows
+    full = psi @ prior.cov @ psi.T
+    mc = prior.marginal_cov(s)
+    for i in range(3):
+        assert_allclose(mc[i], full[np.ix_([i, 3 + i], [i, 3 + i])], rtol=1e-12, atol=1e-14)
+    post = prior.condition(s, rng.standard_normal((3, 2)), 0.01, joseph=False)
+    h = prior.observation_matrix(s)
+    sh = prior.cov @ h.T
+    gain = np.linalg.solve(0.01 * np.eye(6) + h @ sh, sh.T).T
+    dense = prior.cov - gain @ sh.T
+    assert_allclose(post.cov, 0.5 * (dense + dense.T), rtol=1e-12, atol=1e-12)
+    far = np.r_[0:30, 220:250]  # weights of each variable ≥ 660 m from the points
+    far = np.r_[far, 250 + far]
+    assert np.array_equal(post.cov[np.ix_(far, far)], prior.cov[np.ix_(far, far)])

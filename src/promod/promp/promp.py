@@ -262,7 +262,9 @@ class ProMP:
     def marginal_cov(self, s: FloatArray) -> FloatArray:
         """Covariance between the variables at each s: n_vars × n_vars diagonal blocks of Ψ Σ Ψᵀ.
 
-        Computed per point, without the n_s × n_s matrix.
+        Computed per point, without the n_s × n_s matrix, and only over the basis functions
+        that are not exactly 0 at any of the points (all of them on a whole lap, a few near a
+        handful of points).
 
         Returns
         -------
@@ -271,6 +273,9 @@ class ProMP:
         phi = self.basis.at(s)
         nv, nb = self.n_vars, self.basis.n_basis
         blocks = self.cov.reshape(nv, nb, nv, nb)
+        cols = _support(phi)
+        if cols.size < nb:
+            phi, blocks = phi[:, cols], blocks[:, cols][:, :, :, cols]
         tmp = np.tensordot(phi, blocks, axes=([1], [1]))  # (n_s, nv, nv, nb): Φ Σ_ab
         return np.einsum("iabk,ik->iab", tmp, phi)
 
@@ -335,9 +340,10 @@ class ProMP:
         idx = self.var_index(variables)
         phi = self.basis.at(s)
         nb = self.basis.n_basis
+        cols = _support(phi)  # the other basis functions are exactly 0 at every s'
         out = np.empty((self.dim, phi.shape[0], len(idx)))
         for a, v in enumerate(idx):
-            out[:, :, a] = cov[:, v * nb : (v + 1) * nb] @ phi.T
+            out[:, :, a] = cov[:, v * nb + cols] @ phi[:, cols].T
         return out.reshape(self.dim, phi.shape[0] * len(idx))
 
     def with_mean(self, mean: FloatArray) -> ProMP:
@@ -452,7 +458,7 @@ class ProMP:
         gain = sla.cho_solve(factor, sh.T, check_finite=False).T  # Eq. (12): L = ΣΨ(Σ*_y + ΨᵀΣΨ)⁻¹
         mean = self.mean + gain @ (y - h @ self.mean)  # Eq. (10)
         if not joseph:
-            post = prior - gain @ sh.T  # Eq. (11): Σ - L Ψᵀ Σ
+            post = _minus_low_rank(prior, gain, sh)  # Eq. (11): Σ - L Ψᵀ Σ
         else:
             a = np.eye(self.dim) - gain @ h
             post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
@@ -504,6 +510,27 @@ def _observation_cov(cov: FloatArray | float, m: int, q: int) -> FloatArray:
     if not np.allclose(r, r.T, rtol=1e-10, atol=1e-14 * max(1.0, np.abs(r).max())):
         raise ModelError("ProMP.condition: observation covariance Σ*_y is not symmetric")
     return 0.5 * (r + r.T)
+
+
+def _support(phi: FloatArray) -> FloatArray:
+    """Indices of the columns of Φ that are not all exactly 0."""
+    return np.flatnonzero(np.any(phi != 0.0, axis=0))
+
+
+def _minus_low_rank(prior: FloatArray, gain: FloatArray, sh: FloatArray) -> FloatArray:
+    """Σ - L (ΣΨ)ᵀ, a new array, computed only where it differs from Σ.
+
+    A row of ΣΨ, and so of L = ΣΨ(…)⁻¹, is exactly 0 for a weight whose covariance with every
+    weight Ψ sees is exactly 0 (beyond the taper's reach of the observation points); there the
+    dense product is exactly 0 too, and Σ stays as it was bit for bit.
+    """
+    rows = np.flatnonzero(np.any(sh != 0.0, axis=1))
+    if rows.size > 0.8 * prior.shape[0]:
+        return prior - gain @ sh.T
+    post = prior.copy()
+    block = np.ix_(rows, rows)
+    post[block] -= gain[rows] @ sh[rows].T
+    return post
 
 
 def _hand_on_factor(prior: ProMP, post: ProMP, sh: FloatArray, innov_lower: FloatArray) -> None:
