@@ -458,13 +458,11 @@ class ProMP:
         gain = sla.cho_solve(factor, sh.T, check_finite=False).T  # Eq. (12): L = ΣΨ(Σ*_y + ΨᵀΣΨ)⁻¹
         mean = self.mean + gain @ (y - h @ self.mean)  # Eq. (10)
         if not joseph:
-            post = _minus_low_rank(prior, gain, sh)  # Eq. (11): Σ - L Ψᵀ Σ
+            post = _minus_low_rank(prior, gain, sh)  # Eq. (11): Σ - L Ψᵀ Σ, symmetrized
         else:
             a = np.eye(self.dim) - gain @ h
-            post = a @ prior @ a.T + gain @ r @ gain.T  # Eq. (11), Joseph form
-        post += post.T  # symmetric to the last bit, as __post_init__ would make it (no copy)
-        post *= 0.5
-        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(post))):
+            post = _symmetrized(a @ prior @ a.T + gain @ r @ gain.T)  # Eq. (11), Joseph form
+        if not np.all(np.isfinite(mean)):
             raise ModelError("ProMP.condition: the posterior has non-finite values")
         out = ProMP._own(self.basis, self.variables, mean, post, self.ridge)
         if taper is None:
@@ -517,19 +515,30 @@ def _support(phi: FloatArray) -> FloatArray:
     return np.flatnonzero(np.any(phi != 0.0, axis=0))
 
 
+def _symmetrized(a: FloatArray) -> FloatArray:
+    """(A + Aᵀ)/2 in place (symmetric to the last bit, as __post_init__ makes it); ModelError
+    when A has non-finite values."""
+    a += a.T
+    a *= 0.5
+    if not np.all(np.isfinite(a)):
+        raise ModelError("ProMP.condition: the posterior has non-finite values")
+    return a
+
+
 def _minus_low_rank(prior: FloatArray, gain: FloatArray, sh: FloatArray) -> FloatArray:
-    """Σ - L (ΣΨ)ᵀ, a new array, computed only where it differs from Σ.
+    """Σ - L (ΣΨ)ᵀ symmetrized (`_symmetrized`), a new array, computed only where it differs
+    from Σ.
 
     A row of ΣΨ, and so of L = ΣΨ(…)⁻¹, is exactly 0 for a weight whose covariance with every
     weight Ψ sees is exactly 0 (beyond the taper's reach of the observation points); there the
-    dense product is exactly 0 too, and Σ stays as it was bit for bit.
+    dense product is exactly 0 too, and Σ (symmetric, finite) stays as it was bit for bit.
     """
     rows = np.flatnonzero(np.any(sh != 0.0, axis=1))
     if rows.size > 0.8 * prior.shape[0]:
-        return prior - gain @ sh.T
+        return _symmetrized(prior - gain @ sh.T)
     post = prior.copy()
     block = np.ix_(rows, rows)
-    post[block] -= gain[rows] @ sh[rows].T
+    post[block] = _symmetrized(prior[block] - gain[rows] @ sh[rows].T)
     return post
 
 
