@@ -4,6 +4,18 @@ A ProMP over the reference-line distance s with the variables x, y (world positi
 time the lap takes from grid point k to k+1, s), fitted on the driver's completed demonstration
 laps with a periodic basis (Löckel et al., "Global Target Trajectory", Eq. (1)–(6)). Samples,
 the mean and each lap's own reconstruction are handed on as `TargetLines`.
+
+Before the fit each lap's line is re-spaced along itself and re-timed (`smooth_line`). Where the
+reference line turns tightly, the grid of s spaces a line's points unevenly along it (2 m of s
+carry 0.7 m and then 2.4 m of line at Shanghai's T14 apex), so x, y and dt all have a kink there
+that the Gaussian basis cannot follow. An exact fit rings at two centre spacings (24 m), the
+pattern ΦᵀΦ barely sees (eigenvalues 1e-4 of the largest); the ringing of x, y along the line
+and that of dt do not cancel in the speed (chord over dt), which then weaved by ±15–20 % in
+T14's braking zone. Smoothing dt alone makes it worse. So each point moves along the lap's own
+line to where a smoothed fit of x, y puts it (a second-difference penalty on the weights,
+P-splines, Eilers & Marx 1996; `smooth_weights`), and dt becomes the time the lap took between
+the moved points: the line is the lap's, its points are spaced smoothly, the speed at a point is
+the lap's, and dt is as smooth as the speed, so the plain fit follows all three.
 """
 
 from __future__ import annotations
@@ -17,6 +29,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg as sla
 
 from promod._io import atomic_file, dumps_json
 from promod._types import FloatArray
@@ -26,7 +39,7 @@ from promod.model.target_lines import TargetLines
 from promod.promp import Basis, ProMP
 from promod.track import Circuit
 
-__all__ = ["VARIABLES", "TargetTrajectory"]
+__all__ = ["SMOOTHING", "VARIABLES", "TargetTrajectory", "smooth_line", "smooth_weights"]
 
 VARIABLES = ("x", "y", "dt")
 #: Basis-centre spacing [m]. x, y are world coordinates, which bend sharply in a hairpin: at
@@ -37,6 +50,15 @@ V_MAX = 150.0  # m/s: a sampled dt is clipped at ds / V_MAX, so a target line ne
 V_MIN = 1e-3  # m/s: lower clip of the target speed (TargetLines needs v > 0)
 LENGTH_TOL = 1e-3  # relative: a lap's track_length must match the circuit's length this well
 MIN_COVER = 0.9  # a completed lap must cover at least this share of the lap in s
+#: Second-difference penalty on the x, y weights that place the re-spaced points, relative to
+#: the mean diagonal of ΦᵀΦ (`smooth_line`). At 12 m spacing on a 2 m grid the mean speed is off
+#: the aimed one by 1.6 % rms / 17.6 % max at Shanghai unsmoothed, 0.93 / 9.8 at 1e-5 and
+#: 0.62 / 6.4 at 2e-4; on the 12 built-in circuits 0.27–0.72 / 2.0–6.2 unsmoothed and
+#: 0.08–0.22 / 0.8–2.4 at 2e-4 (apex speeds −1.1 … +0.8 % off, −3.2 … +2.2 % unsmoothed). The
+#: line stays the laps' (halvorsund's 17 m hairpin at 10 m spacing: 0.057 m off, 0.055 m
+#: unsmoothed).
+SMOOTHING = 2e-4
+RETIME_REACH = 8  # grid steps either side searched for the segment a smoothed point lies on
 FORMAT = "promod.target_trajectory"
 FORMAT_VERSION = 1
 
@@ -55,6 +77,9 @@ class TargetTrajectory:
         The circuit's length (period of s).
     driver, track : str
         Whose lines, on which circuit.
+    smoothing : float
+        How the laps were re-spaced and re-timed before the fit (`smooth_line`; 0: not at all,
+        as in targets saved before it existed); `reconstruct` treats laps the same way.
     """
 
     promp: ProMP
@@ -62,6 +87,7 @@ class TargetTrajectory:
     length: float
     driver: str
     track: str
+    smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         s = np.array(self.s, dtype=float)
@@ -81,6 +107,9 @@ class TargetTrajectory:
         object.__setattr__(self, "length", float(self.length))
         object.__setattr__(self, "driver", str(self.driver))
         object.__setattr__(self, "track", str(self.track))
+        if not (np.isfinite(self.smoothing) and self.smoothing >= 0):
+            raise ModelError(f"target trajectory: smoothing must be ≥ 0, got {self.smoothing}")
+        object.__setattr__(self, "smoothing", float(self.smoothing))
 
     # ----------------------------------------------------------------------------- fitting
 
@@ -95,6 +124,7 @@ class TargetTrajectory:
         ridge: float = 1e-6,
         shrinkage: float = 0.1,
         floor: float | Sequence[float] | None = None,
+        smoothing: float = SMOOTHING,
         driver: str | None = None,
         track: str | None = None,
     ) -> TargetTrajectory:
@@ -119,6 +149,9 @@ class TargetTrajectory:
             Grid spacing (rounded so that the grid closes the lap).
         ridge, shrinkage, floor
             See `ProMP.fit`.
+        smoothing : float
+            Each lap's points re-spaced along its line and re-timed before the fit
+            (`smooth_line`); 0: the laps as they are.
         driver, track : str, optional
             Names to record; default the laps' (single) driver and the circuit's name.
 
@@ -146,7 +179,16 @@ class TargetTrajectory:
         s = cls.grid(length, ds_grid)
         demos = np.stack([_lap_on_grid(lap, s, length) for lap in done])
         return cls._fit_grid(
-            demos, s, length, spacing, ridge, shrinkage, floor, driver, circuit.name if track is None else track
+            demos,
+            s,
+            length,
+            spacing,
+            ridge,
+            shrinkage,
+            floor,
+            smoothing,
+            driver,
+            circuit.name if track is None else track,
         )
 
     @classmethod
@@ -161,6 +203,7 @@ class TargetTrajectory:
         ridge: float = 1e-6,
         shrinkage: float = 0.1,
         floor: float | Sequence[float] | None = None,
+        smoothing: float = SMOOTHING,
     ) -> TargetTrajectory:
         """Fit the target trajectory on lines with their speed profiles (e.g. the lines a
         driver aimed at, `model.demonstrations.aim_line`), on their own grid `lines.s`.
@@ -185,6 +228,7 @@ class TargetTrajectory:
             ridge,
             shrinkage,
             floor,
+            smoothing,
             driver,
             circuit.name if track is None else track,
         )
@@ -205,12 +249,14 @@ class TargetTrajectory:
         ridge: float,
         shrinkage: float,
         floor,
+        smoothing: float,
         driver: str,
         track: str,
     ) -> TargetTrajectory:
         basis = Basis.with_spacing(length, spacing, periodic=True)
+        demos = smooth_line(basis, demos, s, ridge=ridge, smoothing=smoothing)
         promp = ProMP.fit(basis, demos, s=s, variables=VARIABLES, ridge=ridge, shrinkage=shrinkage, floor=floor)
-        return cls(promp, s, length, driver, track)
+        return cls(promp, s, length, driver, track, smoothing)
 
     # ----------------------------------------------------------------------------- lines
 
@@ -251,6 +297,7 @@ class TargetTrajectory:
         if bad:
             raise DataError(f"target trajectory: laps {bad} are not completed; reconstruct needs clean laps")
         demos = np.stack([_lap_on_grid(lap, self.s, self.length) for lap in laps])
+        demos = smooth_line(self.promp.basis, demos, self.s, ridge=self.promp.ridge, smoothing=self.smoothing)
         w = self.promp.weights(demos, self.s)
         return self._lines(self.promp.trajectories(self.s, w))
 
@@ -348,6 +395,7 @@ class TargetTrajectory:
             "track": self.track,
             "variables": list(self.promp.variables),
             "ridge": self.promp.ridge,
+            "smoothing": self.smoothing,
             "basis": {"length": b.length, "n_basis": b.n_basis, "width": b.width, "periodic": b.periodic},
         }
         with atomic_file(path, "wb") as fh:
@@ -378,9 +426,115 @@ class TargetTrajectory:
             bm = meta["basis"]
             basis = Basis(float(bm["length"]), int(bm["n_basis"]), float(bm["width"]), bool(bm["periodic"]))
             promp = ProMP(basis, tuple(meta["variables"]), mean, cov, float(meta["ridge"]))
-            return cls(promp, s, float(meta["length"]), meta["driver"], meta["track"])
+            smoothing = float(meta.get("smoothing", 0.0))  # files saved before it: plain ridge weights
+            return cls(promp, s, float(meta["length"]), meta["driver"], meta["track"], smoothing)
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"{path}: target-trajectory metadata is incomplete ({exc!r}); save it again") from exc
+
+
+# --------------------------------------------------------------------------- weights
+
+
+def smooth_weights(
+    basis: Basis, demos: FloatArray, s: FloatArray, *, ridge: float = 1e-6, smoothing: float = SMOOTHING
+) -> FloatArray:
+    """Each demonstration's weights with a second-difference penalty (P-splines; `smooth_line`).
+
+    w = argmin ‖Φ w - τ‖² + ε‖w‖² + λ·c·‖D₂ w‖², per variable, with D₂ the periodic second
+    difference of neighbouring weights and c the mean diagonal of ΦᵀΦ (so `smoothing` λ does
+    not depend on how many grid points a basis function spans). D₂ vanishes on constant and
+    linear weight patterns and is 16 on the alternating one, the pattern ΦᵀΦ barely sees: the
+    penalty removes the ringing at two centre spacings and leaves the band the basis resolves
+    (at 12 m spacing and 2e-4: a 24 m wave keeps 10 % of its amplitude, 30 m 71 %, 36 m 96 %,
+    48 m 99.8 %).
+
+    Parameters
+    ----------
+    basis : Basis
+        Periodic.
+    demos : ndarray, shape (N, n_s, n_vars)
+    s : ndarray, shape (n_s,), m
+    ridge, smoothing : float
+        ε (absolute, as `promp.ridge_weights`) and λ, both ≥ 0.
+
+    Returns
+    -------
+    ndarray, shape (N, n_vars, n_basis)
+    """
+    demos = np.asarray(demos, dtype=float)
+    if demos.ndim != 3 or demos.shape[1] != np.shape(s)[0]:
+        raise ModelError(f"smooth weights: demos must have shape (N, {np.shape(s)[0]}, n_vars), got {demos.shape}")
+    if not (np.isfinite(smoothing) and smoothing >= 0 and np.isfinite(ridge) and ridge >= 0):
+        raise ModelError(f"smooth weights: ridge and smoothing must be ≥ 0, got {ridge} and {smoothing}")
+    if not np.all(np.isfinite(demos)):
+        raise ModelError("smooth weights: demos have non-finite values; drop or fill them first")
+    phi = basis.at(s)
+    nb = basis.n_basis
+    d2 = 2.0 * np.eye(nb) - np.roll(np.eye(nb), 1, axis=1) - np.roll(np.eye(nb), -1, axis=1)
+    gram = phi.T @ phi
+    gram += ridge * np.eye(nb) + smoothing * float(np.mean(np.diag(gram))) * (d2.T @ d2)
+    n, n_s, n_vars = demos.shape
+    rhs = phi.T @ demos.transpose(1, 0, 2).reshape(n_s, n * n_vars)
+    w = sla.cho_solve(sla.cho_factor(gram, lower=True), rhs)  # (n_basis, N·n_vars)
+    return w.reshape(nb, n, n_vars).transpose(1, 2, 0)
+
+
+def smooth_line(
+    basis: Basis, demos: FloatArray, s: FloatArray, *, ridge: float = 1e-6, smoothing: float = SMOOTHING
+) -> FloatArray:
+    """Each lap's points re-spaced smoothly along its own line, and its dt re-timed to them.
+
+    Φ w with the penalised weights of `smooth_weights` is a smoothed x, y; each of its points is
+    projected onto the lap's own polyline (the segment nearest within `RETIME_REACH` grid steps)
+    and the projection, with the lap's time there (interpolated along that segment), replaces
+    the lap's point; dt_k is the difference of those times (the last closing with the lap time,
+    so Σ dt is unchanged).
+
+    Parameters
+    ----------
+    basis : Basis
+        Periodic.
+    demos : ndarray, shape (N, M, 3)
+        x, y [m] and dt [s] of N laps on the grid `s` (M points).
+    s : ndarray, shape (M,), m
+    ridge, smoothing : float
+        See `smooth_weights`; smoothing 0 returns `demos` unchanged.
+
+    Returns
+    -------
+    ndarray, shape (N, M, 3)
+    """
+    demos = np.asarray(demos, dtype=float)
+    if smoothing == 0:
+        return demos
+    w = smooth_weights(basis, demos[:, :, :2], s, ridge=ridge, smoothing=smoothing)
+    f = np.einsum("ij,nvj->niv", basis.at(s), w)  # (N, M, 2) smoothed x, y
+    x, y, dt = demos[:, :, 0], demos[:, :, 1], demos[:, :, 2]
+    n, m = x.shape
+    t0 = np.concatenate([np.zeros((n, 1)), np.cumsum(dt, axis=1)[:, :-1]], axis=1)  # time at point k
+    k = np.arange(m)
+    best = np.full((n, m), np.inf)
+    t_new, x_new, y_new = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
+    for j in range(-RETIME_REACH, RETIME_REACH + 1):
+        a = (k + j) % m
+        lap_shift = np.floor_divide(k + j, m)  # segments past the lap's end: a lap later
+        ax, ay = x[:, a], y[:, a]
+        bx, by = np.roll(x, -1, axis=1)[:, a] - ax, np.roll(y, -1, axis=1)[:, a] - ay
+        u = ((f[:, :, 0] - ax) * bx + (f[:, :, 1] - ay) * by) / np.maximum(bx * bx + by * by, 1e-12)
+        u = np.clip(u, 0.0, 1.0)
+        px, py = ax + u * bx, ay + u * by
+        dist = np.hypot(px - f[:, :, 0], py - f[:, :, 1])
+        t = t0[:, a] + u * dt[:, a] + lap_shift * dt.sum(axis=1, keepdims=True)
+        closer = dist < best
+        best[closer], t_new[closer] = dist[closer], t[closer]
+        x_new[closer], y_new[closer] = px[closer], py[closer]
+    dt_new = np.diff(np.concatenate([t_new, t_new[:, :1] + dt.sum(axis=1, keepdims=True)], axis=1), axis=1)
+    if not np.all(dt_new > 0):
+        raise ModelError(
+            f"target trajectory: smoothing {smoothing} moves a line's points past each other "
+            f"(min re-timed dt {dt_new.min():.3g} s); fit with a smaller smoothing"
+        )
+    return np.stack([x_new, y_new, dt_new], axis=2)
 
 
 # --------------------------------------------------------------------------- gridding
