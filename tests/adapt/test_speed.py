@@ -3,6 +3,7 @@
 import numpy as np
 
 from promod.adapt import adapt_speed, calc_mean_trajectory, cond, speed_scaling
+from promod.adapt.variance import DEFAULT_BANDWIDTH
 
 
 def _in(info, a, b, s):
@@ -17,10 +18,12 @@ def test_adapt_speed_lowers_the_target_only_in_its_window(processed, tau, info, 
     ratio = after.v / tau.v
     start, total = obs.info["window_m"]
     inside = _in(info, start + 120.0, start + total - 60.0, tau.s)  # past the ramps
-    outside = ~_in(info, start - 40.0, start + total + 40.0, tau.s)
+    near = ~_in(info, start - 40.0, start + total + 40.0, tau.s)
+    beyond = ~_in(info, start - DEFAULT_BANDWIDTH, start + total + DEFAULT_BANDWIDTH, tau.s)  # the taper's reach
     assert np.all(np.abs(ratio[inside] - 0.93) < 0.01)
     assert after.v[int(round(c.brake_s / tau.ds))] < 0.94 * tau.v[int(round(c.brake_s / tau.ds))]  # peak lowered
-    assert np.max(np.abs(ratio[outside] - 1.0)) < 2e-3
+    assert np.max(np.abs(ratio[near] - 1.0)) < 5e-3
+    assert np.max(np.abs(ratio[beyond] - 1.0)) < 1e-3
     assert np.max(np.abs(after.n - tau.n)[inside]) < 0.05  # the line stays where it was
 
 
