@@ -1,21 +1,9 @@
 """The Global Target Trajectory: one driver's distribution of driving lines on one track.
 
 A ProMP over the reference-line distance s with the variables x, y (world position, m) and dt (the
-time the lap takes from grid point k to k+1, s), fitted on the driver's completed demonstration
-laps with a periodic basis (Löckel et al., "Global Target Trajectory", Eq. (1)–(6)). Samples,
-the mean and each lap's own reconstruction are handed on as `TargetLines`.
-
-Before the fit each lap's line is re-spaced along itself and re-timed (`smooth_line`). Where the
-reference line turns tightly, the grid of s spaces a line's points unevenly along it (2 m of s
-carry 0.7 m and then 2.4 m of line at Shanghai's T14 apex), so x, y and dt all have a kink there
-that the Gaussian basis cannot follow. An exact fit rings at two centre spacings (24 m), the
-pattern ΦᵀΦ barely sees (eigenvalues 1e-4 of the largest); the ringing of x, y along the line
-and that of dt do not cancel in the speed (chord over dt), which then weaved by ±15–20 % in
-T14's braking zone. Smoothing dt alone makes it worse. So each point moves along the lap's own
-line to where a smoothed fit of x, y puts it (a second-difference penalty on the weights,
-P-splines, Eilers & Marx 1996; `smooth_weights`), and dt becomes the time the lap took between
-the moved points: the line is the lap's, its points are spaced smoothly, the speed at a point is
-the lap's, and dt is as smooth as the speed, so the plain fit follows all three.
+time from grid point k to k+1, s), fitted on the driver's completed laps, each re-spaced along its
+own line first (`smooth_line`), with a periodic basis (Löckel et al., "Global Target Trajectory",
+Eq. (1)–(6)). Samples, the mean and each lap's own reconstruction are handed on as `TargetLines`.
 """
 
 from __future__ import annotations
@@ -483,6 +471,17 @@ def smooth_line(
     basis: Basis, demos: FloatArray, s: FloatArray, *, ridge: float = 1e-6, smoothing: float = SMOOTHING
 ) -> FloatArray:
     """Each lap's points re-spaced smoothly along its own line, and its dt re-timed to them.
+
+    Why: where the reference line turns tightly, the grid of s spaces a line's points unevenly
+    along it (2 m of s carry 0.7 m and then 2.4 m of line at Shanghai's T14 apex), so x, y and
+    dt all have a kink there that the Gaussian basis cannot follow. An exact fit rings at two
+    centre spacings (24 m), the pattern ΦᵀΦ barely sees (eigenvalues 1e-4 of the largest); the
+    ringing of x, y along the line and that of dt do not cancel in the speed (chord over dt),
+    which then weaved by ±15–20 % in T14's braking zone. Smoothing dt alone makes it worse. So
+    each point moves along the lap's own line to where a smoothed fit of x, y puts it (a
+    second-difference penalty on the weights, P-splines, Eilers & Marx 1996), and dt becomes the
+    time the lap took between the moved points: the line is the lap's, its points are spaced
+    smoothly, the speed at a point is the lap's, and dt is as smooth as the speed.
 
     Φ w with the penalised weights of `smooth_weights` is a smoothed x, y; each of its points is
     projected onto the lap's own polyline (the segment nearest within `RETIME_REACH` grid steps)
