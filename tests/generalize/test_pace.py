@@ -91,3 +91,31 @@ def test_the_pace_shape_travels_with_experience_and_generalization(mean_line, ci
     assert again.qss_lap_time_s == pytest.approx(split.qss_lap_time_s, rel=1e-9)
     loaded = type(split).load(split.save(tmp_path / "gen"))
     assert loaded.pace_shape == (0.5, 1.7)
+
+
+def test_fit_pace_shape_measures_a_drivers_envelope_usage_from_its_speeds(mean_line, env, tmp_path):
+    from promod.generalize.speed import estimate_speed, offset_geometry
+
+    rng = np.random.default_rng(3)
+    dy = 0.3 * rng.standard_normal((4, mean_line.basis.n_basis)) @ mean_line.design.T
+    lines = [(mean_line.x - np.sin(mean_line.phi) * d, mean_line.y + np.cos(mean_line.phi) * d) for d in dy]
+    mu_dy = build_promp(mean_line, lines).mu_dy
+    ceiling, truth = 0.95, (1.2, 0.5)  # f_lat 0.940, f_long 0.975: the aimed speeds' split
+    kappa, step = offset_geometry(mean_line, (mean_line.design @ mu_dy)[None])
+    v, lap = estimate_speed(kappa, step, reduced_envelope(env, ceiling, truth))
+    track = build_promp(mean_line, lines, lap_time_s=float(lap[0]), envelope=env, speeds=[v[0]] * 4)
+    assert track.speed_surface is not None and track.lap_surface is not None
+    shape, fit = fit_pace_shape([track], ceiling, method="speed")
+    assert fit["method"] == "speed" and fit["rms_pct"] < fit["one_share_rms_pct"], fit
+    assert fit["lateral_share"] == pytest.approx(ceiling**1.2, abs=5e-3)
+    assert fit["longitudinal_share"] == pytest.approx(ceiling**0.5, abs=1e-2)
+    assert shape[0] > 1.0 > shape[1]
+    # the lap-time fit stays the default and needs three tracks; old tracks (no speeds) fall back
+    assert fit_pace_shape([track], ceiling) == ((1.0, 1.0), {})
+    old = TrackExperience(track.name, track.basis, track.w_dy, track.mu_kappa, track.s_circuit)
+    assert fit_pace_shape([old], ceiling, method="speed") == ((1.0, 1.0), {})
+    # the speed surface travels with the file, and a track left out is refitted by the same method
+    exp = Experience("synthetic", (track, track), pace_shape=shape, pace_fit=fit)
+    back = Experience.load(exp.save(tmp_path / "exp.npz"))
+    np.testing.assert_allclose(back.tracks[0].speed_surface, track.speed_surface)
+    assert back.pace_fit["method"] == "speed"

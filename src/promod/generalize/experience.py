@@ -62,6 +62,14 @@ FRACTION_RANGE = (0.5, 1.5)
 #: Lateral and longitudinal shares over which each known track's lap-time surface is tabulated
 #: (`lap_surface`, a 5 × 5 grid) and within which the pace shape is fitted.
 SURFACE_RANGE = (0.82, 0.999)
+#: What `fit_pace_shape` fits the driver's split on by default: "lap_time", the QSS lap on the
+#: band against the driver's lap time (a lap-time equivalent), or "speed", the known tracks' aimed
+#: speed traces on the driver's own lines (its envelope usage; falls back to "lap_time" where a
+#: file carries no speed surfaces). "speed" gives the shipped driver 0.938 lateral, 0.976
+#: longitudinal at the 0.946 ceiling (lap time: 0.971, 0.910), and on the 23 TUMFTM circuits it
+#: did worse: 99.2 % of laps completed (Monza 93.8, Shanghai 87.5; lap time 100 %), median ratio
+#: 1.0061 (1.0044), 9 of 23 within 0.5 % (15), 20 within 1 % (22); so it is not the default.
+PACE_METHOD = "lap_time"
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +100,11 @@ class TrackExperience:
         The QSS lap on the mean line as a function of the lateral and the longitudinal share
         (`lap_surface`): what `fit_pace_shape` fits the driver's split on, also without the
         track's own laps when it is left out. None when unknown.
+    speed_surface : ndarray, shape (6,), or None
+        The mean squared relative difference between the QSS speed on the driver's own mean line
+        (the band plus μ^dy) and the driver's mean aimed speed there, as a function of the two
+        shares (`speed_surface`): what `fit_pace_shape` fits the driver's envelope usage on
+        (method "speed"). None when unknown (files that predate it, imported logs).
     """
 
     name: str
@@ -102,6 +115,7 @@ class TrackExperience:
     envelope_fraction: float = float("nan")
     lap_time_s: float = float("nan")
     lap_surface: FloatArray | None = None
+    speed_surface: FloatArray | None = None
 
     def __post_init__(self) -> None:
         nb = self.basis.n_basis
@@ -113,6 +127,8 @@ class TrackExperience:
         object.__setattr__(self, "s_circuit", np.asarray(self.s_circuit, dtype=float))
         if self.lap_surface is not None:
             object.__setattr__(self, "lap_surface", np.asarray(self.lap_surface, dtype=float).reshape(6))
+        if self.speed_surface is not None:
+            object.__setattr__(self, "speed_surface", np.asarray(self.speed_surface, dtype=float).reshape(6))
 
     @property
     def laps(self) -> int:
@@ -162,11 +178,11 @@ class Experience:
         Keyword arguments of the elastic band used for every mean line.
     pace_shape : (float, float)
         How the driver splits an envelope share f between the lateral limit (f^a) and the
-        longitudinal ones (f^b) (`reduced_envelope`): fitted on the known tracks' lap times
+        longitudinal ones (f^b) (`reduced_envelope`): fitted on the known tracks' speed traces or lap times
         (`fit_pace_shape`); (1, 1), one share for all, in files that predate it.
     pace_fit : dict
         How that fit went: {"lateral_share", "longitudinal_share" (at the ceiling),
-        "rms_pct", "one_share_rms_pct" (known tracks' band laps against the driver's)}.
+        "rms_pct", "one_share_rms_pct", "method", "tracks"}.
     """
 
     driver: str
@@ -199,7 +215,8 @@ class Experience:
         exp = Experience(self.driver, kept, self.spacing, self.band)
         if self.pace_shape == (1.0, 1.0) and not self.pace_fit:
             return exp
-        shape, fit = fit_pace_shape(kept, exp.envelope_ceiling())
+        method = str(self.pace_fit.get("method", "lap_time"))
+        shape, fit = fit_pace_shape(kept, exp.envelope_ceiling(), method=method)
         return replace(exp, pace_shape=shape, pace_fit=fit)
 
     def envelope_ceiling(self) -> float:
@@ -239,6 +256,7 @@ class Experience:
                     "envelope_fraction": _json_float(t.envelope_fraction),
                     "lap_time_s": _json_float(t.lap_time_s),
                     "lap_surface": None if t.lap_surface is None else [float(c) for c in t.lap_surface],
+                    "speed_surface": None if t.speed_surface is None else [float(c) for c in t.speed_surface],
                     "laps": t.laps,
                 }
             )
@@ -285,6 +303,7 @@ class Experience:
                         _nan(tm.get("envelope_fraction")),
                         _nan(tm.get("lap_time_s")),
                         None if tm.get("lap_surface") is None else np.asarray(tm["lap_surface"], dtype=float),
+                        None if tm.get("speed_surface") is None else np.asarray(tm["speed_surface"], dtype=float),
                     )
                 )
             shape = tuple(float(x) for x in meta.get("pace_shape") or (1.0, 1.0))  # older files: one share
@@ -317,6 +336,7 @@ def build_promp(
     *,
     lap_time_s: float = float("nan"),
     envelope: Envelope | None = None,
+    speeds: Sequence[FloatArray] | None = None,
 ) -> TrackExperience:
     """BuildProMP of Algorithm 1 on one known track.
 
@@ -335,6 +355,9 @@ def build_promp(
         The driver's median lap time on these lines (NaN: unknown).
     envelope : Envelope, optional
         The car's full envelope: with a lap time it gives `envelope_fraction` and `lap_surface`.
+    speeds : sequence of arrays, m/s, optional
+        The driver's speed at each point of each line (aimed speeds): with `envelope` they give
+        `speed_surface`.
 
     Returns
     -------
@@ -349,6 +372,16 @@ def build_promp(
     if envelope is not None and np.isfinite(lap_time_s):
         fraction = pace_fraction(line, envelope, lap_time_s)
         surface = lap_surface(line, envelope)
+    v_surface = None
+    if envelope is not None and speeds is not None and len(speeds) == len(lines_xy):
+        v_drv = np.mean(
+            [
+                _values_on(line, mean_line.s, np.asarray(x, float), np.asarray(y, float), np.asarray(v, float))
+                for (x, y), v in zip(lines_xy, speeds, strict=True)
+            ],
+            axis=0,
+        )
+        v_surface = speed_surface(mean_line, w.mean(axis=0), v_drv, envelope)
     return TrackExperience(
         mean_line.circuit.name,
         mean_line.basis,
@@ -358,6 +391,7 @@ def build_promp(
         fraction,
         float(lap_time_s),
         surface,
+        v_surface,
     )
 
 
@@ -366,6 +400,31 @@ def _offsets_on(line: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray)
     s, n = line.to_frenet(x, y)
     order = np.argsort(s)
     return np.interp(s_grid, np.asarray(s)[order], np.asarray(n)[order], period=line.length)
+
+
+def _values_on(line: Circuit, s_grid: FloatArray, x: FloatArray, y: FloatArray, v: FloatArray) -> FloatArray:
+    """`v` at the points (x, y) of a closed line, read at `line`'s arc lengths `s_grid` (periodic)."""
+    s, _ = line.to_frenet(x, y)
+    order = np.argsort(s)
+    return np.interp(s_grid, np.asarray(s)[order], v[order], period=line.length)
+
+
+def speed_surface(mean_line: MeanLine, mu_dy: FloatArray, v_driver: FloatArray, envelope: Envelope) -> FloatArray:
+    """The mean squared relative speed difference between the QSS on the driver's own mean line
+    (the band offset by μ_w^dy) and the driver's speeds `v_driver` at the band's grid, as a
+    quadratic in (ln f_lat, ln f_long): 6 coefficients, least squares on a 5 × 5 grid over
+    SURFACE_RANGE. Its minimum is the share of each limit the driver used there."""
+    from promod.generalize.speed import estimate_speed, offset_geometry
+
+    kappa, step = offset_geometry(mean_line, (mean_line.design @ np.asarray(mu_dy, float))[None])
+    g = np.linspace(*SURFACE_RANGE, 5)
+    a, b = np.meshgrid(g, g, indexing="ij")
+    mse = []
+    for fl, fx in zip(a.ravel(), b.ravel(), strict=True):
+        v, _ = estimate_speed(kappa, step, _shape_envelope(envelope, fl, fx))
+        mse.append(float(np.mean(np.square(v[0] / v_driver - 1.0))))
+    coef, *_ = np.linalg.lstsq(_surface_terms(a.ravel(), b.ravel()), np.array(mse), rcond=None)
+    return coef
 
 
 def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, iterations: int = 30) -> float:
@@ -414,7 +473,9 @@ def lap_surface(line: Circuit, envelope: Envelope) -> FloatArray:
     return coef
 
 
-def fit_pace_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[tuple[float, float], dict[str, Any]]:
+def fit_pace_shape(
+    tracks: Sequence[TrackExperience], ceiling: float, *, method: str = PACE_METHOD
+) -> tuple[tuple[float, float], dict[str, Any]]:
     """How the driver splits its share of the envelope between cornering and the pedals.
 
     The one share (`pace_fraction` per track, median: `ceiling`) scales the lateral and the
@@ -431,7 +492,15 @@ def fit_pace_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[t
     a few short ones (without ironmere it turns to (0.93, 0.98)), and a fit of the aimed speed
     traces on the driver's own lines splits the other way (0.94 lateral, 0.96–0.99
     longitudinal). The shape is what makes band lines, the lines Algorithm 1 drives, take the
-    driver's lap times: a lap-time equivalent, not the driver's g-g diagram.
+    driver's lap times: a lap-time equivalent, not the driver's g-g diagram, and it also absorbs
+    how much faster the band is than the driver's own line on the known tracks (0.73 % on the
+    built-in training circuits, 0.21 % on real ones), a property of those tracks.
+
+    Method "speed" (an option; `PACE_METHOD` says why it is not the default) measures the
+    driver's envelope usage instead: the two shares minimise the squared relative difference
+    between the QSS speed on the driver's own mean line and its aimed speeds over all the known
+    tracks' points (`speed_surface`, weighted by track length), kept when they fit those speeds
+    better than the one share. Files without speed surfaces fall back to "lap_time".
 
     Parameters
     ----------
@@ -439,14 +508,22 @@ def fit_pace_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[t
         The known tracks; those without a lap surface or a lap time are left out.
     ceiling : float
         The one share (`Experience.envelope_ceiling`).
+    method : {"speed", "lap_time"}
 
     Returns
     -------
     shape : (a, b)
     fit : dict
-        {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct", "tracks"}.
+        {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct", "tracks", "method"}.
     """
     from scipy.optimize import minimize
+
+    if method not in ("speed", "lap_time"):
+        raise ModelError(f"pace shape: unknown method {method!r}; use 'speed' or 'lap_time'")
+    if method == "speed":
+        with_v = [t for t in tracks if t.speed_surface is not None]
+        if with_v and len(with_v) == len(tracks) and SURFACE_RANGE[0] < ceiling < 1.0:
+            return _fit_speed_shape(with_v, ceiling)
 
     known = [t for t in tracks if t.lap_surface is not None and np.isfinite(t.lap_time_s)]
     if len(known) < 3 or not SURFACE_RANGE[0] < ceiling < 1.0:  # two shares need tracks to tell them apart
@@ -469,28 +546,62 @@ def fit_pace_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[t
         "rms_pct": 100.0 * two,
         "one_share_rms_pct": 100.0 * one,
         "tracks": len(known),
+        "method": "lap_time",
     }
     if not two < one:
         return (1.0, 1.0), fit
     return (float(np.log(f_lat) / np.log(ceiling)), float(np.log(f_long) / np.log(ceiling))), fit
 
 
-def driver_lines(laps: Sequence[LapData], circuit: Circuit) -> tuple[list[tuple[FloatArray, FloatArray]], float]:
+def _fit_speed_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[tuple[float, float], dict[str, Any]]:
+    """`fit_pace_shape`'s method "speed": least squares of the known tracks' speed surfaces."""
+    from scipy.optimize import minimize
+
+    coef = np.stack([t.speed_surface for t in tracks])  # type: ignore[misc]
+    weight = np.array([t.basis.length for t in tracks])
+    weight = weight / weight.sum()
+    lo, hi = SURFACE_RANGE
+
+    def rms(shares: FloatArray) -> float:
+        f = np.clip(shares, lo, hi)
+        return float(np.sqrt(max(float(weight @ (coef @ _surface_terms(f[0], f[1]))), 0.0)))
+
+    one = rms(np.array([ceiling, ceiling]))
+    res = minimize(rms, np.array([ceiling, ceiling]), method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-10})
+    f_lat, f_long = (float(x) for x in np.clip(res.x, lo, hi))
+    two = rms(np.array([f_lat, f_long]))
+    fit = {
+        "lateral_share": f_lat,
+        "longitudinal_share": f_long,
+        "rms_pct": 100.0 * two,
+        "one_share_rms_pct": 100.0 * one,
+        "tracks": len(tracks),
+        "method": "speed",
+    }
+    if not two < one:
+        return (1.0, 1.0), fit
+    return (float(np.log(f_lat) / np.log(ceiling)), float(np.log(f_long) / np.log(ceiling))), fit
+
+
+def driver_lines(laps: Sequence[LapData], circuit: Circuit, *, with_speeds: bool = False) -> tuple[Any, ...]:
     """The lines of a driver's completed laps and their median lap time [s].
 
     The aims when every lap recorded one (their time from the aim speeds), else the driven
-    paths (their recorded lap times): `fit_target`'s rule.
+    paths (their recorded lap times): `fit_target`'s rule. `with_speeds`: a third item, the aimed
+    speed [m/s] at each point of each line (None for driven paths).
     """
     done = [lap for lap in laps if lap.completed]
     s_grid = TargetTrajectory.grid(float(circuit.length))
     aims = [aim_line(lap, circuit, s_grid) for lap in done]
     if done and all(a is not None for a in aims):
         times = [float(a.steps()[1].sum()) for a in aims]
-        return [(a.x[0], a.y[0]) for a in aims], float(np.median(times))
-    return (
+        out = [(a.x[0], a.y[0]) for a in aims], float(np.median(times))
+        return (*out, [np.asarray(a.v[0], float) for a in aims]) if with_speeds else out
+    paths = (
         [(np.asarray(lap.x, float), np.asarray(lap.y, float)) for lap in done],
         float(np.median([lap.lap_time for lap in done])) if done else float("nan"),
     )
+    return (*paths, None) if with_speeds else paths
 
 
 Lines = Sequence[tuple[FloatArray, FloatArray]]
@@ -498,14 +609,15 @@ Lines = Sequence[tuple[FloatArray, FloatArray]]
 
 def build_experience(
     driver: str,
-    per_track: Mapping[str, tuple[Circuit, Lines, float]],
+    per_track: Mapping[str, tuple[Any, ...]],
     *,
     envelope: Envelope | None = None,
     spacing: float = DEFAULT_SPACING,
     bendings: Sequence[float] = BENDINGS,
     **band,
 ) -> Experience:
-    """The experience of `driver` from {track: (circuit, lines, lap_time_s)}.
+    """The experience of `driver` from {track: (circuit, lines, lap_time_s[, speeds])}, speeds
+    the driver's speed at each point of each line (or None).
 
     The mean line's stiffness is part of the experience: of `bendings` (the elastic band's
     bending weight, m²) the one whose bands lie nearest the driver's lines on the known tracks
@@ -520,9 +632,10 @@ def build_experience(
     best: tuple[float, list[TrackExperience], float] | None = None
     for bending in bendings:
         tracks = []
-        for _, (circuit, lines, lap_time) in per_track.items():
+        for _, (circuit, lines, lap_time, *rest) in per_track.items():
             mean_line = build_driving_line(circuit, spacing=spacing, bending=bending, **band)
-            tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope))
+            speeds = rest[0] if rest else None
+            tracks.append(build_promp(mean_line, lines, lap_time_s=lap_time, envelope=envelope, speeds=speeds))
         offset = float(np.mean(np.concatenate([np.abs(t.mu_dy) for t in tracks])))
         if best is None or offset < best[0]:
             best = (offset, tracks, bending)
@@ -547,8 +660,7 @@ def experience_from_dataset(
         laps = ds.laps(driver=driver, track=name, completed=True)
         if len(laps) < 2:
             raise DataError(f"{ds.path}: {driver!r} needs at least 2 completed laps on {name!r} for its experience")
-        lines, lap_time = driver_lines(laps, circuit)
-        per_track[name] = (circuit, lines, lap_time)
+        per_track[name] = (circuit, *driver_lines(laps, circuit, with_speeds=True))
     return build_experience(driver, per_track, envelope=envelope, spacing=spacing)
 
 
