@@ -14,11 +14,12 @@ def stored_target(tmp_path_factory):
     return bench_target(tmp_path_factory.mktemp("target"))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def ray_cluster():
     """`promod.sweep.throughput.local_ray_cluster`: `ray start --head --block` on 127.0.0.1 with
     2 CPUs, in its own process group, ended at the end (never `ray stop`, which would end every
-    Ray cluster of the machine); token authentication on, with a fresh random token."""
+    Ray cluster of the machine); token authentication on, with a fresh random token. One for the
+    session: a Ray client keeps the first token it read, so a second cluster would refuse it."""
     pytest.importorskip("ray")
     if shutil.which("ray") is None:
         pytest.skip("the ray command is not on PATH")
