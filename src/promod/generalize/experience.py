@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -516,7 +516,6 @@ def fit_pace_shape(
     fit : dict
         {"lateral_share", "longitudinal_share", "rms_pct", "one_share_rms_pct", "tracks", "method"}.
     """
-    from scipy.optimize import minimize
 
     if method not in ("speed", "lap_time"):
         raise ModelError(f"pace shape: unknown method {method!r}; use 'speed' or 'lap_time'")
@@ -536,26 +535,11 @@ def fit_pace_shape(
         f = np.clip(shares, lo, hi)
         return float(np.sqrt(np.mean(np.square(np.exp(coef @ _surface_terms(f[0], f[1])) / times - 1.0))))
 
-    one = rms(np.array([ceiling, ceiling]))
-    res = minimize(rms, np.array([ceiling, ceiling]), method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-9})
-    f_lat, f_long = (float(x) for x in np.clip(res.x, lo, hi))
-    two = rms(np.array([f_lat, f_long]))
-    fit = {
-        "lateral_share": f_lat,
-        "longitudinal_share": f_long,
-        "rms_pct": 100.0 * two,
-        "one_share_rms_pct": 100.0 * one,
-        "tracks": len(known),
-        "method": "lap_time",
-    }
-    if not two < one:
-        return (1.0, 1.0), fit
-    return (float(np.log(f_lat) / np.log(ceiling)), float(np.log(f_long) / np.log(ceiling))), fit
+    return _best_shares(rms, ceiling, tracks=len(known), method="lap_time", fatol=1e-9)
 
 
 def _fit_speed_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple[tuple[float, float], dict[str, Any]]:
     """`fit_pace_shape`'s method "speed": least squares of the known tracks' speed surfaces."""
-    from scipy.optimize import minimize
 
     coef = np.stack([t.speed_surface for t in tracks])  # type: ignore[misc]
     weight = np.array([t.basis.length for t in tracks])
@@ -566,8 +550,19 @@ def _fit_speed_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple
         f = np.clip(shares, lo, hi)
         return float(np.sqrt(max(float(weight @ (coef @ _surface_terms(f[0], f[1]))), 0.0)))
 
+    return _best_shares(rms, ceiling, tracks=len(tracks), method="speed", fatol=1e-10)
+
+
+def _best_shares(
+    rms: Callable[[FloatArray], float], ceiling: float, *, tracks: int, method: str, fatol: float
+) -> tuple[tuple[float, float], dict[str, Any]]:
+    """The (lateral, longitudinal) shares minimising `rms` from one share at `ceiling`, as the
+    pace shape's exponents (one share, (1, 1), unless two fit better) and the fit's record."""
+    from scipy.optimize import minimize
+
+    lo, hi = SURFACE_RANGE
     one = rms(np.array([ceiling, ceiling]))
-    res = minimize(rms, np.array([ceiling, ceiling]), method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-10})
+    res = minimize(rms, np.array([ceiling, ceiling]), method="Nelder-Mead", options={"xatol": 1e-5, "fatol": fatol})
     f_lat, f_long = (float(x) for x in np.clip(res.x, lo, hi))
     two = rms(np.array([f_lat, f_long]))
     fit = {
@@ -575,8 +570,8 @@ def _fit_speed_shape(tracks: Sequence[TrackExperience], ceiling: float) -> tuple
         "longitudinal_share": f_long,
         "rms_pct": 100.0 * two,
         "one_share_rms_pct": 100.0 * one,
-        "tracks": len(tracks),
-        "method": "speed",
+        "tracks": tracks,
+        "method": method,
     }
     if not two < one:
         return (1.0, 1.0), fit
