@@ -21,7 +21,7 @@ from promod.lapsim.envelope import Envelope
 from promod.model.bundle import Bundle
 from promod.sim import simulate_laps
 from promod.track import Circuit
-from promod.vehicle import SingleTrack, VehicleParams
+from promod.vehicle import SingleTrack, VehicleModel, VehicleParams
 
 __all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "run_schedule", "warm_up"]
 
@@ -177,11 +177,16 @@ def warm_up(
     schedule: WarmUpSchedule,
     rng: np.random.Generator,
     envelope: Envelope | None = None,
+    vehicle: VehicleModel | None = None,
 ) -> tuple[WarmUpResult, Generalization]:
     """The warm-up with ProMoD on `circuit`: one flying lap per share, on the generalized lines
-    with that share's speeds. Returns the laps and the generalization at the share kept."""
+    with that share's speeds. Returns the laps and the generalization at the share kept.
+
+    `vehicle`: the car driven (e.g. an `FmuVehicle`; ProMoD reads its state fields); default the
+    single-track model of `params`, whose envelope gives the speeds either way."""
     env = envelope if envelope is not None else vehicle_envelope(params)
-    car = SingleTrack(params)
+    car = vehicle if vehicle is not None else SingleTrack(params)
+    fields = tuple(car.state_fields)
     seeds = iter(rng.spawn(schedule.max_laps))
     targets: dict[float, Generalization] = {}
 
@@ -192,7 +197,7 @@ def warm_up(
         return targets[key]
 
     def drive_lap(f: float) -> tuple[bool, float]:
-        driver = ProModDriver(members, at(f).target, circuit)
+        driver = ProModDriver(members, at(f).target, circuit, state_fields=fields)
         lap = simulate_laps(car, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
         return bool(lap.completed), float(lap.lap_time)
 

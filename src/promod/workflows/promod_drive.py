@@ -18,9 +18,7 @@ import numpy as np
 from promod.drivers.promod_driver import ProModDriver
 from promod.generalize import Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, run_schedule, warm_up
-from promod.lapsim.envelope import Envelope
-from promod.model.bundle import Bundle
+from promod.generalize.warmup import WarmUpSchedule, warm_up
 from promod.model.ensemble import load_model
 from promod.model.library import resolve_model
 from promod.sim import simulate_laps
@@ -117,10 +115,9 @@ def drive_promod(
         if warmup_laps is not None:
             sched = replace(sched, max_laps=int(warmup_laps))
         warm_rng = np.random.default_rng(seeds[1])
-        if vehicle is None:
-            result, gen = warm_up(gen, circuit, members, params, schedule=sched, rng=warm_rng, envelope=env)
-        else:
-            result, gen = _warm_up_on(vehicle, gen, circuit, members, schedule=sched, rng=warm_rng, envelope=env)
+        result, gen = warm_up(
+            gen, circuit, members, params, schedule=sched, rng=warm_rng, envelope=env, vehicle=vehicle
+        )
         warm = [lap.as_dict() for lap in result.laps]
     driver = ProModDriver(members, gen.target, circuit, state_fields=fields)
     res = simulate_laps(car, driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seeds[2]))
@@ -130,34 +127,3 @@ def drive_promod(
         "envelope_fraction": gen.envelope_fraction,
         "generalize_s": gen_s,
     }
-
-
-def _warm_up_on(
-    vehicle: VehicleModel,
-    generalization: Generalization,
-    circuit: Circuit,
-    members: list[Bundle],
-    *,
-    schedule: WarmUpSchedule,
-    rng: np.random.Generator,
-    envelope: Envelope,
-) -> tuple[WarmUpResult, Generalization]:
-    """`generalize.warmup.warm_up` on any car (the same schedule, shares and seeds): one flying lap
-    per share with ProMoD reading `vehicle`'s state fields."""
-    seeds = iter(rng.spawn(schedule.max_laps))
-    targets: dict[float, Generalization] = {}
-    fields = tuple(vehicle.state_fields)
-
-    def at(f: float) -> Generalization:
-        key = round(f, 6)
-        if key not in targets:
-            targets[key] = generalization.with_envelope(circuit, f, envelope=envelope)
-        return targets[key]
-
-    def drive_lap(f: float) -> tuple[bool, float]:
-        driver = ProModDriver(members, at(f).target, circuit, state_fields=fields)
-        lap = simulate_laps(vehicle, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
-        return bool(lap.completed), float(lap.lap_time)
-
-    result = run_schedule(schedule, drive_lap)
-    return result, at(result.fraction)
