@@ -21,7 +21,7 @@ from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
-from promod.evaluate.promod_eval import compare_laps, line_offsets
+from promod.evaluate.promod_eval import action_trace, compare_laps, line_offsets
 from promod.evaluate.report import Report
 from promod.generalize import Experience, Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
@@ -458,25 +458,7 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
         figure(source_map(circuit, gen), f"{track}_sources.png", f"matched sources on {track}")
         figure(corridor_profile(circuit, gen, ref_laps), f"{track}_corridor.png", f"corridor on {track}")
         pm = [carl[0] for carl in res.laps if len(carl[0].trace)][:5]
-        traces = [
-            {
-                "s": lap.s,
-                "v": np.hypot(lap.vx, lap.vy),
-                "throttle": lap.throttle,
-                "brake": lap.brake,
-                "steer": lap.steer,
-            }
-            for lap in ref_laps[:5]
-        ] + [
-            {
-                "s": lap.trace.s,
-                "v": lap.trace.speed,
-                "throttle": lap.trace.throttle,
-                "brake": lap.trace.brake,
-                "steer": lap.trace.steer,
-            }
-            for lap in pm
-        ]
+        traces = [action_trace(lap) for lap in [*ref_laps[:5], *pm]]
         labels = [f"reference lap {lap.lap}" for lap in ref_laps[:5]] + [f"ProMoD {k + 1}" for k in range(len(pm))]
         fig = action_traces(traces, labels=labels, title=f"{track}: reference (grey) and generalized ProMoD (red)")
         _two_colours(fig, len(ref_laps[:5]))

@@ -30,7 +30,7 @@ from promod.sim.results import Failure, LapResult
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, load_preset
 
-__all__ = ["compare_laps", "evaluate_model", "lap_failures", "line_offsets"]
+__all__ = ["action_trace", "compare_laps", "evaluate_model", "lap_failures", "line_offsets"]
 
 ACTIONS = ("steer", "throttle", "brake")
 
@@ -55,6 +55,15 @@ def lap_failures(laps: Sequence[LapResult]) -> list[dict[str, Any]]:
         s = float(lap.failure_s)
         out.append({"kind": lap.failure.name.lower(), "s_m": s if np.isfinite(s) else None})
     return out
+
+
+def action_trace(lap: Any) -> dict[str, np.ndarray]:
+    """{s, v, throttle, brake, steer} of a recorded lap (`LapData`) or a simulated one
+    (`LapResult`), the rows `plots.action_traces` draws."""
+    if isinstance(lap, LapResult):
+        tr = lap.trace
+        return {"s": tr.s, "v": tr.speed, "throttle": tr.throttle, "brake": tr.brake, "steer": tr.steer}
+    return {"s": lap.s, "v": np.hypot(lap.vx, lap.vy), "throttle": lap.throttle, "brake": lap.brake, "steer": lap.steer}
 
 
 def _failure_marks(laps: Sequence[LapResult]) -> list[tuple[str, float, float, float]]:
@@ -279,25 +288,7 @@ def _write_report(path: Path, results: dict, shown: dict, driver: str, model: Pa
             driving_line_map(circuit, paths, labels=labels, failures=marks),
             alt=f"driving lines on {track}, failure places marked",
         )
-        traces = [
-            {
-                "s": lap.s,
-                "v": np.hypot(lap.vx, lap.vy),
-                "throttle": lap.throttle,
-                "brake": lap.brake,
-                "steer": lap.steer,
-            }
-            for lap in refs
-        ] + [
-            {
-                "s": lap.trace.s,
-                "v": lap.trace.speed,
-                "throttle": lap.trace.throttle,
-                "brake": lap.trace.brake,
-                "steer": lap.trace.steer,
-            }
-            for lap in pm
-        ]
+        traces = [action_trace(lap) for lap in [*refs, *pm]]
         rep.figure(action_traces(traces, labels=labels), alt=f"action traces on {track}")
     path.mkdir(parents=True, exist_ok=True)
     rep.write(path / "report.html")
