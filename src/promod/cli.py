@@ -780,14 +780,24 @@ def track_from_laps(
     ] = None,
     margin_m: Annotated[float, typer.Option(min=0.0, help="Margin each side of the estimated width.")] = 2.0,
     track: Annotated[str, typer.Option(help="Which circuit of the dataset (default: its only one).")] = "",
+    centre: Annotated[
+        str,
+        typer.Option(
+            help="Reference line: mean-path (the line driven), road (the middle of a road --width-m wide "
+            "of which the laps are the racing line), auto (road with --width-m, else mean-path)."
+        ),
+    ] = "auto",
     as_json: JsonOpt = False,
 ) -> None:
-    """Build a circuit from driven laps: their mean path is the reference line (the line
-    driven, not the middle of the road), the width given or from their spread."""
+    """Build a circuit from driven laps: with --width-m the middle of the road that their mean
+    path implies (a minimum-curvature racing line within the road) is the reference line, without
+    it their mean path (the line driven), the width then from their spread."""
     from promod.data.circuit_from_laps import write_circuit_from_laps
 
     with _user_errors():
-        res = write_circuit_from_laps(dataset, out, track=track or None, width_m=width_m, margin_m=margin_m)
+        res = write_circuit_from_laps(
+            dataset, out, track=track or None, width_m=width_m, margin_m=margin_m, centre=centre
+        )
         _emit(res, as_json, f"circuit from {dataset}")
 
 
