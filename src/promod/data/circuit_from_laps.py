@@ -154,8 +154,10 @@ def circuit_from_laps(
         (`road_centre`); needs `width_m`. "auto" (default): "road" when `width_m` is given, else
         "mean-path". A given width is the road's, and a road's width is about its middle: edges
         at ±W/2 about the racing line would put the apexes W/2 - m inside the real road and make
-        every line and lap time on the circuit too fast. Without a width the edges come from the
-        laps' own spread, about the line they drove.
+        every line and lap time on the circuit too fast (Spa from 10 reference laps, 9.2 m: the
+        minimum-curvature QSS lap 122.5 s on the mean path's circuit, 127.7 s on the road's,
+        128.5 s on Spa itself). Without a width the edges come from the laps' own spread, about
+        the line they drove.
     line_margin_m : float, m
         Distance from the racing line to the edge it touches ("road" only); the default is
         promod's line margin, which the reference driver keeps.
