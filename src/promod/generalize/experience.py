@@ -609,10 +609,11 @@ def build_experience(
     envelope: Envelope | None = None,
     spacing: float = DEFAULT_SPACING,
     bendings: Sequence[float] = BENDINGS,
+    pace_method: str = PACE_METHOD,
     **band,
 ) -> Experience:
     """The experience of `driver` from {track: (circuit, lines, lap_time_s[, speeds])}, speeds
-    the driver's speed at each point of each line (or None).
+    the driver's speed at each point of each line (or None); `pace_method` as `fit_pace_shape`.
 
     The mean line's stiffness is part of the experience: of `bendings` (the elastic band's
     bending weight, m²) the one whose bands lie nearest the driver's lines on the known tracks
@@ -636,7 +637,7 @@ def build_experience(
             best = (offset, tracks, bending)
     assert best is not None
     exp = Experience(driver, tuple(best[1]), spacing, {**band, "bending": best[2]})
-    shape, fit = fit_pace_shape(exp.tracks, exp.envelope_ceiling())
+    shape, fit = fit_pace_shape(exp.tracks, exp.envelope_ceiling(), method=pace_method)
     return replace(exp, pace_shape=shape, pace_fit=fit)
 
 
@@ -647,16 +648,20 @@ def experience_from_dataset(
     *,
     envelope: Envelope | None = None,
     spacing: float = DEFAULT_SPACING,
+    pace_method: str = PACE_METHOD,
 ) -> Experience:
-    """The experience of `driver` on each of `circuits` (track name → circuit) from a dataset."""
+    """The experience of `driver` on each of `circuits` (track name → circuit) from a dataset.
+
+    The aimed speeds (for the speed surfaces of `fit_pace_shape`'s method "speed", about 5 s a
+    track) are read only when `pace_method` is "speed"."""
     ds = dataset if isinstance(dataset, Dataset) else Dataset.open(dataset)
     per_track = {}
     for name, circuit in circuits.items():
         laps = ds.laps(driver=driver, track=name, completed=True)
         if len(laps) < 2:
             raise DataError(f"{ds.path}: {driver!r} needs at least 2 completed laps on {name!r} for its experience")
-        per_track[name] = (circuit, *driver_lines(laps, circuit, with_speeds=True))
-    return build_experience(driver, per_track, envelope=envelope, spacing=spacing)
+        per_track[name] = (circuit, *driver_lines(laps, circuit, with_speeds=pace_method == "speed"))
+    return build_experience(driver, per_track, envelope=envelope, spacing=spacing, pace_method=pace_method)
 
 
 # ----------------------------------------------------------------------------------- beside a model

@@ -324,7 +324,8 @@ def _generalize_s(params, envelope, repeat: int) -> float | None:
 def sweep_figures(*, quick: bool) -> dict:
     """`promod sweep` throughput: laps per second with two workers on the local pool and on a
     local Ray cluster (2 CPUs, started here; left out with --quick, as starting it takes ~20 s),
-    and each engine's speed-up from one to two workers (`sweep.throughput`)."""
+    and each engine's speed-up from one to two workers (`sweep.throughput`), with the cores other
+    processes used during its two-worker sweep (a speed-up is only what the cores left allow)."""
     from promod.sweep.throughput import local_ray_cluster, sweep_throughput
 
     size = {"setups": 2, "laps": 1} if quick else {"setups": 4, "laps": 2}
@@ -332,14 +333,20 @@ def sweep_figures(*, quick: bool) -> dict:
     out = {
         "sweep_laps_per_s_pool": pool["laps_per_s"]["2"],
         "sweep_speedup_1_to_2_pool": pool["speedup"],
+        "sweep_other_load_cores_pool": pool["other_load_cores"]["2"],
         "sweep_laps_per_s_ray": None,
         "sweep_speedup_1_to_2_ray": None,
+        "sweep_other_load_cores_ray": None,
     }
     if not quick:
         try:
             with local_ray_cluster(2) as address:
                 ray = sweep_throughput(workers=(1, 2), address=address, **size)
-            out |= {"sweep_laps_per_s_ray": ray["laps_per_s"]["2"], "sweep_speedup_1_to_2_ray": ray["speedup"]}
+            out |= {
+                "sweep_laps_per_s_ray": ray["laps_per_s"]["2"],
+                "sweep_speedup_1_to_2_ray": ray["speedup"],
+                "sweep_other_load_cores_ray": ray["other_load_cores"]["2"],
+            }
         except (ImportError, RuntimeError):  # no Ray here, or its cluster did not start: no figure
             pass
     return out

@@ -53,7 +53,8 @@ def lap_time_summary(circuit: Circuit, params: VehicleParams, *, method: str = "
     """Figures of `promod laptime`: QSS lap time and speed range on the `method` line.
 
     "centreline" is the circuit's own reference line: for a circuit built from driven laps
-    (`promod track from-laps`) that is the line actually driven. A summary for printing;
+    without a road width (`promod track from-laps --centre mean-path`) that is the line actually
+    driven; with `--width-m` it is the recovered middle of the road. A summary for printing;
     `promod.lapsim.lap_time_estimate` is the speed profile itself.
     """
     if method == "centreline":
