@@ -245,6 +245,13 @@ def demos_dagger(
     expert_share: Annotated[
         float, typer.Option(min=0.0, max=1.0, help="Share of the reference driver's inputs blended into the model's.")
     ] = 0.3,
+    teacher: Annotated[
+        str,
+        typer.Option(
+            help="Who labels: reference (the reference driver) or baseline (the baseline controller "
+            "on the mean target line; no driver asked)."
+        ),
+    ] = "reference",
     track_file: Annotated[list[str], typer.Option(help="CSV of a track not built in.")] = [],  # noqa: B006
     preset: PresetOpt = "av21",
     seed: SeedOpt = 0,
@@ -273,6 +280,7 @@ def demos_dagger(
             track_files=track_file,
             overwrite=overwrite,
             progress=lambda label, f: bar.update(task, description=label, completed=f),
+            teacher=teacher,
         )
     _emit(result, as_json, "DAgger laps")
 

@@ -2,6 +2,8 @@
 
 A ProMoD policy trained on its teacher's laps drifts, in the closed loop, into states the teacher
 never visited (a steering oscillation, a hairpin entered metres off the line) and fails there.
+Without an expert to ask (a team's logs), a stand-in teacher labels them: the baseline
+controller on the target's mean line (`drivers.teacher.TargetTeacher`, teacher "baseline").
 """
 
 from __future__ import annotations
@@ -14,13 +16,20 @@ from promod.data import Dataset
 from promod.drivers.blend import BlendedDriver
 from promod.drivers.promod_driver import ProModDriver
 from promod.drivers.reference import ReferenceDriver
+from promod.drivers.teacher import TargetTeacher
 from promod.errors import ConfigError, DataError
 from promod.model.demonstrations import dataset_track_specs, demonstrated_target
 from promod.model.ensemble import load_model
 from promod.track import Circuit
+from promod.vehicle import SingleTrack, load_preset
 from promod.workflows.record_demos import generate_demonstrations
 
-__all__ = ["DAGGER_STINT_LAPS", "generate_dagger"]
+__all__ = ["DAGGER_STINT_LAPS", "TEACHERS", "generate_dagger"]
+
+#: Who labels the states the learner reaches: "reference", the reference driver itself (asked
+#: what it would do there), or "baseline", the baseline controller on the track's mean target
+#: line at its speeds (no driver asked: what a team with only logs can do).
+TEACHERS = ("reference", "baseline")
 
 #: Laps per car: a learner's failure ends its car's run, so short stints lose fewer laps.
 DAGGER_STINT_LAPS = 2
@@ -40,6 +49,7 @@ def generate_dagger(
     track_files: Sequence[str] = (),
     overwrite: bool = False,
     progress: Callable[[str, float], None] | None = None,
+    teacher: str = "reference",
 ) -> dict[str, Any]:
     """Record `laps` laps per track driven by `model` with `expert_share` of the reference
     driver's inputs, labelled with the reference driver's commands, as a dataset at `out`.
@@ -52,9 +62,14 @@ def generate_dagger(
     (`drivers.blend.BlendedDriver`), and the reference driver's own commands in those states are
     recorded as the labels: a dataset in the demonstrations' format, which a next training adds to
     the demonstrations (`promod train --demos DEMOS --demos DAGGER`).
+
+    `teacher` "baseline" puts `drivers.teacher.TargetTeacher` in the reference driver's place,
+    as the expert blended in and the labeller: the reference driver is never asked.
     """
     if not 0.0 <= expert_share <= 1.0:
         raise ConfigError(f"--expert-share must lie in [0, 1], got {expert_share}")
+    if teacher not in TEACHERS:
+        raise ConfigError(f"--teacher {teacher!r} is unknown; use one of {', '.join(TEACHERS)}")
     members = load_model(model)
     driver = driver or members[0].extra.get("driver")
     dataset = Dataset.open(demos)
@@ -62,11 +77,22 @@ def generate_dagger(
         raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
     specs = dataset_track_specs(dataset, tracks, track_files)
 
+    car = SingleTrack(load_preset(preset))
+
     def learner_at_wheel(ref: ReferenceDriver, circuit: Circuit) -> BlendedDriver:
         _, target = demonstrated_target(dataset, driver, circuit)
-        return BlendedDriver(ref, ProModDriver(members, target, circuit), expert_share)
+        expert = ref
+        if teacher == "baseline":
+            expert = TargetTeacher(car, circuit, target.mean_lines())
+            expert.record_aims = True
+        return BlendedDriver(expert, ProModDriver(members, target, circuit), expert_share)
 
-    dagger = {"model": str(Path(model).resolve()), "demos": str(Path(demos).resolve()), "expert_share": expert_share}
+    dagger = {
+        "model": str(Path(model).resolve()),
+        "demos": str(Path(demos).resolve()),
+        "expert_share": expert_share,
+        "teacher": teacher,
+    }
     return generate_demonstrations(
         out,
         drivers=[driver],

@@ -61,7 +61,8 @@ def generate_demonstrations(
         (`ReferenceDriver.pedal_disturbance`), 0 for none.
     executor : called with the reference driver and the circuit, returns the driver that
         drives the cars while the reference driver's commands are recorded as the labels
-        (`drivers.blend.BlendedDriver`: DAgger); None: the reference driver drives.
+        (`drivers.blend.BlendedDriver`: DAgger); None: the reference driver drives. A blend's
+        `expert` labels (the reference driver, or a stand-in teacher that records like one).
     stint_laps : consecutive laps per simulated car.
     manifest_extra : more entries for the dataset's manifest (how its laps were driven).
     progress : called with a label and the fraction of pairs done (0..1).
@@ -98,7 +99,8 @@ def generate_demonstrations(
         pair = lap_records_from_sim(
             result, session=session, driver=driver, track=circuit, vehicle=preset, setup_id="default"
         )
-        records += _first_laps(with_aims(pair, result, ref), laps)
+        labeller = getattr(at_wheel, "expert", ref)
+        records += _first_laps(with_aims(pair, result, labeller), laps)
     if progress is not None:
         progress("writing dataset", 1.0)
     manifest = {
