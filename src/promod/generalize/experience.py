@@ -55,7 +55,12 @@ FORMAT_VERSION = 1
 SHRINKAGE = 0.1
 #: Variance floor of the dy weights [m²]: keeps Σ_w^dy positive definite where laps agree.
 FLOOR = 1e-6
-#: Elastic-band stiffnesses (bending weight, m²) tried for a driver's mean line.
+#: Elastic-band stiffnesses (bending weight, m²) tried for a driver's mean line. The one nearest
+#: the driver's lines in position is kept (1e6 for the shipped driver). Nearest in lap time
+#: instead (the band's QSS lap against the driver's own mean line's, 0.998 median for 1e4 and
+#: 0.994 for 1e6 on the 12 training circuits) centres the 23 TUMFTM circuits better (median ratio
+#: 1.0012 against 1.0044, 18 of 23 within 0.5 % against 15), but its lap-time pace fit puts the
+#: lateral share at 0.991: Suzuka completes 81 % of its laps, and IMS runs +1.14 %; so position it is.
 BENDINGS = (1.0e4, 1.0e5, 1.0e6)
 #: Bracket of the envelope share searched for a driver's pace (Envelope.scaled allows ≤ 1.5).
 FRACTION_RANGE = (0.5, 1.5)
