@@ -84,3 +84,18 @@ def test_generate_rejects_unknown_persona(tmp_path):
         ],
     )
     assert res.exit_code == 2 and "nobody" in res.stderr
+
+
+def test_generate_with_a_persona_file(tmp_path):
+    persona = tmp_path / "varied.toml"
+    persona.write_text('base = "smooth"\nentry_std = 0.4\nexit_std = 0.5\n', encoding="utf-8")
+    out = tmp_path / "demos"
+    res = runner.invoke(
+        app,
+        ["demos", "generate", "--out", str(out), "--drivers", str(persona), "--tracks", "halvorsund", "--laps", "1"],
+    )
+    assert res.exit_code == 0, res.output
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["drivers"] == ["varied"]  # the laps carry the file's persona name
+    assert manifest["persona_files"]["varied"]["entry_std"] == 0.4
+    assert manifest["persona_files"]["varied"]["grip_use"] == 0.975  # the rest is smooth's

@@ -123,6 +123,13 @@ def test_persona_from_toml(tmp_path):
     with pytest.raises(ConfigError, match="unknown persona 'nobody'"):
         ReferenceDriver("nobody", load_preset("av21"), builtin("ostravel"))
     assert isinstance(Persona.model_validate(PERSONAS["smooth"].model_dump()), Persona)
+    # a file may name its base itself: a shipped persona and the fields it changes
+    path.write_text('base = "smooth"\nname = "smooth"\nentry_std = 0.4\n', encoding="utf-8")
+    p = load_persona(path)
+    assert p.name == "smooth" and p.entry_std == 0.4 and p.grip_use == PERSONAS["smooth"].grip_use
+    path.write_text('base = "nobody"\n', encoding="utf-8")
+    with pytest.raises(ConfigError, match="rookie.toml: base: unknown persona 'nobody'"):
+        load_persona(path)
 
 
 # ------------------------------------------------------------------ protocol and laps
@@ -144,6 +151,31 @@ def test_laps_at_racing_pace_with_human_variation(small_circuit, drivers, runs):
         assert BEST_RANGE[0] < st["best"] < BEST_RANGE[1], (name, st)
         spread = np.median(np.std(_apex_n(res, small_circuit, d), axis=0))
         assert SPREAD_RANGE[0] < spread < SPREAD_RANGE[1], (name, spread)
+
+
+def _line_spread(result, circuit):
+    """Median over s of the completed laps' lateral std [m], and the completed share."""
+    ns = [
+        np.interp(circuit.s, lap.trace.s, lap.trace.n, period=circuit.length)
+        for car_laps in result.laps
+        for lap in car_laps
+        if lap.completed
+    ]
+    return float(np.median(np.std(ns, axis=0))), float(np.isfinite(result.lap_times).mean())
+
+
+def test_turn_in_and_exit_offsets_widen_the_line_spread(car, small_circuit, drivers, runs):
+    varied = PERSONAS["smooth"].model_copy(update={"name": "varied", "entry_std": 0.4, "exit_std": 0.5})
+    d = ReferenceDriver(varied, car, small_circuit)
+    res = simulate_laps(car, d, small_circuit, batch=8, laps=2, rng=np.random.default_rng(11))
+    spread, done = _line_spread(res, small_circuit)
+    base, _ = _line_spread(runs["smooth"], small_circuit)
+    assert done >= 15 / 16, res.failures
+    assert spread > 0.1 and spread > 3.0 * base, (spread, base)  # a human's few dm, not a few cm
+    entry, exit_ = d._par[..., K.F_ENTRY], d._par[..., K.F_EXIT_N]
+    assert 0.1 < np.std(entry) < 0.4 and 0.1 < np.std(exit_) < 0.5  # drawn, the edges clip some
+    # the shipped personas draw none (and no random numbers for them: their laps are unchanged)
+    assert not np.any(drivers["smooth"]._par[..., [K.F_ENTRY, K.F_EXIT_N]])
 
 
 def test_cars_start_on_the_persona_line(runs, drivers):

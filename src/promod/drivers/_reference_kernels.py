@@ -61,8 +61,8 @@ N_GAINS = 27
 (K_START, K_LEN, K_BRAKE, K_APEX, K_EXIT, K_LAT_H1, K_LAT_H2, K_V_H1, K_V_H2) = range(9)
 N_GEO = 9
 # per-car, per-lap, per-corner draws
-F_APEX, F_BRAKE, F_THROTTLE, F_VSCALE = range(4)
-N_FIELDS = 4
+F_APEX, F_BRAKE, F_THROTTLE, F_VSCALE, F_ENTRY, F_EXIT_N = range(6)
+N_FIELDS = 6
 N_BUF = 64  # delay buffer length (steps): 0.32 s at 200 Hz
 #: Channels of the delay line: steering-wheel angle, throttle, brake, road-wheel angle.
 N_CHANNELS = 4
@@ -149,14 +149,28 @@ def warp(s, prog, line, corners, b):
 
 @njit(cache=True)
 def target_offset(s, prog, line, corners, b):
-    """This lap's lateral target relative to the persona's line at s [m], and its slope d/ds."""
+    """This lap's lateral target relative to the persona's line at s [m], and its slope d/ds.
+
+    Three raised cosines per corner: the apex offset (half widths K_LAT_H1, K_LAT_H2), the
+    turn-in offset at the brake point and the exit offset at the exit point, each of the last two
+    reaching to the apex and to the corner's end, so the lap's line is continuous.
+    """
     c, slot, u = _corner(s, prog, line, corners)
     if c < 0:
         return 0.0, 0.0
-    g = corners.geo[c]
+    g, par = corners.geo[c], corners.par
     w, dw = _bump(u, g[K_APEX], g[K_LAT_H1], g[K_LAT_H2])
-    a = corners.par[b, slot, c, F_APEX]
-    return a * w, a * dw
+    a = par[b, slot, c, F_APEX]
+    off, slope = a * w, a * dw
+    a = par[b, slot, c, F_ENTRY]
+    if a != 0.0:
+        w, dw = _bump(u, g[K_BRAKE], g[K_BRAKE], g[K_APEX] - g[K_BRAKE])
+        off, slope = off + a * w, slope + a * dw
+    a = par[b, slot, c, F_EXIT_N]
+    if a != 0.0:
+        w, dw = _bump(u, g[K_EXIT], g[K_EXIT] - g[K_APEX], g[K_LEN] - g[K_EXIT])
+        off, slope = off + a * w, slope + a * dw
+    return off, slope
 
 
 @njit(cache=True)

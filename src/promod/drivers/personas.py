@@ -88,6 +88,16 @@ class Persona(BaseModel):
     throttle_point_std: float = Field(3.0, ge=0, le=20, description="throttle-point shift std [m]")
     apex_std: float = Field(0.25, ge=0, le=1.5, description="lateral apex offset std [m]")
     apex_bias: float = Field(0.1, ge=-0.5, le=1.0, description="mean apex offset towards the outside of the corner [m]")
+    entry_std: float = Field(
+        0.0,
+        ge=0,
+        le=1.5,
+        description="lateral turn-in offset std [m]: the line at the brake point, blended to the "
+        "apex and back to the straight; 0: the same turn-in every lap",
+    )
+    exit_std: float = Field(
+        0.0, ge=0, le=1.5, description="lateral exit offset std [m], as entry_std at the exit point"
+    )
     corner_speed_std: float = Field(0.004, ge=0, le=0.03, description="corner speed factor std [-]")
     lap_pace_std: float = Field(0.002, ge=0, le=0.02, description="whole-lap speed factor std [-]")
     # -- mistakes (per corner and lap)
@@ -197,14 +207,18 @@ def get_persona(persona: str | Persona) -> Persona:
 
 
 def load_persona(path: str | Path, *, base: str | None = None) -> Persona:
-    """A persona from a TOML file of `Persona` fields, over a shipped persona `base` if given.
+    """A persona from a TOML file of `Persona` fields, over a shipped persona `base` if given
+    (or named by the file's own `base` key, e.g. ``base = "smooth"`` and the fields it changes).
 
     Raises `ConfigError` naming the file and the field for a syntax error or an invalid value.
     """
     path = Path(path)
     data = read_toml(path, what="persona file")
     name = data.get("name", path.stem)
+    base = base if base is not None else data.pop("base", None)
     if base is not None:
+        if base not in PERSONAS:
+            raise ConfigError(f"{path}: base: unknown persona {base!r}; known: {', '.join(PERSONAS)}")
         data = get_persona(base).model_dump() | data
     data["name"] = name
     return validate_model(Persona, data, str(path))

@@ -442,7 +442,8 @@ class ReferenceDriver:
         nc = len(corners)
         geo = np.zeros((max(nc, 1), K.N_GEO))
         dom = np.full(m, -1, dtype=np.int64)
-        amp = np.zeros((max(nc, 1), 2))  # largest apex offset to the left (n > 0), to the right
+        # largest offset to the left (n > 0) and to the right of the apex, turn-in and exit bumps
+        amp = np.zeros((max(nc, 1), 6))
         s = line.s
         for c, cn in enumerate(corners):
             start = cn.start % length
@@ -457,16 +458,24 @@ class ReferenceDriver:
             g[K.K_LAT_H2] = min(max(0.6 * (g[K.K_EXIT] - a) + 10.0, 15.0), 80.0, hi_room)
             g[K.K_V_H1] = min(max(g[K.K_APEX] - g[K.K_BRAKE], 10.0), lo_room)
             g[K.K_V_H2] = min(max(0.5 * (g[K.K_EXIT] - a), 10.0), hi_room)  # the corner, not its straight
-            # room for the apex offset: edge clearance over the bump, divided by the bump height
+            # room for each offset: edge clearance over the bump, divided by the bump height; the
+            # turn-in and exit bumps overlap the apex one, so each gets half of its room
             sel = u < span
-            d = u[sel] - a
-            h = np.where(d < 0.0, g[K.K_LAT_H1], g[K.K_LAT_H2])
-            w = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / h)), 0.0)
-            big = w > 0.05
-            left = line.w_left[sel][big] - EDGE_CLEARANCE  # line → left edge
-            right = line.w_right[sel][big] - EDGE_CLEARANCE
-            amp[c, 0] = max(float(np.min(left / w[big])), 0.0) if big.any() else 0.0
-            amp[c, 1] = max(float(np.min(right / w[big])), 0.0) if big.any() else 0.0
+            for j, (centre, h1, h2, share) in enumerate(
+                (
+                    (a, g[K.K_LAT_H1], g[K.K_LAT_H2], 1.0),
+                    (g[K.K_BRAKE], g[K.K_BRAKE], a - g[K.K_BRAKE], 0.5),
+                    (g[K.K_EXIT], g[K.K_EXIT] - a, span - g[K.K_EXIT], 0.5),
+                )
+            ):
+                d = u[sel] - centre
+                h = np.where(d < 0.0, h1, h2)
+                w = np.where(np.abs(d) < h, 0.5 * (1.0 + np.cos(np.pi * d / np.maximum(h, 1e-9))), 0.0)
+                big = w > 0.05
+                left = line.w_left[sel][big] - EDGE_CLEARANCE  # line → left edge
+                right = line.w_right[sel][big] - EDGE_CLEARANCE
+                amp[c, 2 * j] = share * max(float(np.min(left / w[big])), 0.0) if big.any() else 0.0
+                amp[c, 2 * j + 1] = share * max(float(np.min(right / w[big])), 0.0) if big.any() else 0.0
         return geo, dom, amp
 
     # ------------------------------------------------------------------ per-lap draws
@@ -483,6 +492,7 @@ class ReferenceDriver:
         if nc == 0:
             return
         z = gen.standard_normal((nc, 4))
+        z_line = gen.standard_normal((nc, 2)) if p.entry_std > 0.0 or p.exit_std > 0.0 else np.zeros((nc, 2))
         lap_pace = p.lap_pace_std * min(gen.standard_normal(), LAP_PACE_CAP)  # a good day, within reason
         mistake = gen.random(nc) < p.mistake_rate
         kind = gen.integers(0, 3, nc)
@@ -513,7 +523,10 @@ class ReferenceDriver:
             d_t = min(max(d_t, -0.6 * (g[K.K_LEN] - g[K.K_EXIT])), 0.4 * exit_zone)
             n_apex = -self.corners[c].direction * outward  # outward is −n in a left turn
             n_apex = min(max(n_apex, -self._amp[c, 1]), self._amp[c, 0])
+            n_entry = min(max(p.entry_std * z_line[c, 0], -self._amp[c, 3]), self._amp[c, 2])
+            n_exit = min(max(p.exit_std * z_line[c, 1], -self._amp[c, 5]), self._amp[c, 4])
             par[c, K.F_APEX], par[c, K.F_BRAKE], par[c, K.F_THROTTLE], par[c, K.F_VSCALE] = n_apex, d_b, d_t, vs
+            par[c, K.F_ENTRY], par[c, K.F_EXIT_N] = n_entry, n_exit
 
     def _refill_noise(self) -> None:
         for b, gen in enumerate(self._gens):

@@ -19,7 +19,7 @@ import numpy as np
 
 from promod import __version__
 from promod.data import lap_records_from_sim, write_dataset
-from promod.drivers.personas import persona_names
+from promod.drivers.personas import get_persona, persona_names
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError
 from promod.sim import Driver, simulate_laps
@@ -52,7 +52,8 @@ def generate_demonstrations(
 
     Parameters
     ----------
-    drivers : persona names (`promod.drivers.personas.persona_names()`).
+    drivers : persona names (`promod.drivers.personas.persona_names()`) or `.toml` files of
+        persona fields (`load_persona`; the laps carry the file's persona name).
     tracks : built-in circuit names or TUMFTM CSV paths.
     laps : laps per (driver, track), ≥ 1.
     disturbance : std [rad] of a steering-wheel disturbance the drivers correct while recording
@@ -72,9 +73,14 @@ def generate_demonstrations(
     dict
         {"path", "drivers", "tracks", "laps", "completed", "time_s"}.
     """
-    unknown = [d for d in drivers if d not in persona_names()]
+    unknown = [d for d in drivers if d not in persona_names() and not str(d).endswith(".toml")]
     if unknown:
-        raise ConfigError(f"--drivers: unknown persona {unknown[0]!r}; known: {', '.join(persona_names())}")
+        raise ConfigError(
+            f"--drivers: unknown persona {unknown[0]!r}; known: {', '.join(persona_names())} (or a .toml file)"
+        )
+    personas = [get_persona(d) for d in drivers]
+    if len({p.name for p in personas}) < len(personas):
+        raise ConfigError(f"--drivers: two personas share a name: {', '.join(p.name for p in personas)}")
     if laps < 1:
         raise ConfigError(f"--laps must be ≥ 1, got {laps}")
     t0 = time.perf_counter()
@@ -84,10 +90,11 @@ def generate_demonstrations(
     seeds = np.random.SeedSequence(seed).spawn(len(drivers) * len(circuits))
     cars = math.ceil(laps / stint_laps)
     records, pairs = [], len(drivers) * len(circuits)
-    for i, (driver, circuit) in enumerate((d, c) for d in drivers for c in circuits):
+    for i, (persona, circuit) in enumerate((p, c) for p in personas for c in circuits):
+        driver = persona.name
         if progress is not None:
             progress(f"{driver} on {circuit.name}", i / pairs)
-        ref = ReferenceDriver(driver, model, circuit)
+        ref = ReferenceDriver(persona, model, circuit)
         ref.record_aims = True
         ref.disturbance = disturbance
         ref.pedal_disturbance = pedal_disturbance
@@ -108,7 +115,9 @@ def generate_demonstrations(
         "seed": seed,
         "pair_seeds": "numpy SeedSequence(seed).spawn(pairs), pairs in drivers x tracks order",
         "vehicle": {"preset": preset, "setup": {}},
-        "drivers": list(drivers),
+        "drivers": [p.name for p in personas],
+        # the fields of personas read from files (a shipped one is known by its name)
+        "persona_files": {p.name: p.model_dump() for p, d in zip(personas, drivers, strict=True) if d != p.name},
         "tracks": [c.name for c in circuits],
         # where each track's circuit comes from: a built-in name or the CSV's absolute path
         "track_specs": {
@@ -123,7 +132,7 @@ def generate_demonstrations(
     path = write_dataset(out, records, manifest, overwrite=overwrite)
     return {
         "path": str(path),
-        "drivers": list(drivers),
+        "drivers": [p.name for p in personas],
         "tracks": [c.name for c in circuits],
         "laps": len(records),
         "completed": sum(bool(r.completed) for r in records),
