@@ -375,8 +375,9 @@ def build_promp(
     w = mean_line.fit_weights(dy)
     fraction, surface = float("nan"), None
     if envelope is not None and np.isfinite(lap_time_s):
-        fraction = pace_fraction(line, envelope, lap_time_s)
-        surface = lap_surface(line, envelope)
+        lines = sampled_lines(mean_line, w)
+        fraction = pace_fraction(lines, envelope, lap_time_s)
+        surface = lap_surface(lines, envelope)
     v_surface = None
     if envelope is not None and speeds is not None and len(speeds) == len(lines_xy):
         v_drv = np.mean(
@@ -432,13 +433,51 @@ def speed_surface(mean_line: MeanLine, mu_dy: FloatArray, v_driver: FloatArray, 
     return coef
 
 
-def pace_fraction(line: Circuit, envelope: Envelope, lap_time_s: float, *, iterations: int = 30) -> float:
-    """The envelope share f at which the QSS lap on `line` takes `lap_time_s` (bisection; the
+#: Lines `sampled_lines` draws on a known track (and its seed): the pace is fitted on the mean
+#: QSS lap over lines drawn the way Algorithm 1 draws them on a new track.
+PACE_SAMPLES = 8
+PACE_SEED = 0
+
+#: Lines as the pace fits read them: a closed line as a Circuit, or (curvature, arc length per
+#: step), each (B, K), of B lines (`speed.offset_geometry`).
+PaceLines = Circuit | tuple[FloatArray, FloatArray]
+
+
+def sampled_lines(
+    mean_line: MeanLine, w_dy: FloatArray, *, samples: int = PACE_SAMPLES
+) -> tuple[FloatArray, FloatArray]:
+    """`samples` lines about a known track's band, dy ~ N(0, Σ_w^dy) of the driver's laps there
+    (Σ as `TrackExperience.cov_dy`, a fixed seed), as (curvature, step) for the pace fits.
+
+    Algorithm 1 drives the mean of such lines' QSS laps on a new track (μ_w^dy' = 0, Σ from the
+    matched corners), and a line off the band is slower; so the driver's lap time on a known track
+    is compared with the same mean, not with the band's own lap, or the warm-up's ceiling would
+    count the cost of the driver's line-to-line variation twice.
+    """
+    from promod.generalize.speed import offset_geometry
+
+    probe = TrackExperience("", mean_line.basis, w_dy, mean_line.mu_kappa, np.zeros(mean_line.basis.n_basis))
+    rng = np.random.default_rng(PACE_SEED)
+    w = rng.multivariate_normal(np.zeros(mean_line.basis.n_basis), probe.cov_dy, size=samples, method="cholesky")
+    return offset_geometry(mean_line, w @ mean_line.design.T)
+
+
+def _mean_lap(lines: PaceLines, envelope: Envelope) -> float:
+    """The QSS lap [s] on `lines` (one Circuit, or the mean over (curvature, step) lines)."""
+    if isinstance(lines, Circuit):
+        return speed_profile(np.asarray(lines.curvature), lines.ds, envelope, closed=True).lap_time
+    from promod.generalize.speed import estimate_speed
+
+    return float(np.mean(estimate_speed(*lines, envelope)[1]))
+
+
+def pace_fraction(lines: PaceLines, envelope: Envelope, lap_time_s: float, *, iterations: int = 30) -> float:
+    """The envelope share f at which the QSS lap on `lines` takes `lap_time_s` (bisection; the
     QSS lap time falls as f grows). Clipped to FRACTION_RANGE."""
     lo, hi = FRACTION_RANGE
 
     def lap(f: float) -> float:
-        return speed_profile(np.asarray(line.curvature), line.ds, reduced_envelope(envelope, f), closed=True).lap_time
+        return _mean_lap(lines, reduced_envelope(envelope, f))
 
     if lap(hi) >= lap_time_s:
         return hi
@@ -464,16 +503,13 @@ def _surface_terms(f_lat: FloatArray | float, f_long: FloatArray | float) -> Flo
     return np.stack(np.broadcast_arrays(np.ones_like(u), u, w, u * u, u * w, w * w), axis=-1)
 
 
-def lap_surface(line: Circuit, envelope: Envelope) -> FloatArray:
-    """ln of the QSS lap [s] on `line` as a quadratic in (ln f_lat, ln f_long), the lateral and
-    the longitudinal share: 6 coefficients, least squares on a 5 × 5 grid over SURFACE_RANGE
-    (within about 1e-4 of the exact lap there)."""
+def lap_surface(lines: PaceLines, envelope: Envelope) -> FloatArray:
+    """ln of the QSS lap [s] on `lines` (`_mean_lap`) as a quadratic in (ln f_lat, ln f_long),
+    the lateral and the longitudinal share: 6 coefficients, least squares on a 5 × 5 grid over
+    SURFACE_RANGE (within about 1e-4 of the exact lap there)."""
     g = np.linspace(*SURFACE_RANGE, 5)
     a, b = np.meshgrid(g, g, indexing="ij")
-    laps = [
-        speed_profile(np.asarray(line.curvature), line.ds, _shape_envelope(envelope, fl, fx), closed=True).lap_time
-        for fl, fx in zip(a.ravel(), b.ravel(), strict=True)
-    ]
+    laps = [_mean_lap(lines, _shape_envelope(envelope, fl, fx)) for fl, fx in zip(a.ravel(), b.ravel(), strict=True)]
     coef, *_ = np.linalg.lstsq(_surface_terms(a.ravel(), b.ravel()), np.log(laps), rcond=None)
     return coef
 
