@@ -69,3 +69,24 @@ def test_it_starts_the_blend_on_its_line_and_refuses_what_it_cannot_do(car, mean
         TargetTeacher(car, circuit, two)
     with pytest.raises(ConfigError, match="--teacher 'nobody' is unknown"):
         generate_dagger(None, model="x", demos="y", tracks=[TRACK], laps=1, teacher="nobody")
+
+
+@pytest.mark.slow  # records demonstrations, trains a tiny bundle, records DAgger laps: ~1 min
+def test_dagger_with_the_baseline_teacher_labels_without_asking_the_driver(tmp_path):
+    from promod.data import Dataset
+    from promod.model.policy import PolicyConfig
+    from promod.workflows.record_demos import generate_demonstrations
+    from promod.workflows.training import train_driver
+
+    demos, model, dagger = tmp_path / "ds", tmp_path / "m0", tmp_path / "dagger"
+    generate_demonstrations(demos, drivers=["smooth"], tracks=["halvorsund"], laps=3, seed=4)
+    tiny = PolicyConfig(hidden=8, seq_len=60, burn_in=10, windows_per_epoch=16, batch_size=8, val_fraction=0.34)
+    train_driver(demos, "smooth", model, config=tiny.model_copy(update={"max_epochs": 1}))
+    out = generate_dagger(
+        dagger, model=model, demos=demos, tracks=["halvorsund"], laps=2, expert_share=0.6, seed=2, teacher="baseline"
+    )
+    assert out["laps"] >= 1
+    ds = Dataset.open(dagger)
+    assert ds.manifest["dagger"]["teacher"] == "baseline"
+    for lap in ds.laps(driver="smooth", track="halvorsund"):
+        assert np.isfinite(np.asarray(lap.aim_x)).all() and np.isfinite(np.asarray(lap.steer)).all()

@@ -1,11 +1,9 @@
 """A recovery teacher that is not the driver: the baseline controller on a target's mean line.
 
-A team with only its driver's logs has no expert to ask what the driver would have done in the
-states a learner reaches (DAgger). `TargetTeacher` stands in for one: the baseline line-tracking
-controller (`drivers.baseline`) following the mean line of the track's target trajectory (fitted
-on the driven paths) at the target's mean speed. Its commands, recorded like a reference
-driver's (`record_aims`, `aims`, `commands`), label those states: the learner learns recovery
-from a controller and the driving style from the driver's own laps.
+A team with only its driver's logs has no expert to ask about the states a learner reaches
+(DAgger). `TargetTeacher` stands in: the baseline controller on the target's mean line at its
+speeds, recorded like a reference driver, so that recovery comes from a controller and the style
+from the driver's laps (measured: it does not serve yet, bundles/README.md).
 """
 
 from __future__ import annotations
