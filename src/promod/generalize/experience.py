@@ -67,13 +67,14 @@ FRACTION_RANGE = (0.5, 1.5)
 #: Lateral and longitudinal shares over which each known track's lap-time surface is tabulated
 #: (`lap_surface`, a 5 × 5 grid) and within which the pace shape is fitted.
 SURFACE_RANGE = (0.82, 0.999)
-#: What `fit_pace_shape` fits the driver's split on by default: "lap_time", the QSS lap on the
-#: band against the driver's lap time (a lap-time equivalent), or "speed", the known tracks' aimed
-#: speed traces on the driver's own lines (its envelope usage; falls back to "lap_time" where a
-#: file carries no speed surfaces). "speed" gives the shipped driver 0.938 lateral, 0.976
-#: longitudinal at the 0.946 ceiling (lap time: 0.971, 0.910), and on the 23 TUMFTM circuits it
-#: did worse: 99.2 % of laps completed (Monza 93.8, Shanghai 87.5; lap time 100 %), median ratio
-#: 1.0061 (1.0044), 9 of 23 within 0.5 % (15), 20 within 1 % (22); so it is not the default.
+#: What `fit_pace_shape` fits the driver's split on by default: "lap_time", the QSS lap on lines
+#: sampled about the band against the driver's lap time (a lap-time equivalent), or "speed", the
+#: known tracks' aimed speed traces on the driver's own lines (its envelope usage; falls back to
+#: "lap_time" where a file carries no speed surfaces). "speed" gave the shipped driver 0.938
+#: lateral, 0.976 longitudinal at the 0.946 ceiling (lap time on the band alone: 0.971, 0.910),
+#: and on the 23 TUMFTM circuits it did worse: 99.2 % of laps completed (Monza 93.8, Shanghai
+#: 87.5; lap time 100 %), median ratio 1.0061 (1.0044), 9 of 23 within 0.5 % (15), 20 within
+#: 1 % (22); so it is not the default.
 PACE_METHOD = "lap_time"
 
 
