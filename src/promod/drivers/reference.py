@@ -245,6 +245,22 @@ def _shift_apexes(
     return out
 
 
+#: A driver's per-step record while recording: (run time [s], aims (B, 3), commands (B, 3)).
+StepLog = list[tuple[float, FloatArray, FloatArray]]
+
+
+def logged_at(log: StepLog, car: int, t: FloatArray, k: int) -> FloatArray:
+    """Entry k (1: aims, 2: commands) of car `car` at run times t [s] from a driver's step log,
+    shape (len(t), 3); every t must be one of the run's control steps."""
+    if not log:
+        raise ConfigError("nothing recorded: set record_aims = True before the run")
+    times = np.array([entry[0] for entry in log])
+    idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
+    if np.any(np.abs(times[idx] - t) > 1e-6):
+        raise ConfigError("a time that is not one of the run's control steps")
+    return np.stack([log[i][k][car] for i in idx])
+
+
 def persona_line(circuit: Circuit, persona: Persona, envelope: Envelope) -> FloatArray:
     """The persona's line on `circuit` as offsets n at its knots [m]."""
     n = np.asarray(min_curvature_line(circuit, margin=persona.line_margin).n, dtype=float)
@@ -561,7 +577,7 @@ class ReferenceDriver:
         self._corners = K.Corners(self._dom, self._geo, self._par)
         self._act = Specialised(K.act_batch)
         self._aim = np.full((batch, 3), np.nan)
-        self._aim_log: list[tuple[float, FloatArray, FloatArray]] = []
+        self._aim_log: StepLog = []
         self._kick = np.zeros(batch)
         self._pedal_kick = np.zeros(batch)
         self._applied = np.zeros((batch, 3))
@@ -593,20 +609,11 @@ class ReferenceDriver:
         """Where car `car` aimed at run times t [s] (its act calls), shape (len(t), 3): x, y [m]
         and speed [m/s] of this lap's target at the car's place; needs `record_aims` set before
         the run."""
-        return self._logged(car, t, 1)
+        return logged_at(self._aim_log, car, t, 1)
 
     def commands(self, car: int, t: FloatArray) -> FloatArray:
         """The driver's own commands (B, 3 inputs without the disturbance) at run times t."""
-        return self._logged(car, t, 2)
-
-    def _logged(self, car: int, t: FloatArray, k: int) -> FloatArray:
-        if not self._aim_log:
-            raise ConfigError("nothing recorded: set record_aims = True before the run")
-        times = np.array([entry[0] for entry in self._aim_log])
-        idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
-        if np.any(np.abs(times[idx] - t) > 1e-6):
-            raise ConfigError("a time that is not one of the run's control steps")
-        return np.stack([self._aim_log[i][k][car] for i in idx])
+        return logged_at(self._aim_log, car, t, 2)
 
     def _set_dt(self, dt: float) -> None:
         self._dt = dt

@@ -14,6 +14,7 @@ from scipy.interpolate import CubicSpline
 from promod._types import FloatArray
 from promod.drivers import _kernels as K
 from promod.drivers.baseline import BaselineDriver
+from promod.drivers.reference import StepLog, logged_at
 from promod.errors import ConfigError
 from promod.lapsim.qss import SpeedProfile
 from promod.model.target_lines import TargetLines
@@ -77,7 +78,7 @@ class TargetTeacher(BaselineDriver):
         ay = v**2 * np.asarray(self.line.curvature, dtype=float)
         self.speed_profile = SpeedProfile(s=s, v=v, t=t, lap_time=float(dt.sum()), ax=ax, ay=ay, closed=True)
         self._profile = K.Profile(np.ascontiguousarray(v), np.ascontiguousarray(ax))
-        self._log: list[tuple[float, FloatArray, FloatArray]] = []
+        self._log: StepLog = []
 
     def reset(self, batch: int, *, rng: np.random.Generator) -> None:
         super().reset(batch, rng=rng)
@@ -94,20 +95,11 @@ class TargetTeacher(BaselineDriver):
 
     def aims(self, car: int, t: FloatArray) -> FloatArray:
         """Where car `car` aimed at run times t [s], shape (len(t), 3): x, y [m], speed [m/s]."""
-        return self._logged(car, t, 1)
+        return logged_at(self._log, car, t, 1)
 
     def commands(self, car: int, t: FloatArray) -> FloatArray:
         """The teacher's commands (len(t), 3) to car `car` at run times t [s]."""
-        return self._logged(car, t, 2)
-
-    def _logged(self, car: int, t: FloatArray, k: int) -> FloatArray:
-        if not self._log:
-            raise ConfigError("nothing recorded: set record_aims = True before the run")
-        times = np.array([entry[0] for entry in self._log])
-        idx = np.clip(np.searchsorted(times, np.asarray(t) - 1e-9), 0, times.size - 1)
-        if np.any(np.abs(times[idx] - t) > 1e-6):
-            raise ConfigError("a time that is not one of the run's control steps")
-        return np.stack([self._log[i][k][car] for i in idx])
+        return logged_at(self._log, car, t, 2)
 
 
 #: Points per metre of the mean line's spline read back on the circuit: the grid's 2 m points
