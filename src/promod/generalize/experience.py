@@ -24,7 +24,7 @@ from promod.data import Dataset
 from promod.data.records import LapData
 from promod.errors import DataError, ModelError
 from promod.generalize.driving_line import DEFAULT_SPACING, RIDGE, MeanLine, build_driving_line
-from promod.generalize.speed import reduced_envelope
+from promod.generalize.speed import estimate_speed, offset_geometry, reduced_envelope
 from promod.lapsim.envelope import Envelope
 from promod.lapsim.qss import speed_profile
 from promod.model.demonstrations import aim_line
@@ -76,6 +76,17 @@ SURFACE_RANGE = (0.82, 0.999)
 #: 87.5; lap time 100 %), median ratio 1.0061 (1.0044), 9 of 23 within 0.5 % (15), 20 within
 #: 1 % (22); so it is not the default.
 PACE_METHOD = "lap_time"
+
+
+def dy_covariance(w_dy: FloatArray) -> FloatArray:
+    """Σ_w^dy of laps' dy weights (N, n_basis) as `ProMP.fit` forms it: 1/N sample covariance
+    shrunk towards its diagonal, plus a floor, so it is positive definite with few laps."""
+    w = np.atleast_2d(np.asarray(w_dy, dtype=float))
+    dev = w - w.mean(axis=0)
+    sample = dev.T @ dev / max(w.shape[0], 1)
+    cov = (1.0 - SHRINKAGE) * sample
+    cov[np.diag_indices_from(cov)] += SHRINKAGE * np.diag(sample) + FLOOR
+    return 0.5 * (cov + cov.T)
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,13 +158,8 @@ class TrackExperience:
 
     @cached_property
     def cov_dy(self) -> FloatArray:
-        """Σ_w^dy as `ProMP.fit` forms it: 1/N sample covariance shrunk towards its diagonal,
-        plus a floor, so it is positive definite with few laps."""
-        dev = self.w_dy - self.mu_dy
-        sample = dev.T @ dev / max(self.laps, 1)
-        cov = (1.0 - SHRINKAGE) * sample
-        cov[np.diag_indices_from(cov)] += SHRINKAGE * np.diag(sample) + FLOOR
-        return 0.5 * (cov + cov.T)
+        """Σ_w^dy of the laps (`dy_covariance`)."""
+        return dy_covariance(self.w_dy)
 
     @cached_property
     def kappa_centres(self) -> FloatArray:
@@ -421,8 +427,6 @@ def speed_surface(mean_line: MeanLine, mu_dy: FloatArray, v_driver: FloatArray, 
     (the band offset by μ_w^dy) and the driver's speeds `v_driver` at the band's grid, as a
     quadratic in (ln f_lat, ln f_long): 6 coefficients, least squares on a 5 × 5 grid over
     SURFACE_RANGE. Its minimum is the share of each limit the driver used there."""
-    from promod.generalize.speed import estimate_speed, offset_geometry
-
     kappa, step = offset_geometry(mean_line, (mean_line.design @ np.asarray(mu_dy, float))[None])
     g = np.linspace(*SURFACE_RANGE, 5)
     a, b = np.meshgrid(g, g, indexing="ij")
@@ -448,18 +452,15 @@ def sampled_lines(
     mean_line: MeanLine, w_dy: FloatArray, *, samples: int = PACE_SAMPLES
 ) -> tuple[FloatArray, FloatArray]:
     """`samples` lines about a known track's band, dy ~ N(0, Σ_w^dy) of the driver's laps there
-    (Σ as `TrackExperience.cov_dy`, a fixed seed), as (curvature, step) for the pace fits.
+    (`dy_covariance`, a fixed seed), as (curvature, step) for the pace fits.
 
     Algorithm 1 drives the mean of such lines' QSS laps on a new track (μ_w^dy' = 0, Σ from the
     matched corners), and a line off the band is slower; so the driver's lap time on a known track
     is compared with the same mean, not with the band's own lap, or the warm-up's ceiling would
     count the cost of the driver's line-to-line variation twice.
     """
-    from promod.generalize.speed import offset_geometry
-
-    probe = TrackExperience("", mean_line.basis, w_dy, mean_line.mu_kappa, np.zeros(mean_line.basis.n_basis))
     rng = np.random.default_rng(PACE_SEED)
-    w = rng.multivariate_normal(np.zeros(mean_line.basis.n_basis), probe.cov_dy, size=samples, method="cholesky")
+    w = rng.multivariate_normal(np.zeros(mean_line.basis.n_basis), dy_covariance(w_dy), size=samples, method="cholesky")
     return offset_geometry(mean_line, w @ mean_line.design.T)
 
 
@@ -467,8 +468,6 @@ def _mean_lap(lines: PaceLines, envelope: Envelope) -> float:
     """The QSS lap [s] on `lines` (one Circuit, or the mean over (curvature, step) lines)."""
     if isinstance(lines, Circuit):
         return speed_profile(np.asarray(lines.curvature), lines.ds, envelope, closed=True).lap_time
-    from promod.generalize.speed import estimate_speed
-
     return float(np.mean(estimate_speed(*lines, envelope)[1]))
 
 

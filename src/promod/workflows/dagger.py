@@ -77,7 +77,7 @@ def generate_dagger(
         raise DataError(f"{dataset.path}: no laps of driver {driver!r}; drivers: {', '.join(dataset.drivers)}")
     specs = dataset_track_specs(dataset, tracks, track_files)
 
-    car = SingleTrack(load_preset(preset))
+    car = SingleTrack(load_preset(preset)) if teacher == "baseline" else None
 
     def learner_at_wheel(ref: ReferenceDriver, circuit: Circuit) -> BlendedDriver:
         _, target = demonstrated_target(dataset, driver, circuit)

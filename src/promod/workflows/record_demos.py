@@ -19,7 +19,7 @@ import numpy as np
 
 from promod import __version__
 from promod.data import lap_records_from_sim, write_dataset
-from promod.drivers.personas import get_persona, persona_names
+from promod.drivers.personas import get_persona
 from promod.drivers.reference import ReferenceDriver
 from promod.errors import ConfigError
 from promod.sim import Driver, simulate_laps
@@ -73,12 +73,10 @@ def generate_demonstrations(
     dict
         {"path", "drivers", "tracks", "laps", "completed", "time_s"}.
     """
-    unknown = [d for d in drivers if d not in persona_names() and not str(d).endswith(".toml")]
-    if unknown:
-        raise ConfigError(
-            f"--drivers: unknown persona {unknown[0]!r}; known: {', '.join(persona_names())} (or a .toml file)"
-        )
-    personas = [get_persona(d) for d in drivers]
+    try:
+        personas = [get_persona(d) for d in drivers]
+    except ConfigError as exc:
+        raise ConfigError(f"--drivers: {exc}") from None
     if len({p.name for p in personas}) < len(personas):
         raise ConfigError(f"--drivers: two personas share a name: {', '.join(p.name for p in personas)}")
     if laps < 1:
