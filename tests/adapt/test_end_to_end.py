@@ -77,3 +77,22 @@ def test_a_too_fast_target_fails_first_and_completes_within_the_limit(fast_targe
     )
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["halvorsund"]["laps"] == 2
+
+
+def test_adapting_a_new_circuit_starts_where_its_warm_up_left(tmp_path):
+    """Without a target, adapt generalizes and warms up first (Algorithm 1's preparation), so the
+    first iteration drives the share the warm-up kept, never the whole envelope."""
+    if not shipped_models():
+        pytest.skip("no shipped model")
+    from promod.generalize import load_experience
+    from promod.model.library import resolve_model
+
+    out = tmp_path / "adapted"
+    res = CliRunner().invoke(app, ["adapt", "ostravel", "--iterations", "1", "--out", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    start = json.loads((out / "manifest.json").read_text())["start"]
+    ceiling = load_experience(resolve_model(None)).envelope_ceiling()
+    assert start["kind"] == "generalize" and len(start["warmup"]) >= 2
+    assert start["warmup"][0]["envelope_fraction"] < start["envelope_fraction"] <= ceiling + 1e-9
+    kept = [lap for lap in start["warmup"] if lap["completed"]]
+    assert any(abs(lap["envelope_fraction"] - start["envelope_fraction"]) < 1e-9 for lap in kept)

@@ -35,14 +35,20 @@ def generalized_target(
     *,
     rng: np.random.Generator,
     samples: int = 32,
-) -> TargetTrajectory:
-    """Track generalization's target on a circuit without demonstrations (Algorithm 1)."""
+) -> tuple[TargetTrajectory, dict[str, Any]]:
+    """Track generalization's target on a circuit without demonstrations (Algorithm 1), after
+    its preparation and warm-up (`generalize.warmup.prepare`): adaptation starts where the
+    warm-up left the driver, at the share of the envelope it kept, not at the full envelope.
+    Also {"envelope_fraction", "warmup": [{envelope_fraction, completed, lap_time_s}]}."""
     try:
-        from promod.generalize import generalize_track, load_experience
+        from promod.generalize import load_experience
+        from promod.generalize.warmup import prepare
     except ImportError as exc:  # pragma: no cover - generalize is part of the package
         raise ModelError(f"track generalization is not available ({exc}); pass --target or --demos") from None
-    experience = load_experience(model)
-    return generalize_track(circuit, experience, params, samples=samples, rng=rng, envelope_fraction=1.0).target
+    lines_rng, warmup_rng = rng.spawn(2)
+    experience, members = load_experience(model), load_model(model)
+    _, warm, kept = prepare(circuit, experience, members, params, rng=lines_rng, warmup_rng=warmup_rng, samples=samples)
+    return kept.target, {"envelope_fraction": kept.envelope_fraction, "warmup": [lap.as_dict() for lap in warm.laps]}
 
 
 def start_target(
@@ -59,7 +65,8 @@ def start_target(
 
     A saved target (`target`); the target fitted on the model's driver's demonstrations on a
     known circuit (`demos`, e.g. with the original car while a changed car drives); or, with
-    neither, track generalization (Algorithm 1) with the model's corner experience.
+    neither, track generalization (Algorithm 1) with the model's corner experience and its
+    warm-up (`generalized_target`).
     """
     if target is not None and demos is not None:
         raise ConfigError("pass either --target or --demos, not both")
@@ -68,7 +75,8 @@ def start_target(
     if demos is not None:
         _, t = demonstrated_target(Dataset.open(demos), driver, circuit)
         return t, {"kind": "demos", "path": str(demos), "driver": driver}
-    return generalized_target(circuit, model, params, rng=rng), {"kind": "generalize", "model": str(model)}
+    t, warm = generalized_target(circuit, model, params, rng=rng)
+    return t, {"kind": "generalize", "model": str(model), **warm}
 
 
 def run_adaptation(

@@ -23,9 +23,9 @@ from promod.errors import DataError
 from promod.evaluate.plots import action_traces, corner_centres
 from promod.evaluate.promod_eval import action_trace, compare_laps, line_offsets
 from promod.evaluate.report import Report
-from promod.generalize import Experience, Generalization, generalize_track, load_experience
+from promod.generalize import Experience, Generalization, load_experience
 from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, warm_up
+from promod.generalize.warmup import WarmUpResult, WarmUpSchedule, prepare
 from promod.model.demonstrations import dataset_circuits
 from promod.model.ensemble import load_model
 from promod.sim import simulate_laps
@@ -283,7 +283,6 @@ def evaluate_generalized(
     samples: int = 32,
     schedule: WarmUpSchedule | None = None,
     experience: Experience | None = None,
-    mean_offset: bool = False,
 ) -> dict[str, Any]:
     """ProMoD `model` on each of `tracks` with targets from Algorithm 1 (the held-out protocol).
 
@@ -325,19 +324,18 @@ def evaluate_generalized(
             raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {track!r} as the yardstick")
         known = experience.without([track])  # held out: the track's own laps never feed its target
         r_gen, r_warm, r_laps = (np.random.default_rng(s) for s in seeds[i].spawn(3))
-        ceiling = known.envelope_ceiling()
-        gen = generalize_track(
+        sched = schedule or WarmUpSchedule(ceiling=known.envelope_ceiling())
+        gen, warm, gen_final = prepare(
             circuit,
             known,
+            members,
             params,
-            samples=samples,
             rng=r_gen,
-            envelope_fraction=ceiling,
+            warmup_rng=r_warm,
+            samples=samples,
+            schedule=sched,
             envelope=env,
-            mean_offset=mean_offset,
         )
-        sched = schedule or WarmUpSchedule(ceiling=ceiling)
-        warm, gen_final = warm_up(gen, circuit, members, params, schedule=sched, rng=r_warm, envelope=env)
         pm = ProModDriver(members, gen_final.target, circuit)
         t0 = time.perf_counter()
         res = simulate_laps(car, pm, circuit, batch=laps, laps=1, rng=r_laps)

@@ -15,7 +15,8 @@ import numpy as np
 
 from promod.drivers.promod_driver import ProModDriver
 from promod.errors import ConfigError
-from promod.generalize.generalization import Generalization
+from promod.generalize.experience import Experience
+from promod.generalize.generalization import Generalization, generalize_track
 from promod.generalize.speed import vehicle_envelope
 from promod.lapsim.envelope import Envelope
 from promod.model.bundle import Bundle
@@ -23,7 +24,7 @@ from promod.sim import simulate_laps
 from promod.track import Circuit
 from promod.vehicle import SingleTrack, VehicleModel, VehicleParams
 
-__all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "run_schedule", "warm_up"]
+__all__ = ["WarmUpLap", "WarmUpResult", "WarmUpSchedule", "prepare", "run_schedule", "warm_up"]
 
 
 @dataclass(frozen=True)
@@ -203,3 +204,30 @@ def warm_up(
 
     result = run_schedule(schedule, drive_lap)
     return result, at(result.fraction)
+
+
+def prepare(
+    circuit: Circuit,
+    experience: Experience,
+    members: list[Bundle],
+    params: VehicleParams,
+    *,
+    rng: np.random.Generator,
+    warmup_rng: np.random.Generator,
+    samples: int = 32,
+    schedule: WarmUpSchedule | None = None,
+    envelope: Envelope | None = None,
+    vehicle: VehicleModel | None = None,
+) -> tuple[Generalization, WarmUpResult, Generalization]:
+    """Preparation and warm-up on a new circuit: Algorithm 1 at the experience's ceiling (`rng`
+    draws the lines), then `warm_up` (`schedule`, default `WarmUpSchedule` up to that ceiling;
+    `warmup_rng`). Returns the generalization, the warm-up and the generalization at the share
+    kept, the target ProMoD then races on or adapts."""
+    env = envelope if envelope is not None else vehicle_envelope(params)
+    ceiling = experience.envelope_ceiling()
+    gen = generalize_track(
+        circuit, experience, params, samples=samples, rng=rng, envelope_fraction=ceiling, envelope=env
+    )
+    sched = schedule or WarmUpSchedule(ceiling=ceiling)
+    warm, kept = warm_up(gen, circuit, members, params, schedule=sched, rng=warmup_rng, envelope=env, vehicle=vehicle)
+    return gen, warm, kept

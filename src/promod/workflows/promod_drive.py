@@ -18,7 +18,7 @@ import numpy as np
 from promod.drivers.promod_driver import ProModDriver
 from promod.generalize import Generalization, generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpSchedule, warm_up
+from promod.generalize.warmup import WarmUpSchedule, prepare
 from promod.model.ensemble import load_model
 from promod.model.library import resolve_model
 from promod.sim import simulate_laps
@@ -101,23 +101,22 @@ def drive_promod(
         gen = Generalization.load(Path(target))
     else:
         experience = load_experience(resolve_model(model))
-        gen = generalize_track(
-            circuit,
-            experience,
-            params,
-            samples=samples,
-            rng=np.random.default_rng(seeds[0]),
-            envelope_fraction=experience.envelope_ceiling(),
-            envelope=env,
-        )
-        gen_s = gen.time_s
         sched = schedule or WarmUpSchedule(ceiling=experience.envelope_ceiling())
         if warmup_laps is not None:
             sched = replace(sched, max_laps=int(warmup_laps))
-        warm_rng = np.random.default_rng(seeds[1])
-        result, gen = warm_up(
-            gen, circuit, members, params, schedule=sched, rng=warm_rng, envelope=env, vehicle=vehicle
+        first, result, gen = prepare(
+            circuit,
+            experience,
+            members,
+            params,
+            rng=np.random.default_rng(seeds[0]),
+            warmup_rng=np.random.default_rng(seeds[1]),
+            samples=samples,
+            schedule=sched,
+            envelope=env,
+            vehicle=vehicle,
         )
+        gen_s = first.time_s
         warm = [lap.as_dict() for lap in result.laps]
     driver = ProModDriver(members, gen.target, circuit, state_fields=fields)
     res = simulate_laps(car, driver, circuit, batch=batch, laps=laps, rng=np.random.default_rng(seeds[2]))
