@@ -80,7 +80,15 @@ PACE_METHOD = "lap_time"
 
 def dy_covariance(w_dy: FloatArray) -> FloatArray:
     """Σ_w^dy of laps' dy weights (N, n_basis) as `ProMP.fit` forms it: 1/N sample covariance
-    shrunk towards its diagonal, plus a floor, so it is positive definite with few laps."""
+    shrunk towards its diagonal, plus a floor, so it is positive definite with few laps.
+
+    About the laps' own mean, not about the band. The second moment about the band (the lap
+    variance plus the driver's offset from the band: the predictive variance when a new track's
+    mean is the band, μ_w^dy' = 0) was tried with a reference driver of human-scale line
+    variation: the corridor held 65–80 % of the reference's points on Spa, Norisring, Budapest and
+    Sochi instead of 57–69 %, but the pace fitted on lines sampled that way failed (rms 2.3 %, the
+    lateral share at its bound 0.999): where band and driver's line are different optima, metres
+    apart (kestrevale), the samples swing across the track."""
     w = np.atleast_2d(np.asarray(w_dy, dtype=float))
     dev = w - w.mean(axis=0)
     sample = dev.T @ dev / max(w.shape[0], 1)
