@@ -657,7 +657,8 @@ def adapt(
     as_json: JsonOpt = False,
 ) -> None:
     """Feature adaptation (Algorithm 2): adapt the target lap by lap until ProMoD completes
-    laps, then faster (without --target/--demos the start is track generalization)."""
+    laps, then faster (without --target/--demos it starts from track generalization and its
+    warm-up, at the share the warm-up kept)."""
     from promod.adapt.run import run_adaptation
     from promod.model.library import resolve_model
     from promod.track import load_track
