@@ -34,9 +34,8 @@ from scipy.signal import butter, sosfiltfilt
 
 from promod.data import Dataset
 from promod.drivers.promod_driver import ProModDriver
-from promod.generalize import generalize_track, load_experience
-from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpSchedule, warm_up
+from promod.generalize import load_experience
+from promod.generalize.warmup import prepare
 from promod.model.demonstrations import dataset_circuits, fit_target
 from promod.model.ensemble import load_model
 from promod.model.library import resolve_model
@@ -110,12 +109,8 @@ def main() -> None:
         laps = dataset.laps(driver=members[0].extra.get("driver"), track=args.track, completed=True)
         target = fit_target(laps, circuit, driver="smooth", track=args.track)
     else:  # the held-out protocol's target (evaluate_generalized)
-        env = vehicle_envelope(params)
         known = load_experience(model).without([args.track])
-        ceiling = known.envelope_ceiling()
-        gen = generalize_track(circuit, known, params, samples=32, rng=r_gen, envelope_fraction=ceiling, envelope=env)
-        sched = WarmUpSchedule(ceiling=ceiling)
-        target = warm_up(gen, circuit, members, params, schedule=sched, rng=r_warm, envelope=env)[1].target
+        target = prepare(circuit, known, members, params, rng=r_gen, warmup_rng=r_warm)[2].target
     names = list(members[0].feature_names)
     shift = {j: args.shift_dv for j, n in enumerate(names) if args.shift_dv and n.startswith(SPEED_DEMAND)}
     hold = [names.index(n) for n in args.hold.split(",") if n]

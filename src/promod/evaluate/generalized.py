@@ -324,7 +324,6 @@ def evaluate_generalized(
             raise DataError(f"{dataset.path}: {driver!r} needs at least 2 completed laps on {track!r} as the yardstick")
         known = experience.without([track])  # held out: the track's own laps never feed its target
         r_gen, r_warm, r_laps = (np.random.default_rng(s) for s in seeds[i].spawn(3))
-        sched = schedule or WarmUpSchedule(ceiling=known.envelope_ceiling())
         gen, warm, gen_final = prepare(
             circuit,
             known,
@@ -333,7 +332,7 @@ def evaluate_generalized(
             rng=r_gen,
             warmup_rng=r_warm,
             samples=samples,
-            schedule=sched,
+            schedule=schedule,
             envelope=env,
         )
         pm = ProModDriver(members, gen_final.target, circuit)
