@@ -179,12 +179,14 @@ def warm_up(
     rng: np.random.Generator,
     envelope: Envelope | None = None,
     vehicle: VehicleModel | None = None,
+    progress: Callable[[WarmUpLap], None] | None = None,
 ) -> tuple[WarmUpResult, Generalization]:
     """The warm-up with ProMoD on `circuit`: one flying lap per share, on the generalized lines
     with that share's speeds. Returns the laps and the generalization at the share kept.
 
     `vehicle`: the car driven (e.g. an `FmuVehicle`; ProMoD reads its state fields); default the
-    single-track model of `params`, whose envelope gives the speeds either way."""
+    single-track model of `params`, whose envelope gives the speeds either way. `progress` is
+    called after each lap (a progress bar)."""
     env = envelope if envelope is not None else vehicle_envelope(params)
     car = vehicle if vehicle is not None else SingleTrack(params)
     fields = tuple(car.state_fields)
@@ -200,6 +202,8 @@ def warm_up(
     def drive_lap(f: float) -> tuple[bool, float]:
         driver = ProModDriver(members, at(f).target, circuit, state_fields=fields)
         lap = simulate_laps(car, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
+        if progress is not None:
+            progress(WarmUpLap(f, bool(lap.completed), float(lap.lap_time) if lap.completed else math.nan))
         return bool(lap.completed), float(lap.lap_time)
 
     result = run_schedule(schedule, drive_lap)
@@ -218,16 +222,19 @@ def prepare(
     schedule: WarmUpSchedule | None = None,
     envelope: Envelope | None = None,
     vehicle: VehicleModel | None = None,
+    progress: Callable[[WarmUpLap], None] | None = None,
 ) -> tuple[Generalization, WarmUpResult, Generalization]:
     """Preparation and warm-up on a new circuit: Algorithm 1 at the experience's ceiling (`rng`
     draws the lines), then `warm_up` (`schedule`, default `WarmUpSchedule` up to that ceiling;
-    `warmup_rng`). Returns the generalization, the warm-up and the generalization at the share
-    kept, the target ProMoD then races on or adapts."""
+    `warmup_rng`; `progress` after each lap). Returns the generalization, the warm-up and the
+    generalization at the share kept, the target ProMoD then races on or adapts."""
     env = envelope if envelope is not None else vehicle_envelope(params)
     ceiling = experience.envelope_ceiling()
     gen = generalize_track(
         circuit, experience, params, samples=samples, rng=rng, envelope_fraction=ceiling, envelope=env
     )
     sched = schedule or WarmUpSchedule(ceiling=ceiling)
-    warm, kept = warm_up(gen, circuit, members, params, schedule=sched, rng=warmup_rng, envelope=env, vehicle=vehicle)
+    warm, kept = warm_up(
+        gen, circuit, members, params, schedule=sched, rng=warmup_rng, envelope=env, vehicle=vehicle, progress=progress
+    )
     return gen, warm, kept

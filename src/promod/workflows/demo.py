@@ -34,7 +34,7 @@ from promod.evaluate.story import (
 )
 from promod.generalize import generalize_track, load_experience
 from promod.generalize.speed import vehicle_envelope
-from promod.generalize.warmup import WarmUpSchedule, run_schedule
+from promod.generalize.warmup import WarmUpLap, WarmUpSchedule, warm_up
 from promod.lapsim.envelope import vehicle_summary
 from promod.model.ensemble import load_model
 from promod.model.library import resolve_model
@@ -165,27 +165,22 @@ def run_demo(
         # 2. warm-up on a growing share of the envelope
         sched = WarmUpSchedule(ceiling=experience.envelope_ceiling(), max_laps=WARMUP_LAPS)
         task, upd, t0 = phase("2 warm-up laps", sched.max_laps)
-        lap_seeds = iter(np.random.default_rng(next(seeds)).spawn(sched.max_laps))
-        shares: dict[float, Any] = {}
 
-        def at(f: float):
-            key = round(f, 6)
-            if key not in shares:
-                shares[key] = gen.with_envelope(circuit, f, envelope=env)
-            return shares[key]
+        def warm_lap(lap: WarmUpLap) -> None:
+            what = f"{lap.lap_time_s:.2f} s" if lap.completed else "failed"
+            upd(advance=1, description=f"2 warm-up: share {lap.envelope_fraction:.3f}, {what}")
 
-        def warm_lap(f: float) -> tuple[bool, float]:
-            lap = simulate_laps(
-                car, ProModDriver(members, at(f).target, circuit), circuit, laps=1, rng=next(lap_seeds)
-            ).laps[0][0]
-            upd(
-                advance=1,
-                description=f"2 warm-up: share {f:.3f}, " + (f"{lap.lap_time:.2f} s" if lap.completed else "failed"),
-            )
-            return bool(lap.completed), float(lap.lap_time)
-
-        warm = run_schedule(sched, warm_lap)
-        warmed = at(warm.fraction)
+        warm, warmed = warm_up(
+            gen,
+            circuit,
+            members,
+            params,
+            schedule=sched,
+            rng=np.random.default_rng(next(seeds)),
+            envelope=env,
+            vehicle=car,
+            progress=warm_lap,
+        )
         done(task, "warmup", t0)
 
         # 3. Algorithm 2: adapt until laps complete, then speed scaling
