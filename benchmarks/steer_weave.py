@@ -19,8 +19,12 @@ stability hangs on the speed demand: flat out above ~230 km/h the loop is stable
 target leads the car by more than ~1 m/s (the aims of the training data lead it by 0.75 m/s,
 median) and weaves below. On eskerfall (0.34 deg at target_dv +1.08 m/s) --shift-dv -0.8 makes
 the same 2.8 Hz weave (8.2 deg, +0.54 m/s); on Monza --shift-dv 1.3 removes it. Algorithm 1's
-targets lead the car by only 0.2-0.65 m/s on the TUMFTM straights, in part because
-`reduced_envelope` scales the power-limited forward acceleration by the longitudinal share.
+targets led the car by only 0.2-0.65 m/s on the TUMFTM straights, in part because
+`reduced_envelope` scaled the power-limited forward acceleration by the longitudinal share.
+Since 2026-12-25 the target's speeds come from `reduced_envelope(flat_out=True)` (the share on
+cornering and braking only): the weave's band std, 8 laps, the worst fast stretch of each,
+went 11.6 -> 1.0 deg on Hockenheim, 10.2 -> 0.4 on Montreal, 9.6 -> 4.9 on Monza; before,
+Algorithm 2's speed scaling removed it only on the straights it scaled.
 """
 
 from __future__ import annotations

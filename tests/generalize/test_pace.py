@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from promod.generalize import Experience, TrackExperience, build_promp, generalize_track
+from promod.generalize import Experience, TrackExperience, build_promp, generalize_track, load_experience
 from promod.generalize.experience import fit_pace_shape, lap_surface
-from promod.generalize.speed import reduced_envelope, vehicle_envelope
+from promod.generalize.speed import estimate_speed, reduced_envelope, vehicle_envelope
 from promod.lapsim.qss import speed_profile
+from promod.model.library import resolve_model
 from promod.promp import Basis
 from promod.track import builtin
 from promod.vehicle import load_preset
@@ -28,6 +29,36 @@ def test_the_shape_splits_the_share_and_leaves_p_whole_at_one(env):
     split = reduced_envelope(env, 0.9, (0.5, 2.0))
     np.testing.assert_allclose(split.ax_min, env.ax_min * 0.81)
     np.testing.assert_allclose(split.ay_max, reduced_envelope(env, 0.9**0.5).ay_max)
+
+
+def test_flat_out_keeps_the_cars_forward_acceleration_and_scales_the_rest(env):
+    scaled = reduced_envelope(env, 0.9, (0.5, 2.0))
+    flat = reduced_envelope(env, 0.9, (0.5, 2.0), flat_out=True)
+    np.testing.assert_array_equal(flat.ax_max, env.ax_max)
+    np.testing.assert_array_equal(flat.ax_min, scaled.ax_min)
+    np.testing.assert_array_equal(flat.ay_max, scaled.ay_max)
+    fast = env.ax_max > 0
+    assert np.all(scaled.ax_max[fast] < env.ax_max[fast])
+
+
+def test_the_generalized_target_runs_flat_out_where_the_car_accelerates(env):
+    """The target's speeds come from the flat-out envelope at the share: its QSS lap is the one
+    on those lines with P's forward acceleration, faster than with a share of it."""
+    experience = load_experience(resolve_model(None))
+    gen = generalize_track(
+        builtin("fenwyck"),
+        experience,
+        load_preset("av21"),
+        samples=4,
+        rng=np.random.default_rng(0),
+        envelope_fraction=0.9,
+        envelope=env,
+    )
+    shape = experience.pace_shape
+    _, flat = estimate_speed(gen.line_kappa, gen.line_step, reduced_envelope(env, 0.9, shape, flat_out=True))
+    _, scaled = estimate_speed(gen.line_kappa, gen.line_step, reduced_envelope(env, 0.9, shape))
+    assert gen.qss_lap_time_s == pytest.approx(float(np.median(flat)), rel=1e-9)
+    assert np.all(flat < scaled)
 
 
 def _known(circuit, lap_time, env):

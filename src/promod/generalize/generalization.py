@@ -121,7 +121,7 @@ class Generalization:
             self.line_kappa,
             self.line_step,
             self.line_s,
-            reduced_envelope(env, fraction, self.pace_shape),
+            reduced_envelope(env, fraction, self.pace_shape, flat_out=True),
             self.driver,
         )
         return replace(self, target=target, envelope_fraction=float(fraction), qss_lap_time_s=float(np.median(laps)))
@@ -310,7 +310,7 @@ def generalize_track(
         kappa,
         step,
         s_line,
-        reduced_envelope(env, envelope_fraction, experience.pace_shape),
+        reduced_envelope(env, envelope_fraction, experience.pace_shape, flat_out=True),
         experience.driver,
     )
     # σ of dy at the band's knots, put on the circuit's grid

@@ -34,7 +34,9 @@ def vehicle_envelope(params: VehicleParams) -> Envelope:
     return env
 
 
-def reduced_envelope(envelope: Envelope, fraction: float, shape: tuple[float, float] = (1.0, 1.0)) -> Envelope:
+def reduced_envelope(
+    envelope: Envelope, fraction: float, shape: tuple[float, float] = (1.0, 1.0), *, flat_out: bool = False
+) -> Envelope:
     """The share `fraction` of P for the preparation and warm-up laps.
 
     `shape` = (a, b) splits the share between the limits the way the driver does: the lateral
@@ -51,6 +53,16 @@ def reduced_envelope(envelope: Envelope, fraction: float, shape: tuple[float, fl
     Spielberg's Remus at 8 m/s where the reference drives 18 m/s, and the car stalls. Keeping the
     lock part whole instead (as the reference drivers' own reduced envelopes do) leaves the
     hairpin at full speed on every warm-up lap.
+
+    `flat_out`: forward acceleration of P itself, the share on cornering and braking only: the
+    speeds a target trajectory is built from (`generalize_track`). The driver's aims lead the car
+    on the straights (0.75 m/s median in the training laps) and the policy learnt to answer that;
+    with the forward acceleration scaled, the target trails what the car does flat out, leads it
+    by 0.2-0.65 m/s above 230 km/h, and the car-policy loop weaves at 2.7 Hz there (the
+    steering's 1.8-4 Hz band 10-12 deg std on Hockenheim's and Montreal's straights, 0.4-1.0 deg
+    flat out; `benchmarks/steer_weave.py`). The pace fit (`Experience.pace_shape`) keeps the
+    scaled forward acceleration: it is a model of the driver's lap time, and refitted flat out it
+    moves the braking share to 0.82 and the laps get slower (+0.9 to +1.3 %).
     """
     if not 0.0 < fraction <= 1.5:
         raise ModelError(f"envelope share must be in (0, 1.5], got {fraction}")
@@ -63,6 +75,8 @@ def reduced_envelope(envelope: Envelope, fraction: float, shape: tuple[float, fl
     out = envelope.scaled(f_long)
     v = np.asarray(envelope.v, dtype=float)
     ay = f_lat * np.interp(v / np.sqrt(f_lat), v, np.asarray(envelope.ay_max, dtype=float))
+    if flat_out:
+        out = replace(out, ax_max=np.asarray(envelope.ax_max, dtype=float).copy())
     return replace(out, ay_max=ay)
 
 
