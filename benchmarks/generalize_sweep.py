@@ -10,6 +10,11 @@ fitted on those very laps (never driven).
         --laps 10 --out /tmp/demos_tumftm
     python benchmarks/generalize_sweep.py --demos /tmp/demos_tumftm --out /tmp/sweep [--report]
 
+The built-in circuits the same way (each left out of the experience, not of the policy's training):
+
+    promod demos generate --drivers smooth --tracks $BUILTIN --laps 10 --seed 3 --out /tmp/demos_known
+    python benchmarks/generalize_sweep.py --demos /tmp/demos_known --tracks $BUILTIN --out /tmp/sweep_known
+
 Writes OUT/sweep.json (per circuit, the keys of `evaluate_generalized` plus
 `demonstrated_corridor_pct`) and OUT/table.md, one line per circuit as it finishes.
 """
@@ -31,9 +36,9 @@ from promod.model.library import resolve_model
 TRACKS = Path(__file__).resolve().parents[2] / "shared" / "tracks" / "tumftm" / "tracks"
 
 
-def _demonstrated_corridor(dataset: Dataset, track: str, csv: Path) -> float:
+def _demonstrated_corridor(dataset: Dataset, track: str, files: list[str]) -> float:
     """Share [%] of the reference laps' points inside the 2σ corridor of the target fitted on them."""
-    circuit = dataset_circuits(dataset, [track], [str(csv)])[track]
+    circuit = dataset_circuits(dataset, [track], files)[track]
     laps = dataset.laps(driver="smooth", track=track, completed=True)
     target = fit_target(laps, circuit, driver="smooth", track=track)
     _, lo, hi = target.corridor(circuit, 2.0)
@@ -79,16 +84,17 @@ def main() -> None:
     t0 = time.perf_counter()
     for track in names:
         csv = TRACKS / f"{track}.csv"
+        files = [str(csv)] if csv.is_file() else []  # else a built-in circuit, left out of the experience
         res = evaluate_generalized(
             model,
             args.demos,
             tracks=[track],
             laps=args.laps,
             seed=args.seed,
-            track_files=[str(csv)],
+            track_files=files,
             report=args.out / "report" / track if args.report else None,
         )[track]
-        res["demonstrated_corridor_pct"] = _demonstrated_corridor(dataset, track, csv)
+        res["demonstrated_corridor_pct"] = _demonstrated_corridor(dataset, track, files)
         rows[track] = res
         (args.out / "sweep.json").write_text(json.dumps(rows, indent=2, allow_nan=False))
         ratio = res["lap_time_ratio"]
