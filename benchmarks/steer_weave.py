@@ -24,7 +24,9 @@ targets led the car by only 0.2-0.65 m/s on the TUMFTM straights, in part becaus
 Since 2026-12-25 the target's speeds come from `reduced_envelope(flat_out=True)` (the share on
 cornering and braking only): the weave's band std, 8 laps, the worst fast stretch of each,
 went 11.6 -> 1.0 deg on Hockenheim, 10.2 -> 0.4 on Montreal, 9.6 -> 4.9 on Monza; before,
-Algorithm 2's speed scaling removed it only on the straights it scaled.
+Algorithm 2's speed scaling removed it only on the straights it scaled. Monza's 5 deg are on the
+start straight at 277 km/h (target_dv +0.82 m/s), as with the target fitted on the reference's
+own laps there (4.7 deg, +0.88 m/s): what is left is the policy's, at the top speed.
 """
 
 from __future__ import annotations
