@@ -59,3 +59,12 @@ def test_a_schedule_is_validated():
         WarmUpSchedule(start=0.5, floor=0.6)
     with pytest.raises(ConfigError):
         WarmUpSchedule(step=0.0)
+
+
+def test_progress_sees_every_lap_as_it_is_recorded():
+    seen = []
+    sched = WarmUpSchedule(start=0.85, step=0.03, ceiling=0.95, patience=2)
+    result = run_schedule(sched, lambda f: (f < 0.9, 100.0 / f), seen.append)
+    assert seen == result.laps
+    assert [lap.completed for lap in seen] == [True, True, False] + [True] * (len(seen) - 3)
+    assert np.isnan(seen[2].lap_time_s)

@@ -121,7 +121,7 @@ class Generalization:
             self.line_kappa,
             self.line_step,
             self.line_s,
-            reduced_envelope(env, fraction, self.pace_shape, flat_out=True),
+            _target_envelope(env, fraction, self.pace_shape),
             self.driver,
         )
         return replace(self, target=target, envelope_fraction=float(fraction), qss_lap_time_s=float(np.median(laps)))
@@ -310,7 +310,7 @@ def generalize_track(
         kappa,
         step,
         s_line,
-        reduced_envelope(env, envelope_fraction, experience.pace_shape, flat_out=True),
+        _target_envelope(env, envelope_fraction, experience.pace_shape),
         experience.driver,
     )
     # σ of dy at the band's knots, put on the circuit's grid
@@ -341,6 +341,12 @@ def generalize_track(
         time.perf_counter() - t0,
         experience.pace_shape,
     )
+
+
+def _target_envelope(env: Envelope, fraction: float, shape: tuple[float, float]) -> Envelope:
+    """The envelope a target's speeds come from: the share on cornering and braking, flat out
+    where the car accelerates (`reduced_envelope`'s `flat_out`, which says why)."""
+    return reduced_envelope(env, fraction, shape, flat_out=True)
 
 
 def _matches(mean_line, experience: Experience, est) -> list[dict[str, Any]]:

@@ -130,8 +130,13 @@ class WarmUpResult:
         return sum(lap.completed for lap in self.laps)
 
 
-def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bool, float]]) -> WarmUpResult:
-    """Run the warm-up: `drive_lap(f)` drives one lap at share f and says (completed, lap time).
+def run_schedule(
+    schedule: WarmUpSchedule,
+    drive_lap: Callable[[float], tuple[bool, float]],
+    progress: Callable[[WarmUpLap], None] | None = None,
+) -> WarmUpResult:
+    """Run the warm-up: `drive_lap(f)` drives one lap at share f and says (completed, lap time);
+    `progress` is called with each lap as it is recorded (a progress bar).
 
     Returns
     -------
@@ -145,6 +150,8 @@ def run_schedule(schedule: WarmUpSchedule, drive_lap: Callable[[float], tuple[bo
         completed, lap_time = drive_lap(f)
         lap_time = float(lap_time) if completed else float("nan")
         laps.append(WarmUpLap(f, bool(completed), lap_time))
+        if progress is not None:
+            progress(laps[-1])
         improved = bool(completed and lap_time < best_time * (1.0 - schedule.min_gain))
         if improved:
             best_time, stale = lap_time, 0
@@ -202,11 +209,9 @@ def warm_up(
     def drive_lap(f: float) -> tuple[bool, float]:
         driver = ProModDriver(members, at(f).target, circuit, state_fields=fields)
         lap = simulate_laps(car, driver, circuit, batch=1, laps=1, rng=next(seeds)).laps[0][0]
-        if progress is not None:
-            progress(WarmUpLap(f, bool(lap.completed), float(lap.lap_time) if lap.completed else math.nan))
         return bool(lap.completed), float(lap.lap_time)
 
-    result = run_schedule(schedule, drive_lap)
+    result = run_schedule(schedule, drive_lap, progress)
     return result, at(result.fraction)
 
 
